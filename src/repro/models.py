@@ -1,0 +1,238 @@
+"""The game class of the paper (Section 4, eq. (4.1)).
+
+    x(k+1) = A x(k) + B u(k) + E φ(F x(k)) + D w(k) + R ς(k),
+    y(k)   = C x(k),
+
+with ς(k) i.i.d. standard normal in R^d, a scalar nonlinearity φ whose slopes
+lie in [b_lo, b_hi], a compact input box U of Player I and a compact box W of
+Player II.  W = {0} (a box with lo = hi = 0) means there is no adversary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .errors import DimensionError, ConfigError
+
+#: The nonlinearities known by name, with their global slope bounds.
+NONLINEARITIES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float, float]] = {
+    "zero": (lambda z: np.zeros_like(np.asarray(z, dtype=float)), 0.0, 0.0),
+    "sin": (np.sin, -1.0, 1.0),
+    "tanh": (np.tanh, 0.0, 1.0),
+}
+
+
+@dataclass(frozen=True)
+class Box:
+    """A compact axis-aligned box ``{z : lo <= z <= hi}``.
+
+    Parameters
+    ----------
+    lo, hi
+        Lower and upper corners, of equal length, with ``lo <= hi``.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def __post_init__(self) -> None:
+        lo = np.atleast_1d(np.asarray(self.lo, dtype=float))
+        hi = np.atleast_1d(np.asarray(self.hi, dtype=float))
+        if lo.shape != hi.shape or lo.ndim != 1:
+            raise DimensionError(f"box corners have shapes {lo.shape} and {hi.shape}",
+                                 fix="give lo and hi as vectors of the same length")
+        if np.any(lo > hi):
+            raise ConfigError(f"box has lo > hi: lo={lo.tolist()}, hi={hi.tolist()}",
+                              fix="swap the corners")
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+
+    @property
+    def dim(self) -> int:
+        """Dimension of the box."""
+        return self.lo.size
+
+    @property
+    def is_point(self) -> bool:
+        """True when the box is a single point (for example W = {0})."""
+        return bool(np.all(self.lo == self.hi))
+
+    def contains(self, z: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """Elementwise membership of the points ``z`` (last axis = coordinates)."""
+        z = np.asarray(z, dtype=float)
+        return np.all((z >= self.lo - tol) & (z <= self.hi + tol), axis=-1)
+
+    def vertices(self) -> np.ndarray:
+        """All 2**dim corners, shape ``(2**dim, dim)`` (duplicates removed)."""
+        grids = np.meshgrid(*[np.unique([a, b]) for a, b in zip(self.lo, self.hi)],
+                            indexing="ij")
+        return np.stack([g.ravel() for g in grids], axis=-1)
+
+    @classmethod
+    def from_config(cls, cfg: Mapping, key: str = "box") -> "Box":
+        """Build from a mapping with ``lo`` and ``hi``."""
+        try:
+            return cls(np.asarray(cfg["lo"], dtype=float), np.asarray(cfg["hi"], dtype=float))
+        except (KeyError, TypeError) as exc:
+            raise ConfigError(f"a box needs 'lo' and 'hi' lists, got {cfg!r}", key=key,
+                              fix="write e.g. {lo: [-1.0], hi: [1.0]}") from exc
+
+
+def _matrix(value, name: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(1, -1) if rows == 1 else arr.reshape(-1, 1)
+    if arr.ndim != 2:
+        raise DimensionError(f"{name} must be a matrix, got an array of shape {arr.shape}",
+                             key=f"model.{name}")
+    if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
+        want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
+        raise DimensionError(f"{name} has shape {arr.shape}, expected {want}", key=f"model.{name}",
+                             fix="check the dimensions of the model matrices")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name} has non-finite entries", key=f"model.{name}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Game:
+    """A nonlinear stochastic game ``D = (A, B, C, D, E, F, R, φ)`` with input boxes.
+
+    Parameters
+    ----------
+    A, B, C, D, E, F, R
+        System matrices of shapes (s,s), (s,m), (q,s), (s,p), (s,1), (1,s), (s,d).
+    U, W
+        Input boxes of Player I (dimension m) and Player II (dimension p).
+    nonlinearity
+        Name of φ in :data:`NONLINEARITIES`.
+    slope_bounds
+        ``(b_lo, b_hi)`` with ``b_lo <= b_hi``; defaults to the bounds of φ.
+    name
+        A label for reports.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    R: np.ndarray
+    U: Box
+    W: Box
+    nonlinearity: str = "zero"
+    slope_bounds: tuple[float, float] | None = None
+    name: str = "game"
+    _phi: Callable = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        A = _matrix(self.A, "A")
+        s = A.shape[0]
+        if A.shape != (s, s):
+            raise DimensionError(f"A must be square, got shape {A.shape}", key="model.A")
+        B = _matrix(self.B, "B", rows=s)
+        C = np.asarray(self.C, dtype=float)
+        if C.ndim < 2:
+            C = C.reshape(-1, s) if C.size % s == 0 else C.reshape(1, -1)
+        C = _matrix(C, "C", cols=s)
+        D = _matrix(self.D, "D", rows=s)
+        E = _matrix(self.E, "E", rows=s, cols=1)
+        F = _matrix(self.F, "F", rows=1, cols=s)
+        R = _matrix(self.R, "R", rows=s)
+        if self.U.dim != B.shape[1]:
+            raise DimensionError(f"U has dimension {self.U.dim} but B has {B.shape[1]} columns",
+                                 key="model.U")
+        if self.W.dim != D.shape[1]:
+            raise DimensionError(f"W has dimension {self.W.dim} but D has {D.shape[1]} columns",
+                                 key="model.W")
+        if self.nonlinearity not in NONLINEARITIES:
+            raise ConfigError(f"unknown nonlinearity {self.nonlinearity!r}", key="model.nonlinearity",
+                              fix=f"use one of {sorted(NONLINEARITIES)}")
+        fn, b_lo, b_hi = NONLINEARITIES[self.nonlinearity]
+        bounds = (b_lo, b_hi) if self.slope_bounds is None else tuple(map(float, self.slope_bounds))
+        if bounds[0] > bounds[1]:
+            raise ConfigError(f"slope bounds {bounds} have b_lo > b_hi", key="model.slope_bounds")
+        for name, value in dict(A=A, B=B, C=C, D=D, E=E, F=F, R=R).items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "slope_bounds", bounds)
+        object.__setattr__(self, "_phi", fn)
+
+    # dimensions -----------------------------------------------------------
+    @property
+    def s(self) -> int:
+        """State dimension."""
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Dimension of Player I's input."""
+        return self.B.shape[1]
+
+    @property
+    def p(self) -> int:
+        """Dimension of Player II's input."""
+        return self.D.shape[1]
+
+    @property
+    def d(self) -> int:
+        """Dimension of the noise ς."""
+        return self.R.shape[1]
+
+    @property
+    def q(self) -> int:
+        """Output dimension."""
+        return self.C.shape[0]
+
+    @property
+    def has_adversary(self) -> bool:
+        """False when W = {0}."""
+        return not (self.W.is_point and np.all(self.W.lo == 0))
+
+    # dynamics -------------------------------------------------------------
+    def phi(self, z: np.ndarray) -> np.ndarray:
+        """The scalar nonlinearity φ, elementwise."""
+        return self._phi(np.asarray(z, dtype=float))
+
+    def mean(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Noise-free successor ``A x + B u + E φ(F x) + D w`` (batched on leading axes)."""
+        x = np.asarray(x, dtype=float)
+        fx = x @ self.F.T  # (..., 1)
+        return x @ self.A.T + np.asarray(u, float) @ self.B.T + self.phi(fx) @ self.E.T \
+            + np.asarray(w, float) @ self.D.T
+
+    def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """One transition with the given standard-normal noise sample ς."""
+        return self.mean(x, u, w) + np.asarray(noise, float) @ self.R.T
+
+    def output(self, x: np.ndarray) -> np.ndarray:
+        """Output map ``y = C x``."""
+        return np.asarray(x, dtype=float) @ self.C.T
+
+    @classmethod
+    def from_config(cls, cfg: Mapping) -> "Game":
+        """Build a game from a ``model`` config mapping (matrices as nested lists)."""
+        try:
+            A = np.atleast_2d(np.asarray(cfg["A"], dtype=float))
+        except KeyError as exc:
+            raise ConfigError("the model has no matrix A", key="model.A") from exc
+        s = A.shape[0]
+        B = np.asarray(cfg["B"], dtype=float).reshape(s, -1)
+        D = np.asarray(cfg.get("D", np.zeros((s, 1))), dtype=float).reshape(s, -1)
+        E = np.asarray(cfg.get("E") if cfg.get("E") is not None else np.zeros(s), dtype=float).reshape(s, 1)
+        F = np.asarray(cfg.get("F") if cfg.get("F") is not None else np.zeros(s), dtype=float).reshape(1, s)
+        R = np.asarray(cfg["R"], dtype=float).reshape(s, -1)
+        C = np.asarray(cfg["C"], dtype=float).reshape(-1, s)
+        U = Box.from_config(cfg["U"], "model.U")
+        W_cfg = cfg.get("W")
+        W = Box.from_config(W_cfg, "model.W") if W_cfg is not None else Box(np.zeros(D.shape[1]), np.zeros(D.shape[1]))
+        bounds = cfg.get("slope_bounds")
+        return cls(A=A, B=B, C=C, D=D, E=E, F=F, R=R, U=U, W=W,
+                   nonlinearity=str(cfg.get("nonlinearity", "zero")),
+                   slope_bounds=None if bounds is None else tuple(bounds),
+                   name=str(cfg.get("name", "game")))
