@@ -1,0 +1,2 @@
+# No model-order reduction: P = I, Â_r = A, B̂_r = B, R̂_r = R, G = Q = S = 0.
+P: null
