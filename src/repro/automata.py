@@ -1,0 +1,404 @@
+"""Deterministic finite automata, labelling functions and the neighbourhoods Q'_ε.
+
+A specification is a total, deterministic DFA (Q, q0, Π, τ, F) and a labelling
+function L : Y → Π whose letters are unions of boxes (intervals for a scalar
+output) with open or closed ends.  One letter may be ``else``: the complement
+of all the others.  Everything here is exact interval geometry, never sampling.
+
+Interval syntax in configs: ``"[-0.7, 0.7]"``, ``"(0.1, 0.45]"``, ``"(-inf, -2)"``;
+a box in R^q is a list of q such strings.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .errors import SpecError
+
+_INTERVAL = re.compile(r"^\s*([\[\(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\]\)])\s*$")
+
+
+@dataclass(frozen=True)
+class Interval:
+    """An interval of the real line with open or closed ends."""
+
+    lo: float
+    hi: float
+    lo_closed: bool = True
+    hi_closed: bool = True
+
+    def __post_init__(self) -> None:
+        if math.isinf(self.lo):
+            object.__setattr__(self, "lo_closed", False)
+        if math.isinf(self.hi):
+            object.__setattr__(self, "hi_closed", False)
+
+    @classmethod
+    def parse(cls, text: str) -> "Interval":
+        """Parse ``"[a, b)"``-style text."""
+        m = _INTERVAL.match(str(text))
+        if not m:
+            raise SpecError(f"cannot read interval {text!r}", key="spec.letters",
+                            fix="write intervals like \"[-0.7, 0.7]\" or \"(0.1, 0.45]\"")
+        lo, hi = float(m.group(2)), float(m.group(3))
+        return cls(lo, hi, m.group(1) == "[", m.group(4) == "]")
+
+    @property
+    def empty(self) -> bool:
+        """True when the interval holds no point."""
+        return self.lo > self.hi or (self.lo == self.hi and not (self.lo_closed and self.hi_closed))
+
+    def contains(self, y: np.ndarray) -> np.ndarray:
+        """Elementwise membership."""
+        y = np.asarray(y, dtype=float)
+        above = (y >= self.lo) if self.lo_closed else (y > self.lo)
+        below = (y <= self.hi) if self.hi_closed else (y < self.hi)
+        return above & below
+
+    def meets_ball(self, c: float, r: float) -> bool:
+        """Whether the interval meets the closed interval [c − r, c + r]."""
+        if self.empty:
+            return False
+        if c + r < self.lo or (c + r == self.lo and not self.lo_closed):
+            return False
+        if c - r > self.hi or (c - r == self.hi and not self.hi_closed):
+            return False
+        return True
+
+    def __str__(self) -> str:
+        return f"{'[' if self.lo_closed else '('}{self.lo:g}, {self.hi:g}{']' if self.hi_closed else ')'}"
+
+
+@dataclass(frozen=True)
+class Region:
+    """A box in R^q, the product of q intervals."""
+
+    sides: tuple[Interval, ...]
+
+    @property
+    def empty(self) -> bool:
+        """True when some side is empty."""
+        return any(s.empty for s in self.sides)
+
+    def contains(self, y: np.ndarray) -> np.ndarray:
+        """Membership of points (last axis = output coordinates)."""
+        y = np.atleast_1d(np.asarray(y, dtype=float))
+        ok = np.ones(y.shape[:-1], dtype=bool)
+        for k, side in enumerate(self.sides):
+            ok &= side.contains(y[..., k])
+        return ok
+
+    def meets_ball(self, c: np.ndarray, r: float) -> bool:
+        """Whether the box meets the closed Euclidean ball of radius r around c.
+
+        The closest point of the box's closure is the clamp of c; the ball meets
+        the box iff that distance is below r, or equals r and the closest point
+        belongs to the box (open ends matter only on such ties).
+        """
+        if self.empty:
+            return False
+        c = np.atleast_1d(np.asarray(c, dtype=float))
+        if len(self.sides) == 1:
+            return self.sides[0].meets_ball(float(c[0]), r)
+        lo = np.array([s.lo for s in self.sides])
+        hi = np.array([s.hi for s in self.sides])
+        closest = np.clip(c, lo, hi)
+        dist = float(np.linalg.norm(c - closest))
+        if dist < r:
+            return True
+        return dist == r and bool(self.contains(closest))
+
+    @classmethod
+    def parse(cls, item, q: int) -> "Region":
+        """From a string (q = 1) or a list of q strings."""
+        if isinstance(item, str):
+            sides = (Interval.parse(item),)
+        else:
+            sides = tuple(Interval.parse(t) for t in item)
+        if len(sides) != q:
+            raise SpecError(f"region {item!r} has {len(sides)} sides, the output has {q}",
+                            key="spec.letters")
+        return cls(sides)
+
+
+def _elementary_pieces(regions: Sequence[Region], q: int) -> list[Region]:
+    """Cut R^q into boxes on which membership in every region is constant.
+
+    Per axis, the breakpoints b_1 < … < b_k of all regions give the pieces
+    (−∞, b_1), {b_1}, (b_1, b_2), …, {b_k}, (b_k, ∞); their products are the
+    pieces in R^q.
+    """
+    axes = []
+    for k in range(q):
+        pts = sorted({v for r in regions for v in (r.sides[k].lo, r.sides[k].hi) if math.isfinite(v)})
+        pieces = []
+        bounds = [-math.inf] + pts + [math.inf]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            pieces.append(Interval(a, b, False, False))
+            if math.isfinite(b):
+                pieces.append(Interval(b, b, True, True))
+        axes.append([p for p in pieces if not p.empty])
+    return [Region(tuple(combo)) for combo in itertools.product(*axes)]
+
+
+def _representative(piece: Region) -> np.ndarray:
+    pt = []
+    for s in piece.sides:
+        if s.lo == s.hi:
+            pt.append(s.lo)
+        elif math.isinf(s.lo) and math.isinf(s.hi):
+            pt.append(0.0)
+        elif math.isinf(s.lo):
+            pt.append(s.hi - 1.0)
+        elif math.isinf(s.hi):
+            pt.append(s.lo + 1.0)
+        else:
+            pt.append(0.5 * (s.lo + s.hi))
+    return np.array(pt)
+
+
+@dataclass(frozen=True)
+class Labelling:
+    """A labelling function L : R^q → Π given by unions of boxes per letter.
+
+    Parameters
+    ----------
+    letters
+        Letter names in order.
+    regions
+        For each letter, the tuple of boxes whose union is its set.
+    """
+
+    letters: tuple[str, ...]
+    regions: tuple[tuple[Region, ...], ...]
+    q: int = 1
+
+    def __post_init__(self) -> None:
+        self._check_partition()
+
+    def _check_partition(self) -> None:
+        flat = [r for rs in self.regions for r in rs]
+        for piece in _elementary_pieces(flat, self.q):
+            y = _representative(piece)
+            hits = [a for a, rs in zip(self.letters, self.regions) if any(r.contains(y) for r in rs)]
+            if len(hits) != 1:
+                where = " × ".join(str(s) for s in piece.sides)
+                if not hits:
+                    raise SpecError(f"no letter labels the outputs {where}", key="spec.letters",
+                                    fix="extend a letter to cover them, or add a letter `else`")
+                raise SpecError(f"letters {hits} overlap on {where}", key="spec.letters",
+                                fix="make the letters' sets disjoint (mind open and closed ends)")
+
+    def label(self, y: np.ndarray) -> np.ndarray:
+        """Letter index of each output (last axis = coordinates when q > 1)."""
+        y = np.asarray(y, dtype=float)
+        pts = y[..., None] if self.q == 1 else y
+        out = np.full(pts.shape[:-1], -1, dtype=np.int64)
+        for i, rs in enumerate(self.regions):
+            mask = np.zeros(pts.shape[:-1], dtype=bool)
+            for r in rs:
+                mask |= r.contains(pts)
+            out[mask] = i
+        return out
+
+    def letters_near(self, y_hat: np.ndarray, eps: float) -> np.ndarray:
+        """Letters whose sets meet the closed ball N_ε(ŷ), as a boolean mask."""
+        y_hat = np.atleast_1d(np.asarray(y_hat, dtype=float))
+        return np.array([any(r.meets_ball(y_hat, eps) for r in rs) for rs in self.regions])
+
+    @classmethod
+    def from_config(cls, cfg: Mapping, q: int = 1) -> "Labelling":
+        """From ``{letter: [region, …] | region | "else"}``."""
+        letters = list(cfg.keys())
+        regions: list[tuple[Region, ...] | None] = []
+        rest = [a for a in letters if isinstance(cfg[a], str) and cfg[a].strip() == "else"]
+        if len(rest) > 1:
+            raise SpecError(f"only one letter may be `else`, got {rest}", key="spec.letters")
+        for a in letters:
+            item = cfg[a]
+            if a in rest:
+                regions.append(None)
+                continue
+            items = [item] if isinstance(item, str) else list(item)
+            if q > 1 and items and isinstance(items[0], str):
+                items = [items]
+            regions.append(tuple(Region.parse(i, q) for i in items))
+        if rest:
+            given = [reg for rs in regions if rs is not None for reg in rs]
+            complement = tuple(p for p in _elementary_pieces(given, q)
+                               if not any(g.contains(_representative(p)) for g in given))
+            regions[letters.index(rest[0])] = complement
+        return cls(tuple(str(a) for a in letters), tuple(regions), q)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class DFA:
+    """A total deterministic finite automaton (Q, q0, Π, τ, F).
+
+    Parameters
+    ----------
+    states
+        State names; the order fixes the first axis of value arrays.
+    initial
+        q0.
+    letters
+        The alphabet Π.
+    delta
+        τ as an integer table of shape (|Q|, |Π|).
+    accepting
+        Indices of F.
+    """
+
+    states: tuple[str, ...]
+    initial: int
+    letters: tuple[str, ...]
+    delta: np.ndarray
+    accepting: frozenset[int]
+
+    @property
+    def n_states(self) -> int:
+        """|Q|."""
+        return len(self.states)
+
+    def step(self, q: np.ndarray | int, letter: np.ndarray | int) -> np.ndarray:
+        """τ(q, letter), vectorised."""
+        return self.delta[q, letter]
+
+    def accepting_mask(self) -> np.ndarray:
+        """Boolean mask of F over Q."""
+        mask = np.zeros(self.n_states, dtype=bool)
+        mask[list(self.accepting)] = True
+        return mask
+
+    def can_reach_accepting(self) -> np.ndarray:
+        """Mask of states from which some word leads into F."""
+        good = self.accepting_mask()
+        while True:
+            new = good | np.any(good[self.delta], axis=1)
+            if np.array_equal(new, good):
+                return good
+            good = new
+
+    @classmethod
+    def from_config(cls, cfg: Mapping) -> "DFA":
+        """From ``states``, ``initial``, ``accepting``, ``letters`` and ``transitions``.
+
+        ``transitions`` maps each state to ``{letter: state}``; the key ``"*"``
+        stands for every letter not listed, and a bare state name for all letters.
+        """
+        states = [str(s) for s in cfg["states"]]
+        letters = [str(a) for a in cfg["letters"]]
+        if len(set(states)) != len(states):
+            raise SpecError(f"duplicate state names in {states}", key="spec.states")
+        index = {s: i for i, s in enumerate(states)}
+
+        def state(name, key) -> int:
+            if str(name) not in index:
+                raise SpecError(f"unknown state {name!r}", key=key, fix=f"use one of {states}")
+            return index[str(name)]
+
+        table = np.full((len(states), len(letters)), -1, dtype=np.int64)
+        trans = cfg.get("transitions") or {}
+        for src, edges in trans.items():
+            i = state(src, f"spec.transitions.{src}")
+            if isinstance(edges, str):
+                edges = {"*": edges}
+            for letter, dst in edges.items():
+                if letter == "*":
+                    continue
+                key = f"spec.transitions.{src}.{letter}"
+                if str(letter) not in letters:
+                    raise SpecError(f"unknown letter {letter!r}", key=key, fix=f"use one of {letters}")
+                j = letters.index(str(letter))
+                if table[i, j] != -1:
+                    raise SpecError(f"two transitions from {src} on {letter}: not deterministic", key=key)
+                if isinstance(dst, (list, tuple)):
+                    raise SpecError(f"{src} on {letter} goes to several states {list(dst)}: "
+                                    "not deterministic", key=key, fix="give exactly one target")
+                table[i, j] = state(dst, key)
+            if "*" in edges:
+                table[i][table[i] == -1] = state(edges["*"], f"spec.transitions.{src}.*")
+        missing = [(states[i], letters[j]) for i, j in zip(*np.nonzero(table < 0))]
+        if missing:
+            raise SpecError(f"the DFA is not total: no transition for {missing}", key="spec.transitions",
+                            fix="add the missing transitions (the key '*' covers all other letters)")
+        accepting = frozenset(state(s, "spec.accepting") for s in cfg["accepting"])
+        return cls(tuple(states), state(cfg["initial"], "spec.initial"), tuple(letters), table, accepting)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A property (A, H): DFA, labelling, horizon, problem kind and φ's letter.
+
+    Parameters
+    ----------
+    name
+        Short name (``psi1``).
+    dfa, labelling
+        The automaton and the labelling of outputs.
+    horizon
+        H.
+    problem
+        ``"satisfaction"`` (F = good prefixes) or ``"violation"`` (F = bad prefixes).
+    phi_letter
+        Index of the letter that labels the absorbing state φ.
+    """
+
+    name: str
+    dfa: DFA
+    labelling: Labelling
+    horizon: int
+    problem: str
+    phi_letter: int
+    description: str = ""
+
+    def neighbourhood(self, y_hat: np.ndarray, eps: float) -> np.ndarray:
+        """Q'_ε as a mask of shape ``(n_points, |Q|, |Q|)``: [i, q, q'] = q' ∈ Q'_ε(x̂'_i, q).
+
+        Parameters
+        ----------
+        y_hat
+            Abstract outputs ĥ(x̂') of the grid cells, shape ``(n_points, q)`` or ``(n_points,)``.
+        eps
+            The relation's ε (0 gives the exact label).
+        """
+        y_hat = np.asarray(y_hat, dtype=float).reshape(len(y_hat), -1)
+        nq = self.dfa.n_states
+        out = np.zeros((y_hat.shape[0], nq, nq), dtype=bool)
+        # Cells share letter sets; compute each distinct output once.
+        uniq, inverse = np.unique(y_hat, axis=0, return_inverse=True)
+        for k, y in enumerate(uniq):
+            near = np.flatnonzero(self.labelling.letters_near(y, eps))
+            mask = np.zeros((nq, nq), dtype=bool)
+            for a in near:
+                mask[np.arange(nq), self.dfa.delta[:, a]] = True
+            out[inverse.ravel() == k] = mask
+        return out
+
+    @classmethod
+    def from_config(cls, cfg: Mapping) -> "Spec":
+        """From a ``spec`` config block."""
+        problem = str(cfg.get("problem", "satisfaction"))
+        if problem not in ("satisfaction", "violation"):
+            raise SpecError(f"unknown problem {problem!r}", key="spec.problem",
+                            fix="use 'satisfaction' or 'violation'")
+        q = int(cfg.get("output_dim", 1))
+        labelling = Labelling.from_config(cfg["labels"], q)
+        dfa_cfg = dict(cfg)
+        dfa_cfg["letters"] = list(labelling.letters)
+        dfa = DFA.from_config(dfa_cfg)
+        phi = str(cfg.get("phi_letter", labelling.letters[-1]))
+        if phi not in labelling.letters:
+            raise SpecError(f"phi_letter {phi!r} is not a letter", key="spec.phi_letter",
+                            fix=f"use one of {list(labelling.letters)}")
+        horizon = int(cfg["horizon"])
+        if horizon < 1:
+            raise SpecError(f"horizon must be at least 1, got {horizon}", key="spec.horizon")
+        return cls(str(cfg.get("name", "spec")), dfa, labelling, horizon, problem,
+                   labelling.letters.index(phi), str(cfg.get("description", "")))
