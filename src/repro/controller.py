@@ -1,0 +1,850 @@
+"""The refined controller C̃_ρ of Definition 5.1.
+
+Memory ``(x, x̂, q, w, ŵ)``.  At every control step k the controller
+
+1. (k ≥ 1) updates the abstract state along the coupling of Section 3
+   (eq. (3.4)): the noise realisation of the concrete step is recovered from
+   the measured transition,
+
+       R ς = x(k) − (A x + B u + E φ(F x) + D w)      (x, u, w at time k − 1),
+       ς   = R⁺ R ς                                  (least squares; R must have full column rank),
+
+   and the abstract successor under the *same* ς is
+
+       x̂(k) = Π_x(Â_r x̂ + B̂_r û + Ê_r φ(F̂_r x̂) + D̂_r ŵ + R̂_r ς),   ŵ = Π_w(w),
+
+   mapped to its cell centre, or to φ when it leaves the region (φ is absorbing);
+2. updates the DFA state with the concrete output, q(k) = τ(q(k−1), L(C x(k)))
+   (q̄0 = τ(q0, L(C x0)));
+3. outputs u(k) = ν(x(k), x̂(k), ρ_k(x̂(k), q(k))) with the interface (4.15)
+
+       ν(x, x̂, û) = (K + b(x, x̂) L)(x − P x̂) + Q x̂ + R̃ û + G φ(F P x̂),
+       b(x, x̂)    = (φ(F x) − φ(F P x̂)) / (F (x − P x̂))   (0 when the denominator is 0).
+
+An input outside U is a fault of the relation (Theorem 4.5, Cd.3): it is
+applied as computed and counted, never clipped.
+
+When the abstract state is φ the policy has no entry: the controller then
+applies ν(x, x̄, û₀) with x̄ = (PᵀMP)⁻¹PᵀM x (the best-fitting abstract point,
+Remark 4.3) and û₀ the input of Û′ nearest 0.  The formal guarantee does not
+cover these steps; they are counted as relation breaches.
+
+Two paths share the same compiled arithmetic (so they agree bit for bit):
+:meth:`RefinedController.step` for a single trajectory, with its latency
+measured per call, and :func:`simulate_block` for many realisations at once.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+
+from .errors import DimensionError, NoiseError, ConfigError
+
+#: Nonlinearity codes of the compiled kernels.
+_PHI_CODES = {"zero": 0, "sin": 1, "tanh": 2}
+
+#: Player II strategies of the compiled kernel.
+ADVERSARY_CODES = {"none": 0, "uniform": 1, "lo": 2, "hi": 3, "extremes": 4,
+                   "worst_case": 5, "greedy": 6}
+
+#: Tolerance of the input-constraint check u ∈ U (absolute, per coordinate).
+INPUT_TOL = 1e-9
+
+
+# ----------------------------------------------------------------------------
+# compiled scalar helpers
+# ----------------------------------------------------------------------------
+@numba.njit(cache=True, inline="always")
+def _phi(code, z):  # pragma: no cover - compiled
+    if code == 0:
+        return 0.0
+    if code == 1:
+        return math.sin(z)
+    return math.tanh(z)
+
+
+@numba.njit(cache=True)
+def _interface(x, xh, uh, K, L, P, Q, Rt, G, F, phicode, out):  # pragma: no cover - compiled
+    """out = ν(x, x̂, û) of (4.15)."""
+    s = x.shape[0]
+    sh = xh.shape[0]
+    m = out.shape[0]
+    e = np.empty(s)
+    fe = 0.0
+    fx = 0.0
+    fpx = 0.0
+    for i in range(s):
+        px = 0.0
+        for j in range(sh):
+            px += P[i, j] * xh[j]
+        e[i] = x[i] - px
+        fe += F[0, i] * e[i]
+        fx += F[0, i] * x[i]
+        fpx += F[0, i] * px
+    phi_px = _phi(phicode, fpx)
+    b = 0.0
+    if fe != 0.0:
+        b = (_phi(phicode, fx) - phi_px) / fe
+    for r in range(m):
+        acc = 0.0
+        for i in range(s):
+            acc += (K[r, i] + b * L[r, i]) * e[i]
+        for j in range(sh):
+            acc += Q[r, j] * xh[j]
+        for j in range(uh.shape[0]):
+            acc += Rt[r, j] * uh[j]
+        acc += G[r, 0] * phi_px
+        out[r] = acc
+
+
+@numba.njit(cache=True)
+def _drift(x, u, w, A, B, E, F, D, phicode, out):  # pragma: no cover - compiled
+    """out = A x + B u + E φ(F x) + D w."""
+    n = A.shape[0]
+    fx = 0.0
+    for j in range(x.shape[0]):
+        fx += F[0, j] * x[j]
+    ph = _phi(phicode, fx)
+    for i in range(n):
+        acc = 0.0
+        for j in range(x.shape[0]):
+            acc += A[i, j] * x[j]
+        for j in range(u.shape[0]):
+            acc += B[i, j] * u[j]
+        acc += E[i, 0] * ph
+        for j in range(w.shape[0]):
+            acc += D[i, j] * w[j]
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _locate(p, lo, hi, eta, shape):  # pragma: no cover - compiled
+    """Flat cell index of p or -1 (the rule of UniformGrid.locate)."""
+    flat = 0
+    for j in range(p.shape[0]):
+        if p[j] == hi[j]:
+            idx = shape[j] - 1
+        else:
+            v = math.floor((p[j] - lo[j]) / eta[j])
+            if not (v >= 0 and v < shape[j]):
+                return -1
+            idx = int(v)
+        flat = flat * shape[j] + idx
+    return flat
+
+
+@numba.njit(cache=True)
+def _label(y, blo, bhi, bloc, bhic, bletter, fallback):  # pragma: no cover - compiled
+    """Letter of the output y: the first box that contains it."""
+    for b in range(blo.shape[0]):
+        ok = True
+        for j in range(y.shape[0]):
+            v = y[j]
+            if bloc[b, j]:
+                if not v >= blo[b, j]:
+                    ok = False
+                    break
+            else:
+                if not v > blo[b, j]:
+                    ok = False
+                    break
+            if bhic[b, j]:
+                if not v <= bhi[b, j]:
+                    ok = False
+                    break
+            else:
+                if not v < bhi[b, j]:
+                    ok = False
+                    break
+        if ok:
+            return bletter[b]
+    return fallback
+
+
+@numba.njit(cache=True)
+def _nearest(points, w):  # pragma: no cover - compiled
+    """Index of the point nearest to w (Π_w; the first on ties)."""
+    best = 0
+    bd = np.inf
+    for i in range(points.shape[0]):
+        d = 0.0
+        for j in range(w.shape[0]):
+            t = points[i, j] - w[j]
+            d += t * t
+        if d < bd:
+            bd = d
+            best = i
+    return best
+
+
+@numba.njit(cache=True)
+def _mdist(x, xh, P, M):  # pragma: no cover - compiled
+    """‖x − P x̂‖_M."""
+    s = x.shape[0]
+    e = np.empty(s)
+    for i in range(s):
+        acc = x[i]
+        for j in range(xh.shape[0]):
+            acc -= P[i, j] * xh[j]
+        e[i] = acc
+    tot = 0.0
+    for i in range(s):
+        for j in range(s):
+            tot += e[i] * M[i, j] * e[j]
+    return math.sqrt(max(tot, 0.0))
+
+
+@numba.njit(cache=True)
+def _gauss_interval(mu, sigma, lo, hi):  # pragma: no cover - compiled
+    """P{lo ≤ N(μ, σ²) ≤ hi}, accurate in both tails."""
+    r2 = math.sqrt(2.0) * sigma
+    a = (lo - mu) / r2
+    b = (hi - mu) / r2
+    if a > 0.0:
+        return 0.5 * (math.erfc(a) - math.erfc(b))
+    if b < 0.0:
+        return 0.5 * (math.erfc(-b) - math.erfc(-a))
+    return 1.0 - 0.5 * math.erfc(-a) - 0.5 * math.erfc(b)
+
+
+@numba.njit(cache=True)
+def _greedy_w(x, u, q, cands, bad_lo, bad_hi, bad_n, A, B, E, F, D, C, sig_y, phicode,
+              tmp):  # pragma: no cover - compiled
+    """The candidate w maximising the one-step risk (scalar output).
+
+    Risk = P{C x' ∈ bad set of q}, x' = A x + B u + E φ(F x) + D w + R ς; ties
+    (e.g. both risks underflow) go to the candidate whose predicted output is
+    nearest to the bad set.
+    """
+    best = 0
+    best_r = -1.0
+    best_d = np.inf
+    for c in range(cands.shape[0]):
+        _drift(x, u, cands[c], A, B, E, F, D, phicode, tmp)
+        mu = 0.0
+        for j in range(tmp.shape[0]):
+            mu += C[0, j] * tmp[j]
+        risk = 0.0
+        dist = np.inf
+        for t in range(bad_n[q]):
+            lo = bad_lo[q, t]
+            hi = bad_hi[q, t]
+            risk += _gauss_interval(mu, sig_y, lo, hi)
+            if mu < lo:
+                dd = lo - mu
+            elif mu > hi:
+                dd = mu - hi
+            else:
+                dd = 0.0
+            if dd < dist:
+                dist = dd
+        if risk > best_r or (risk == best_r and dist < best_d):
+            best = c
+            best_r = risk
+            best_d = dist
+    return best
+
+
+# ----------------------------------------------------------------------------
+# one control step and the compiled block kernel
+# ----------------------------------------------------------------------------
+@numba.njit(cache=True)
+def _abstract_point(cell, x, centers, Pfit, xh):  # pragma: no cover - compiled
+    """x̂ = centre of the cell, or the fallback x̄ = Pfit x when the cell is φ."""
+    if cell >= 0:
+        for j in range(xh.shape[0]):
+            xh[j] = centers[cell, j]
+    else:
+        for j in range(xh.shape[0]):
+            acc = 0.0
+            for l in range(x.shape[0]):
+                acc += Pfit[j, l] * x[l]
+            xh[j] = acc
+
+
+@numba.njit(cache=True)
+def _input_fault(u, u_lo, u_hi):  # pragma: no cover - compiled
+    for j in range(u.shape[0]):
+        if u[j] < u_lo[j] - 1e-9 or u[j] > u_hi[j] + 1e-9:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def _track(cell, x, u, w, xn, uh, wh, xh, A, B, E, F, D, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh,
+           g_lo, g_hi, g_eta, g_shape, phicode, mean, vs, xhn):  # pragma: no cover - compiled
+    """The coupling of Section 3: the abstract successor cell under the recovered ς."""
+    if cell < 0:
+        return -1
+    _drift(x, u, w, A, B, E, F, D, phicode, mean)
+    for r in range(vs.shape[0]):
+        acc = 0.0
+        for j in range(x.shape[0]):
+            acc += Rpinv[r, j] * (xn[j] - mean[j])
+        vs[r] = acc
+    _drift(xh, uh, wh, Ah, Bh, Eh, Fh, Dh, phicode, xhn)
+    for j in range(xhn.shape[0]):
+        acc = xhn[j]
+        for r in range(vs.shape[0]):
+            acc += Rh[j, r] * vs[r]
+        xhn[j] = acc
+    return _locate(xhn, g_lo, g_hi, g_eta, g_shape)
+
+
+@numba.njit(cache=True, nogil=True)
+def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats, grid,
+                           policy, adversary, tau, accepting, labels, greedy, n_keep,
+                           hit_time, faults, phi_time, breach_count, new_breach, related_count,
+                           keep_y, keep_u, keep_cell, keep_q):  # pragma: no cover - compiled
+    (A, B, E, F, D, R, C, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh, P, M, Pfit, K, L, Q, Rt, G,
+     u_lo, u_hi, w_lo, w_hi, u_hat, w_hat, centers, scal) = mats
+    eps = scal[0]
+    phicode = int(scal[1])
+    u0_idx = int(scal[2])
+    w0_idx = int(scal[3])
+    g_lo, g_hi, g_eta, g_shape = grid
+    blo, bhi, bloc, bhic, bletter, phi_letter = labels
+    cands, bad_lo, bad_hi, bad_n, sig_y = greedy
+    H = noise.shape[0]
+    Bn = noise.shape[1]
+    d = noise.shape[2]
+    s = x0.shape[0]
+    sh = centers.shape[1]
+    m = u_lo.shape[0]
+    p = w_lo.shape[0]
+    qdim = C.shape[0]
+    x = np.empty(s)
+    xn = np.empty(s)
+    mean = np.empty(s)
+    xh = np.empty(sh)
+    xhn = np.empty(sh)
+    u = np.empty(m)
+    w = np.empty(p)
+    y = np.empty(qdim)
+    tmp = np.empty(s)
+    vs = np.empty(Rpinv.shape[0])
+    for i in range(Bn):
+        gi = first_index + i
+        keep = gi < n_keep
+        for j in range(s):
+            x[j] = x0[j]
+        cell = cell0
+        for j in range(qdim):
+            acc = 0.0
+            for l in range(s):
+                acc += C[j, l] * x[l]
+            y[j] = acc
+        q = tau[q0, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
+        hit_time[i] = 0 if accepting[q] else -1
+        faults[i] = 0
+        phi_time[i] = 0 if cell < 0 else -1
+        for j in range(p):
+            w[j] = w_hat[w0_idx, j]
+        related = False
+        if cell >= 0:
+            _abstract_point(cell, x, centers, Pfit, xh)
+            related = _mdist(x, xh, P, M) <= eps
+        if not related:
+            breach_count[0] += 1
+        if keep:
+            for j in range(qdim):
+                keep_y[i, 0, j] = y[j]
+            keep_cell[i, 0] = cell
+            keep_q[i, 0] = q
+        for k in range(H):
+            # Player I: u = ν(x, x̂, ρ_k(x̂, q))
+            _abstract_point(cell, x, centers, Pfit, xh)
+            ui = policy[k, q, cell] if cell >= 0 else u0_idx
+            _interface(x, xh, u_hat[ui], K, L, P, Q, Rt, G, F, phicode, u)
+            if _input_fault(u, u_lo, u_hi):
+                faults[i] += 1
+            # Player II
+            if mode == 1:
+                for j in range(p):
+                    w[j] = w_lo[j] + (w_hi[j] - w_lo[j]) * w_unif[k, i, j]
+            elif mode == 2:
+                for j in range(p):
+                    w[j] = w_lo[j]
+            elif mode == 3:
+                for j in range(p):
+                    w[j] = w_hi[j]
+            elif mode == 4:
+                for j in range(p):
+                    w[j] = w_lo[j] if gi % 2 == 0 else w_hi[j]
+            elif mode == 5:
+                if cell >= 0:
+                    wi = adversary[k, q, cell, ui]
+                    for j in range(p):
+                        w[j] = w_hat[wi, j]
+            elif mode == 6:
+                ci = _greedy_w(x, u, q, cands, bad_lo, bad_hi, bad_n, A, B, E, F, D, C,
+                               sig_y, phicode, tmp)
+                for j in range(p):
+                    w[j] = cands[ci, j]
+            else:
+                for j in range(p):
+                    w[j] = 0.0
+            wh_i = _nearest(w_hat, w)
+            # the concrete transition x' = A x + B u + E φ(F x) + D w + R ς
+            _drift(x, u, w, A, B, E, F, D, phicode, mean)
+            for j in range(s):
+                acc = mean[j]
+                for r in range(d):
+                    acc += R[j, r] * noise[k, i, r]
+                xn[j] = acc
+            # the controller's update of x̂ (coupling), q and x
+            cell = _track(cell, x, u, w, xn, u_hat[ui], w_hat[wh_i], xh, A, B, E, F, D, Rpinv,
+                          Ah, Bh, Eh, Fh, Dh, Rh, g_lo, g_hi, g_eta, g_shape, phicode,
+                          mean, vs, xhn)
+            for j in range(s):
+                x[j] = xn[j]
+            for j in range(qdim):
+                acc = 0.0
+                for l in range(s):
+                    acc += C[j, l] * x[l]
+                y[j] = acc
+            q = tau[q, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
+            if hit_time[i] < 0 and accepting[q]:
+                hit_time[i] = k + 1
+            if cell < 0 and phi_time[i] < 0:
+                phi_time[i] = k + 1
+            was_related = related
+            related = False
+            if cell >= 0:
+                _abstract_point(cell, x, centers, Pfit, xh)
+                related = _mdist(x, xh, P, M) <= eps
+            if not related:
+                breach_count[k + 1] += 1
+            if was_related:
+                related_count[k] += 1
+                if not related:
+                    new_breach[k] += 1
+            if keep:
+                for j in range(qdim):
+                    keep_y[i, k + 1, j] = y[j]
+                for j in range(m):
+                    keep_u[i, k, j] = u[j]
+                keep_cell[i, k + 1] = cell
+                keep_q[i, k + 1] = q
+    return 0
+
+
+@numba.njit(cache=True)
+def _step_kernel(k, first, cell, q, x_prev, u_prev, ui_prev, w_prev, x, mats, grid, labels,
+                 policy, tau, u_out):  # pragma: no cover - compiled
+    """One call of C̃_ρ: memory update with (x(k), w(k−1)), then u(k).  Returns (cell, q, ui)."""
+    (A, B, E, F, D, R, C, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh, P, M, Pfit, K, L, Q, Rt, G,
+     u_lo, u_hi, w_lo, w_hi, u_hat, w_hat, centers, scal) = mats
+    phicode = int(scal[1])
+    u0_idx = int(scal[2])
+    g_lo, g_hi, g_eta, g_shape = grid
+    blo, bhi, bloc, bhic, bletter, phi_letter = labels
+    s = x.shape[0]
+    sh = centers.shape[1]
+    xh = np.empty(sh)
+    y = np.empty(C.shape[0])
+    if not first:
+        mean = np.empty(s)
+        xhn = np.empty(sh)
+        vs = np.empty(Rpinv.shape[0])
+        _abstract_point(cell, x_prev, centers, Pfit, xh)
+        wh_i = _nearest(w_hat, w_prev)
+        cell = _track(cell, x_prev, u_prev, w_prev, x, u_hat[ui_prev], w_hat[wh_i], xh,
+                      A, B, E, F, D, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh, g_lo, g_hi, g_eta, g_shape,
+                      phicode, mean, vs, xhn)
+    for j in range(C.shape[0]):
+        acc = 0.0
+        for l in range(s):
+            acc += C[j, l] * x[l]
+        y[j] = acc
+    q = tau[q, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
+    _abstract_point(cell, x, centers, Pfit, xh)
+    ui = policy[k, q, cell] if cell >= 0 else u0_idx
+    _interface(x, xh, u_hat[ui], K, L, P, Q, Rt, G, F, phicode, u_out)
+    return cell, q, ui
+
+
+# ----------------------------------------------------------------------------
+# Python side
+# ----------------------------------------------------------------------------
+def _f2(a, rows: int | None = None, cols: int | None = None) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(rows if rows is not None else -1, -1 if rows is not None else 1)
+    if rows is not None and cols is not None and arr.shape != (rows, cols):
+        arr = arr.reshape(rows, cols)
+    return np.ascontiguousarray(arr)
+
+
+def labelling_boxes(labelling) -> tuple:
+    """The labelling as flat box arrays ``(lo, hi, lo_closed, hi_closed, letter)`` for the kernels."""
+    lo, hi, loc, hic, letter = [], [], [], [], []
+    for a, regions in enumerate(labelling.regions):
+        for reg in regions:
+            lo.append([s.lo for s in reg.sides])
+            hi.append([s.hi for s in reg.sides])
+            loc.append([s.lo_closed for s in reg.sides])
+            hic.append([s.hi_closed for s in reg.sides])
+            letter.append(a)
+    q = labelling.q
+    return (np.asarray(lo, float).reshape(-1, q), np.asarray(hi, float).reshape(-1, q),
+            np.asarray(loc, bool).reshape(-1, q), np.asarray(hic, bool).reshape(-1, q),
+            np.asarray(letter, np.int64))
+
+
+def bad_states(spec) -> np.ndarray:
+    """States Player II wants to reach: F for violation, the dead states (F unreachable) for satisfaction."""
+    dfa = spec.dfa
+    if spec.problem == "violation":
+        return dfa.accepting_mask()
+    return ~dfa.can_reach_accepting()
+
+
+def bad_intervals(spec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per DFA state q, the output intervals whose letter leads to a bad state (scalar outputs)."""
+    lab = spec.labelling
+    bad = bad_states(spec)
+    nq = spec.dfa.n_states
+    per_q: list[list[tuple[float, float]]] = []
+    for q in range(nq):
+        ivs = []
+        if not bad[q]:
+            for a, regions in enumerate(lab.regions):
+                if bad[spec.dfa.delta[q, a]]:
+                    for reg in regions:
+                        if lab.q == 1 and not reg.empty:
+                            ivs.append((reg.sides[0].lo, reg.sides[0].hi))
+        per_q.append(ivs)
+    width = max(1, max(len(v) for v in per_q))
+    lo = np.full((nq, width), np.inf)
+    hi = np.full((nq, width), -np.inf)
+    n = np.zeros(nq, np.int64)
+    for q, ivs in enumerate(per_q):
+        n[q] = len(ivs)
+        for t, (a, b) in enumerate(ivs):
+            lo[q, t], hi[q, t] = a, b
+    return lo, hi, n
+
+
+@dataclass
+class BlockResult:
+    """What :meth:`RefinedController.simulate_block` returns for B realisations.
+
+    ``hit_time[i]``: first k ≤ H with q(k) ∈ F, or −1; ``faults[i]``: steps with
+    u ∉ U; ``phi_time[i]``: first k with x̂(k) = φ, or −1; ``breach_count[k]``:
+    realisations with (x(k), x̂(k)) ∉ R; ``related_count[k]`` / ``new_breach[k]``:
+    transitions k → k+1 that start related / start related and end unrelated;
+    ``keep_*``: the kept sample trajectories (outputs, inputs, cells, DFA states).
+    """
+
+    hit_time: np.ndarray
+    faults: np.ndarray
+    phi_time: np.ndarray
+    breach_count: np.ndarray
+    new_breach: np.ndarray
+    related_count: np.ndarray
+    keep_y: np.ndarray
+    keep_u: np.ndarray
+    keep_cell: np.ndarray
+    keep_q: np.ndarray
+
+
+class RefinedController:
+    """The controller C̃_ρ of Definition 5.1 for a game, its abstraction and a synthesised policy.
+
+    Parameters
+    ----------
+    game
+        The concrete game D (A, B, E, F, D, R, C, U, W).
+    abstraction
+        The finite abstraction of the (reduced) game D̂_r: grid, Û′, Ŵ.
+    spec
+        The property (DFA, labelling, horizon).
+    relation
+        M, ε, δ, K, L (None for linear games) and R̃ (None: the default of Remark 4.3).
+    synthesis
+        The :class:`~repro.synthesis.SynthesisResult` with the policy ρ (and λ* for ``worst_case``).
+    reduction
+        Anything with attributes ``P``, ``G``, ``Q`` (a :class:`~repro.reduction.Reduction`), or
+        None for no reduction (P = I, G = Q = 0).
+    R_tilde
+        Overrides ``relation.R_tilde``.
+
+    Raises
+    ------
+    NoiseError
+        When R has no full column rank, so ς cannot be recovered from a transition.
+    DimensionError
+        When the matrices do not fit together.
+    """
+
+    def __init__(self, game, abstraction, spec, relation, synthesis, reduction=None, *,
+                 R_tilde=None):
+        self.game, self.abstraction, self.spec = game, abstraction, spec
+        self.relation, self.synthesis = relation, synthesis
+        gr = abstraction.game
+        s, m, p, d = game.s, game.m, game.p, game.d
+        sh = gr.s
+        if reduction is None:
+            P, G, Q = np.eye(s), np.zeros((m, 1)), np.zeros((m, sh))
+        else:
+            P, G, Q = reduction.P, reduction.G, reduction.Q
+        P = _f2(P, s, sh)
+        G = _f2(G, m, 1)
+        Q = _f2(Q, m, sh)
+        if P.shape != (s, sh):
+            raise DimensionError(f"P has shape {P.shape}, expected ({s}, {sh})", key="reduction.P")
+        if gr.R.shape[1] != d:
+            raise DimensionError(f"R̂_r has {gr.R.shape[1]} noise columns, R has {d}: the coupling "
+                                 "feeds the same ς to both", key="reduction.R_r")
+        if abstraction.w_hat.shape[1] != p:
+            raise DimensionError(f"Ŵ has dimension {abstraction.w_hat.shape[1]}, W has {p}: Π_w needs "
+                                 "the same space", key="abstraction.w")
+        if np.linalg.matrix_rank(game.R) < d:
+            raise NoiseError(f"R of shape {game.R.shape} has no full column rank, so the noise ς "
+                             "cannot be recovered from the concrete transition (the coupling of "
+                             "Section 3 needs it)", key="model.R",
+                             fix="drop the dependent columns of R (an equivalent noise model)")
+        Rpinv = np.linalg.pinv(game.R)
+        Rt = relation.R_tilde if R_tilde is None else R_tilde
+        m_hat = abstraction.u_hat.shape[1]
+        if Rt is None:
+            Rt = np.linalg.lstsq(game.B, P @ gr.B, rcond=None)[0]
+        Rt = _f2(Rt, m, m_hat)
+        K = _f2(relation.K, m, s)
+        L = np.zeros((m, s)) if relation.L is None else _f2(relation.L, m, s)
+        M = _f2(relation.M, s, s)
+        Pfit = np.linalg.solve(P.T @ M @ P, P.T @ M)
+        self.P, self.G, self.Q, self.R_tilde, self.K, self.L, self.M = P, G, Q, Rt, K, L, M
+        if game.nonlinearity not in _PHI_CODES:
+            raise ConfigError(f"the controller does not know the nonlinearity {game.nonlinearity!r}",
+                              key="model.nonlinearity")
+        u_hat = np.ascontiguousarray(abstraction.u_hat, float)
+        w_hat = np.ascontiguousarray(abstraction.w_hat, float)
+        self.u0_idx = int(np.argmin(np.linalg.norm(u_hat, axis=1)))
+        self.w0_idx = int(np.argmin(np.linalg.norm(w_hat, axis=1)))
+        scal = np.array([float(relation.epsilon), float(_PHI_CODES[game.nonlinearity]),
+                         float(self.u0_idx), float(self.w0_idx)])
+        c = np.ascontiguousarray
+        self._mats = (c(game.A), c(game.B), c(game.E), c(game.F), c(game.D), c(game.R), c(game.C),
+                      c(Rpinv), c(gr.A), c(gr.B), c(gr.E), c(gr.F), c(gr.D), c(gr.R), P, M, c(Pfit),
+                      K, L, Q, Rt, G, c(game.U.lo), c(game.U.hi), c(game.W.lo), c(game.W.hi),
+                      u_hat, w_hat, c(abstraction.centers, dtype=float), scal)
+        grid = abstraction.grid
+        self._grid = (c(grid.box.lo), c(grid.box.hi), c(grid.eta), np.asarray(grid.shape, np.int64))
+        blo, bhi, bloc, bhic, bletter = labelling_boxes(spec.labelling)
+        self._labels = (blo, bhi, bloc, bhic, bletter, int(spec.phi_letter))
+        self._tau = np.ascontiguousarray(spec.dfa.delta, np.int64)
+        self._accepting = spec.dfa.accepting_mask()
+        self.policy = np.ascontiguousarray(synthesis.policy)
+        if self.policy.shape[0] < spec.horizon:
+            raise DimensionError(f"the policy has {self.policy.shape[0]} steps, the horizon is "
+                                 f"{spec.horizon}", key="spec.horizon")
+        self._greedy = None
+        self.reset_stats()
+        self._state: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def horizon(self) -> int:
+        """H."""
+        return int(self.spec.horizon)
+
+    def reset_stats(self) -> None:
+        """Clear the latency record."""
+        self.latencies: list[float] = []
+
+    def initial_cell(self, x0) -> int:
+        """The cell of x̂0 = Π_x((PᵀMP)⁻¹PᵀM x0) (Remark 4.3), −1 for φ."""
+        xb = self._mats[16] @ np.asarray(x0, float)
+        return int(self.abstraction.grid.locate(xb)[0])
+
+    def interface(self, x, x_hat, u_hat) -> np.ndarray:
+        """ν(x, x̂, û) of (4.15) for one point (x̂ and û as vectors)."""
+        out = np.empty(self.game.m)
+        mats = self._mats
+        _interface(np.asarray(x, float), np.asarray(x_hat, float), np.asarray(u_hat, float),
+                   mats[17], mats[18], mats[14], mats[19], mats[20], mats[21], mats[3],
+                   int(mats[29][1]), out)
+        return out
+
+    def label(self, y) -> int:
+        """L(y) with the compiled labelling (same as ``spec.labelling.label``)."""
+        blo, bhi, bloc, bhic, bletter, phi = self._labels
+        return int(_label(np.atleast_1d(np.asarray(y, float)), blo, bhi, bloc, bhic, bletter, phi))
+
+    def related(self, x, cell: int) -> bool:
+        """(x, x̂) ∈ R, i.e. ‖x − P x̂‖_M ≤ ε (False for φ)."""
+        if cell < 0:
+            return False
+        return bool(_mdist(np.asarray(x, float), self.abstraction.centers[cell], self.P, self.M)
+                    <= self.relation.epsilon)
+
+    # ------------------------------------------------------------ single path
+    def reset(self, x0, cell0: int | None = None) -> None:
+        """Start a trajectory at x0 with x̂0 in ``cell0`` (default: :meth:`initial_cell`)."""
+        x0 = np.ascontiguousarray(x0, dtype=float).reshape(self.game.s)
+        cell = self.initial_cell(x0) if cell0 is None else int(cell0)
+        self._state = dict(k=0, x=x0.copy(), cell=cell, q=int(self.spec.dfa.initial), ui=self.u0_idx,
+                           u=np.zeros(self.game.m), faults=0)
+        self.latencies = []
+
+    def step(self, x, w_prev=None) -> np.ndarray:
+        """One control step: measure x(k) (and w(k−1) for k ≥ 1), return u(k).
+
+        At k = 0, ``x`` is x0 and q̄0 = τ(q0, L(C x0)).  For k ≥ 1 the memory is
+        updated with the measured x(k) and Player II's w(k−1): ŵ = Π_w(w), the
+        noise ς recovered from the transition, x̂(k) the abstract successor, and
+        q(k) = τ(q(k−1), L(C x(k))).  The input may lie outside U (a fault of the
+        relation); it is returned as computed and counted in :attr:`faults`.
+        The wall time of every call is appended to :attr:`latencies` (seconds).
+        """
+        t0 = time.perf_counter()
+        st = self._state
+        if st is None:
+            raise RuntimeError("call reset(x0) first")
+        k = st["k"]
+        if k >= self.policy.shape[0]:
+            raise IndexError(f"the policy ends at the horizon {self.policy.shape[0]}")
+        x = np.ascontiguousarray(x, dtype=float).reshape(self.game.s)
+        first = k == 0
+        if first:
+            w = np.zeros(self.game.p)
+            q_prev = int(self.spec.dfa.initial)
+        else:
+            if w_prev is None:
+                raise ValueError("step(x, w_prev) needs Player II's previous input for k >= 1")
+            w = np.ascontiguousarray(w_prev, dtype=float).reshape(self.game.p)
+            q_prev = st["q"]
+        u = np.empty(self.game.m)
+        cell, q, ui = _step_kernel(k, first, st["cell"], q_prev, st["x"], st["u"], st["ui"], w, x,
+                                   self._mats, self._grid, self._labels, self.policy, self._tau, u)
+        fault = bool(_input_fault(u, self._mats[22], self._mats[23]))
+        st.update(k=k + 1, x=x, cell=int(cell), q=int(q), ui=int(ui), u=u,
+                  faults=st["faults"] + int(fault))
+        self.latencies.append(time.perf_counter() - t0)
+        return u.copy()
+
+    @property
+    def memory(self) -> dict[str, Any]:
+        """The current memory: time, x, the cell of x̂ (−1 = φ), q, the û index, faults so far."""
+        return dict(self._state or {})
+
+    @property
+    def faults(self) -> int:
+        """Input-constraint faults of the current trajectory."""
+        return int((self._state or {}).get("faults", 0))
+
+    # ------------------------------------------------------------ vectorised path
+    def greedy_tables(self) -> tuple:
+        """Candidates (Ŵ ∪ vertices of W), bad intervals per q and σ_y of the one-step risk."""
+        if self._greedy is None:
+            if self.game.q != 1 or self.spec.labelling.q != 1:
+                raise ConfigError("the greedy adversary needs a scalar output", key="validation.adversary",
+                                  fix="use uniform, extremes or worst_case")
+            cands = np.unique(np.vstack([self.abstraction.w_hat, self.game.W.vertices()]), axis=0)
+            lo, hi, n = bad_intervals(self.spec)
+            cov = self.game.C @ self.game.R @ self.game.R.T @ self.game.C.T
+            self._greedy = (np.ascontiguousarray(cands), lo, hi, n, float(np.sqrt(cov[0, 0])))
+        return self._greedy
+
+    def simulator(self, adversary: str = "uniform") -> "BlockSimulator":
+        """A lean, picklable :class:`BlockSimulator` for one Player II strategy."""
+        if adversary not in ADVERSARY_CODES:
+            raise ConfigError(f"unknown adversary {adversary!r}", key="validation.adversary",
+                              fix=f"use one of {sorted(ADVERSARY_CODES)}")
+        mode = ADVERSARY_CODES[adversary]
+        if not self.game.has_adversary:
+            mode = 0
+        p = self.game.p
+        if mode == 5:
+            if self.synthesis.adversary is None:
+                raise ConfigError("the worst_case adversary needs the synthesis' λ* table",
+                                  key="validation.adversary", fix="synthesize with store_adversary=True")
+            adv = np.ascontiguousarray(self.synthesis.adversary)
+        else:
+            adv = np.zeros((1, 1, 1, 1), dtype=np.int8)
+        greedy = self.greedy_tables() if mode == 6 else (
+            np.zeros((1, p)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1, np.int64), 1.0)
+        return BlockSimulator(mode=mode, adversary=adversary, q0=int(self.spec.dfa.initial),
+                              dims=(self.game.s, self.game.m, p, self.game.d, self.game.q),
+                              mats=self._mats, grid=self._grid, labels=self._labels, tau=self._tau,
+                              accepting=self._accepting, policy=self.policy, adv=adv, greedy=greedy)
+
+    def simulate_block(self, x0, cell0: int, noise: np.ndarray, w_unif: np.ndarray | None = None,
+                       adversary: str = "uniform", first_index: int = 0,
+                       n_keep: int = 0) -> BlockResult:
+        """Run B realisations in one compiled loop (see :meth:`BlockSimulator.run`)."""
+        return self.simulator(adversary).run(x0, cell0, noise, w_unif, first_index, n_keep)
+
+
+@dataclass
+class BlockSimulator:
+    """The compiled vectorised path of C̃_ρ in closed loop with D, for one Player II strategy.
+
+    Holds only arrays (the policy, the λ* table when needed, the matrices), so it
+    pickles cheaply to worker processes.  Build it with :meth:`RefinedController.simulator`.
+    """
+
+    mode: int
+    adversary: str
+    q0: int
+    dims: tuple
+    mats: tuple
+    grid: tuple
+    labels: tuple
+    tau: np.ndarray
+    accepting: np.ndarray
+    policy: np.ndarray
+    adv: np.ndarray
+    greedy: tuple
+
+    def run(self, x0, cell0: int, noise: np.ndarray, w_unif: np.ndarray | None = None,
+            first_index: int = 0, n_keep: int = 0) -> BlockResult:
+        """Run B realisations for H = noise.shape[0] steps.
+
+        Parameters
+        ----------
+        x0, cell0
+            Initial concrete state and the cell of x̂0 (−1 = φ).
+        noise
+            Standard-normal ς, shape ``(H, B, d)``.
+        w_unif
+            Uniform(0, 1) samples for the ``uniform`` adversary, shape ``(H, B, p)``.
+        first_index
+            Global index of the first realisation (``extremes`` alternates on it:
+            even realisations get W.lo, odd ones W.hi, constant in time).
+        n_keep
+            Sample trajectories are kept for global indices below ``n_keep``.
+        """
+        s, m, p, d, qd = self.dims
+        noise = np.ascontiguousarray(noise, dtype=float)
+        H, Bn, dn = noise.shape
+        if dn != d or H > self.policy.shape[0]:
+            raise DimensionError(f"noise has shape {noise.shape}; expected (≤{self.policy.shape[0]}, B, {d})")
+        if w_unif is None or self.mode != 1:
+            w_unif = np.zeros((1, 1, p))
+        elif w_unif.shape != (H, Bn, p):
+            raise DimensionError(f"w_unif has shape {w_unif.shape}, expected {(H, Bn, p)}")
+        nk = int(min(max(n_keep - first_index, 0), Bn))
+        res = BlockResult(hit_time=np.empty(Bn, np.int64), faults=np.empty(Bn, np.int64),
+                          phi_time=np.empty(Bn, np.int64), breach_count=np.zeros(H + 1, np.int64),
+                          new_breach=np.zeros(H, np.int64), related_count=np.zeros(H, np.int64),
+                          keep_y=np.zeros((nk, H + 1, qd)), keep_u=np.zeros((nk, H, m)),
+                          keep_cell=np.zeros((nk, H + 1), np.int64), keep_q=np.zeros((nk, H + 1), np.int64))
+        _simulate_block_kernel(np.ascontiguousarray(x0, float).reshape(s), int(cell0), self.q0,
+                               int(first_index), noise, np.ascontiguousarray(w_unif, float), self.mode,
+                               self.mats, self.grid, self.policy, self.adv, self.tau, self.accepting,
+                               self.labels, self.greedy, int(first_index + nk),
+                               res.hit_time, res.faults, res.phi_time, res.breach_count,
+                               res.new_breach, res.related_count, res.keep_y, res.keep_u,
+                               res.keep_cell, res.keep_q)
+        return res
