@@ -1,0 +1,3 @@
+# Monte Carlo chunks on this machine through joblib's loky process pool.
+backend: loky
+n_jobs: -1
