@@ -166,3 +166,14 @@ def test_clopper_pearson_edges():
     assert clopper_pearson(0, 10)[0] == 0.0 and clopper_pearson(10, 10)[1] == 1.0
     lo, hi = clopper_pearson(50, 100)
     assert lo < 0.5 < hi and abs((0.5 - lo) - (hi - 0.5)) < 1e-12
+
+
+def test_plot_trajectories(sys_adv, tmp_path):
+    from repro.plots import plot_trajectories
+    g, ab, spec, rel, syn = sys_adv
+    res = monte_carlo(g, ab, spec, rel, syn, None, [0.7], n_runs=300, seed=0, executor="serial",
+                      block_size=100, latency_steps=0)
+    assert res.samples["y"].shape[0] == 100
+    out = plot_trajectories(res, spec, tmp_path / "traj.png", dt=0.05)
+    data = open(out, "rb").read()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000

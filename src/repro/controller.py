@@ -69,13 +69,12 @@ def _phi(code, z):  # pragma: no cover - compiled
     return math.tanh(z)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _interface(x, xh, uh, K, L, P, Q, Rt, G, F, phicode, out):  # pragma: no cover - compiled
     """out = ν(x, x̂, û) of (4.15)."""
     s = x.shape[0]
     sh = xh.shape[0]
     m = out.shape[0]
-    e = np.empty(s)
     fe = 0.0
     fx = 0.0
     fpx = 0.0
@@ -83,8 +82,7 @@ def _interface(x, xh, uh, K, L, P, Q, Rt, G, F, phicode, out):  # pragma: no cov
         px = 0.0
         for j in range(sh):
             px += P[i, j] * xh[j]
-        e[i] = x[i] - px
-        fe += F[0, i] * e[i]
+        fe += F[0, i] * (x[i] - px)
         fx += F[0, i] * x[i]
         fpx += F[0, i] * px
     phi_px = _phi(phicode, fpx)
@@ -94,7 +92,10 @@ def _interface(x, xh, uh, K, L, P, Q, Rt, G, F, phicode, out):  # pragma: no cov
     for r in range(m):
         acc = 0.0
         for i in range(s):
-            acc += (K[r, i] + b * L[r, i]) * e[i]
+            px = 0.0
+            for j in range(sh):
+                px += P[i, j] * xh[j]
+            acc += (K[r, i] + b * L[r, i]) * (x[i] - px)
         for j in range(sh):
             acc += Q[r, j] * xh[j]
         for j in range(uh.shape[0]):
@@ -103,7 +104,7 @@ def _interface(x, xh, uh, K, L, P, Q, Rt, G, F, phicode, out):  # pragma: no cov
         out[r] = acc
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _drift(x, u, w, A, B, E, F, D, phicode, out):  # pragma: no cover - compiled
     """out = A x + B u + E φ(F x) + D w."""
     n = A.shape[0]
@@ -123,7 +124,7 @@ def _drift(x, u, w, A, B, E, F, D, phicode, out):  # pragma: no cover - compiled
         out[i] = acc
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _locate(p, lo, hi, eta, shape):  # pragma: no cover - compiled
     """Flat cell index of p or -1 (the rule of UniformGrid.locate)."""
     flat = 0
@@ -139,7 +140,7 @@ def _locate(p, lo, hi, eta, shape):  # pragma: no cover - compiled
     return flat
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _label(y, blo, bhi, bloc, bhic, bletter, fallback):  # pragma: no cover - compiled
     """Letter of the output y: the first box that contains it."""
     for b in range(blo.shape[0]):
@@ -167,7 +168,7 @@ def _label(y, blo, bhi, bloc, bhic, bletter, fallback):  # pragma: no cover - co
     return fallback
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _nearest(points, w):  # pragma: no cover - compiled
     """Index of the point nearest to w (Π_w; the first on ties)."""
     best = 0
@@ -183,24 +184,24 @@ def _nearest(points, w):  # pragma: no cover - compiled
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _mdist(x, xh, P, M):  # pragma: no cover - compiled
     """‖x − P x̂‖_M."""
     s = x.shape[0]
-    e = np.empty(s)
-    for i in range(s):
-        acc = x[i]
-        for j in range(xh.shape[0]):
-            acc -= P[i, j] * xh[j]
-        e[i] = acc
     tot = 0.0
     for i in range(s):
+        ei = x[i]
+        for l in range(xh.shape[0]):
+            ei -= P[i, l] * xh[l]
         for j in range(s):
-            tot += e[i] * M[i, j] * e[j]
+            ej = x[j]
+            for l in range(xh.shape[0]):
+                ej -= P[j, l] * xh[l]
+            tot += ei * M[i, j] * ej
     return math.sqrt(max(tot, 0.0))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _gauss_interval(mu, sigma, lo, hi):  # pragma: no cover - compiled
     """P{lo ≤ N(μ, σ²) ≤ hi}, accurate in both tails."""
     r2 = math.sqrt(2.0) * sigma
@@ -254,7 +255,7 @@ def _greedy_w(x, u, q, cands, bad_lo, bad_hi, bad_n, A, B, E, F, D, C, sig_y, ph
 # ----------------------------------------------------------------------------
 # one control step and the compiled block kernel
 # ----------------------------------------------------------------------------
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _abstract_point(cell, x, centers, Pfit, xh):  # pragma: no cover - compiled
     """x̂ = centre of the cell, or the fallback x̄ = Pfit x when the cell is φ."""
     if cell >= 0:
@@ -268,7 +269,7 @@ def _abstract_point(cell, x, centers, Pfit, xh):  # pragma: no cover - compiled
             xh[j] = acc
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _input_fault(u, u_lo, u_hi):  # pragma: no cover - compiled
     for j in range(u.shape[0]):
         if u[j] < u_lo[j] - 1e-9 or u[j] > u_hi[j] + 1e-9:
@@ -276,7 +277,7 @@ def _input_fault(u, u_lo, u_hi):  # pragma: no cover - compiled
     return False
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _track(cell, x, u, w, xn, uh, wh, xh, A, B, E, F, D, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh,
            g_lo, g_hi, g_eta, g_shape, phicode, mean, vs, xhn):  # pragma: no cover - compiled
     """The coupling of Section 3: the abstract successor cell under the recovered ς."""
