@@ -201,25 +201,34 @@ def _unique_pairs(mu: np.ndarray, parent: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 @numba.njit(parallel=True, cache=True, fastmath=True)
-def _shift_contract(T, parent, start0, probs, key, index, out):  # pragma: no cover - compiled
-    """out[b, m] = Σ_j probs[key[m], j] · T[b, parent[key[m]], start0[key[m]] + index[m] + j].
+def _shift_correlate(T, parent, start0, probs, n_index, out2):  # pragma: no cover - compiled
+    """out2[b, i, u] = Σ_j probs[u, j] · T[b, parent[u], start0[u] + i + j] for i < n_index.
 
-    Cells outside the grid are skipped: their mass belongs to φ.
+    One band per key u slides along its parent row (a 1-D correlation, cache
+    friendly).  Cells outside the grid are skipped: their mass belongs to φ.
     """
     B, _, n = T.shape
-    N = key.shape[0]
-    w = probs.shape[1]
-    for m in numba.prange(N):
-        u = key[m]
+    K, w = probs.shape
+    for u in numba.prange(K):
         p = parent[u]
-        s = start0[u] + index[m]
-        j0 = max(0, -s)
-        j1 = min(w, n - s)
         for b in range(B):
-            acc = 0.0
-            for j in range(j0, j1):
-                acc += probs[u, j] * T[b, p, s + j]
-            out[b, m] = acc
+            for i in range(n_index):
+                s = start0[u] + i
+                j0 = max(0, -s)
+                j1 = min(w, n - s)
+                acc = 0.0
+                for j in range(j0, j1):
+                    acc += probs[u, j] * T[b, p, s + j]
+                out2[b, i, u] = acc
+
+
+@numba.njit(parallel=True, cache=True)
+def _gather_shift(out2, key, index, out):  # pragma: no cover - compiled
+    """out[b, m] = out2[b, index[m], key[m]]."""
+    B = out.shape[0]
+    for m in numba.prange(key.shape[0]):
+        for b in range(B):
+            out[b, m] = out2[b, index[m], key[m]]
 
 
 @dataclass
@@ -332,7 +341,8 @@ class GaussianGridKernel:
             a = (self.grid.box.lo[k] - means[:, k]) / self.sigma[k]
             b = (self.grid.box.hi[k] - means[:, k]) / self.sigma[k]
             outside = ndtr(a) + ndtr(-b)
-            log_inside += np.log1p(-np.minimum(outside, 1.0))
+            with np.errstate(divide="ignore"):
+                log_inside += np.log1p(-np.minimum(outside, 1.0))
         return -np.expm1(log_inside)
 
     # evaluation -------------------------------------------------------------
@@ -365,8 +375,11 @@ class GaussianGridKernel:
         T = np.ascontiguousarray(T).reshape(prefix, 1, shape[-1])
         for i, step in enumerate(self.steps):
             if step.key is not None:
+                n_index = self.grid.shape[step.axis]
+                out2 = np.empty((T.shape[0], n_index, step.probs.shape[0]))
+                _shift_correlate(T, step.parent, step.start, step.probs, n_index, out2)
                 out = np.empty((T.shape[0], step.key.size))
-                _shift_contract(T, step.parent, step.start, step.probs, step.key, step.index, out)
+                _gather_shift(out2, step.key, step.index, out)
                 T = out
                 break
             out = np.empty((T.shape[0], step.probs.shape[0]))

@@ -1,0 +1,1 @@
+"""Hydra config groups of repro (YAML files shipped with the package)."""

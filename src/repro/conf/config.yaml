@@ -1,0 +1,24 @@
+# Top-level config of `python -m repro`. Pick an experiment: experiment=quadrotor_psi3.
+defaults:
+  - model: quadrotor
+  - reduction: identity
+  - spec: psi3
+  - abstraction: quadrotor_psi3
+  - relation: paper_quadrotor
+  - synthesis: default
+  - _self_
+  - experiment: null
+
+name: custom      # experiments set their own name
+initial:
+  x0: [-0.48, 0.45]
+  x0_hat: null      # pin the abstract initial state (a point in its cell); null = Π_x((PᵀMP)⁻¹PᵀM x0)
+
+hydra:
+  run:
+    dir: outputs/${name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,16 @@
+# @package _global_
+# Quadrotor, property ψ1 (Section 6.2, Tables 2 and 4) with the paper's published relation.
+defaults:
+  - override /model: quadrotor
+  - override /reduction: identity
+  - override /spec: psi1
+  - override /abstraction: quadrotor_psi1
+  - override /relation: paper_quadrotor
+
+name: quadrotor_psi1
+
+initial:
+  x0: [0.2, 0.2]
+  # x0 lies on cell boundaries; the paper's values come from this cell (shared/NOTES.md).
+  # results.json also reports the Π_x cell and the best cell related to x0.
+  x0_hat: [0.19, 0.19]

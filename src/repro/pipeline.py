@@ -1,0 +1,311 @@
+"""One run of the method, from a composed config to ``results.json``.
+
+    model ─► reduction ─► abstraction ─► relation (published or Algorithm 1, verified)
+          ─► synthesis (Bellman operator) ─► initial state ─► results
+
+Every stage is a plain function call on the values of the previous ones; the
+run records its timings and writes ``results.json`` and ``values.npz`` (their
+keys are documented in the README and are a public contract).
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+from .abstraction import Abstraction, abstraction_from_config
+from .automata import Spec
+from .errors import InitialStateError, ConfigError
+from .models import Box, Game
+from .reduction import Reduction, reduction_from_config
+from .relation import Relation, relation_from_config
+from .synthesis import SynthesisResult, synthesize
+
+GIB = 2.0 ** 30
+BYTES_PER_ENTRY = 4  # the paper stores single-precision floats
+
+
+def _plain(cfg: Any) -> Any:
+    """A DictConfig (or anything mapping-like) as plain Python containers."""
+    try:
+        from omegaconf import DictConfig, ListConfig, OmegaConf
+        if isinstance(cfg, (DictConfig, ListConfig)):
+            return OmegaConf.to_container(cfg, resolve=True)
+    except ImportError:  # pragma: no cover
+        pass
+    return cfg
+
+
+@dataclass
+class Timer:
+    """Wall time per stage, in seconds."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the enclosed block under ``name``."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+
+@dataclass
+class InitialState:
+    """The abstract initial state of a run and the guarantees at it."""
+
+    x0: np.ndarray
+    cell: int
+    x0_hat: np.ndarray
+    q0_bar: int
+    value: float
+    projection_cell: int
+    projection_value: float | None
+    best_cell: int
+    best_value: float
+    related_cells: int
+
+
+def project_initial(x0: np.ndarray, reduction: Reduction, relation: Relation) -> np.ndarray:
+    """(PᵀMP)⁻¹PᵀM x0: the x̂ minimising ‖x0 − P x̂‖_M (Remark 4.2)."""
+    P, M = reduction.P, relation.M
+    return np.linalg.solve(P.T @ M @ P, P.T @ M @ x0)
+
+
+def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
+                  reduction: Reduction, relation: Relation, spec: Spec,
+                  result: SynthesisResult) -> InitialState:
+    """Choose x̂0, compute q̄0 = τ(q0, L(h(x0))) and the guarantees.
+
+    x̂0 is the cell of Π_x((PᵀMP)⁻¹PᵀM x0), or the cell of ``x0_hat`` when it
+    is pinned.  The best guarantee is taken over every cell whose centre x̂
+    satisfies ‖x0 − P x̂‖_M ≤ ε: all of them are sound starts.
+
+    Raises
+    ------
+    InitialStateError
+        If x0 has the wrong dimension, or the chosen x̂0 is outside the region or
+        not related to x0 (‖x0 − P x̂0‖_M > ε).
+    """
+    if x0.shape != (game.s,):
+        raise InitialStateError(f"x0 has {x0.size} coordinates, the model has {game.s} states",
+                                key="initial.x0")
+    grid, centers = abstraction.grid, abstraction.centers
+    proj = project_initial(x0, reduction, relation)
+    proj_cell = int(grid.locate(proj)[0])
+    chosen = proj if x0_hat is None else np.asarray(x0_hat, float)
+    key = "initial.x0" if x0_hat is None else "initial.x0_hat"
+    cell = int(grid.locate(chosen)[0])
+    if cell < 0:
+        raise InitialStateError(f"the abstract initial state {np.round(chosen, 6).tolist()} lies "
+                                "outside the region of interest", key=key,
+                                fix="pick x0 inside the region abstraction.region (mapped by P)")
+    dist = relation.distance(x0[None, :], centers @ reduction.P.T)
+    related = dist <= relation.epsilon
+    if not related[cell]:
+        raise InitialStateError(
+            f"x0 is not related to the abstract state {centers[cell].tolist()}: "
+            f"‖x0 − P x̂0‖_M = {dist[cell]:.4g} > ε = {relation.epsilon:.4g}", key=key,
+            fix="choose x0_hat in a cell whose centre is within ε of x0 (or null for Π_x)")
+    letter = spec.labelling.label(game.output(x0)[None, :] if spec.labelling.q > 1
+                                  else game.output(x0))[0]
+    q0_bar = int(spec.dfa.delta[spec.dfa.initial, letter])
+    values = result.V[q0_bar]
+    candidates = np.flatnonzero(related)
+    pick = np.argmax if result.problem == "satisfaction" else np.argmin
+    best = int(candidates[pick(values[candidates])])
+    return InitialState(
+        x0=x0, cell=cell, x0_hat=centers[cell], q0_bar=q0_bar, value=float(values[cell]),
+        projection_cell=proj_cell,
+        projection_value=float(values[proj_cell]) if proj_cell >= 0 and related[proj_cell] else None,
+        best_cell=best, best_value=float(values[best]), related_cells=int(related.sum()))
+
+
+def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction) -> Relation:
+    """The relation of the run: published (``M`` given) or found by Algorithm 1."""
+    if cfg.get("M") is not None:
+        return relation_from_config(cfg)
+    if cfg.get("eps_range") is None:
+        raise ConfigError("a relation config needs either M (published) or eps_range (Algorithm 1)",
+                          key="relation", fix="use relation=paper_* or relation=sdp")
+    from .relation import find_relation
+    return find_relation(
+        game, reduction, eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
+        w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
+        M_tilde=cfg.get("M_tilde", 1.0), eps_tilde=float(cfg.get("eps_tilde", 0.05)),
+        delta=float(cfg["delta"]), eps_range=list(cfg["eps_range"]),
+        solver=str(cfg.get("solver", "CLARABEL")), chi2_radius=str(cfg.get("chi2_radius", "sqrt")),
+        kappa_grid=cfg.get("kappa_grid"), n_kappa=int(cfg.get("n_kappa", 20)),
+        n_refine=int(cfg.get("n_refine", 10)), eps_tol=float(cfg.get("eps_tol", 1e-3)),
+        R_r=cfg.get("R_r", "optimal"),
+        u_prime=None if cfg.get("u_prime") is None else Box.from_config(cfg["u_prime"], "relation.u_prime"))
+
+
+def peak_rss_gib() -> float:
+    """Peak resident memory of this process so far, in GiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / GIB
+
+
+def memory_gib(abstraction: Abstraction, spec: Spec) -> dict[str, float]:
+    """Dense kernel and policy memory as the paper counts them (4 bytes per entry)."""
+    policy_entries = abstraction.n_states * spec.dfa.n_states * spec.horizon
+    return {"dense_kernel": abstraction.dense_kernel_entries() * BYTES_PER_ENTRY / GIB,
+            "policy": policy_entries * BYTES_PER_ENTRY / GIB}
+
+
+def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
+    """Run the pipeline for a composed config and write its results.
+
+    Parameters
+    ----------
+    cfg
+        The composed config (a DictConfig or plain mapping with the groups
+        ``model``, ``reduction``, ``spec``, ``abstraction``, ``relation``,
+        ``synthesis`` and the keys ``name`` and ``initial``).
+    out_dir
+        Where ``results.json`` and ``values.npz`` go; None writes nothing.
+
+    Returns
+    -------
+    dict
+        The content of ``results.json``.
+    """
+    cfg = _plain(cfg)
+    timer = Timer()
+    with timer.stage("model"):
+        game = Game.from_config(cfg["model"])
+        reduction = reduction_from_config(game, cfg.get("reduction"))
+        spec = Spec.from_config(cfg["spec"])
+    rel_cfg = cfg["relation"]
+    u_prime = None if rel_cfg.get("u_prime") is None else Box.from_config(rel_cfg["u_prime"], "relation.u_prime")
+    with timer.stage("relation"):
+        candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        relation = build_relation(rel_cfg, game, reduction, candidate)
+        if relation.R_r is not None:
+            reduction = reduction.with_R_r(relation.R_r)
+        if relation.verification is None:
+            from .relation import verify_relation
+            relation = replace(relation, verification=verify_relation(
+                game, reduction, relation, eta=candidate.grid.eta, u_prime_points=candidate.u_hat,
+                w_hat_points=candidate.w_hat, x_hat_points=candidate.centers,
+                M_tilde=rel_cfg.get("M_tilde", 1.0), eps_tilde=float(rel_cfg.get("eps_tilde", 0.05)),
+                chi2_radius=str(rel_cfg.get("chi2_radius", "sqrt"))))
+    with timer.stage("abstraction"):
+        abstraction = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        _ = abstraction.kernel
+    syn_cfg = cfg.get("synthesis") or {}
+    with timer.stage("synthesis"):
+        result = synthesize(abstraction, spec, relation.epsilon, relation.delta,
+                            store_adversary=bool(syn_cfg.get("store_adversary", True)))
+    init_cfg = cfg.get("initial") or {}
+    if init_cfg.get("x0") is None:
+        raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
+    with timer.stage("initial"):
+        x0 = np.asarray(init_cfg["x0"], dtype=float)
+        x0_hat = init_cfg.get("x0_hat")
+        init = initial_state(x0, None if x0_hat is None else np.asarray(x0_hat, float), game,
+                             abstraction, reduction, relation, spec, result)
+    results = results_record(cfg, game, reduction, abstraction, spec, relation, result, init, timer)
+    if out_dir is not None:
+        write_outputs(Path(out_dir), results, abstraction, spec, result,
+                      save_policy=bool(syn_cfg.get("save_policy", True)))
+    return results
+
+
+def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
+                   spec: Spec, relation: Relation, result: SynthesisResult, init: InitialState,
+                   timer: Timer) -> dict[str, Any]:
+    """The ``results.json`` record (see the README for every key)."""
+    centers = abstraction.centers
+    sizes = {"states": abstraction.n_states, "inputs": int(abstraction.u_hat.shape[0]),
+             "inputs_all": int(abstraction.u_hat_all.shape[0]),
+             "adversary_inputs": int(abstraction.w_hat.shape[0]),
+             "dfa_states": spec.dfa.n_states, "horizon": spec.horizon,
+             "kernel_band_entries": abstraction.kernel.band_entries}
+    memory = memory_gib(abstraction, spec)
+    memory["peak_rss"] = peak_rss_gib()
+    rel = relation.summary()
+    if relation.search is not None:
+        rel["search"] = relation.search
+    return {
+        "experiment": str(cfg.get("name") or "custom"),
+        "spec": spec.name,
+        "problem": spec.problem,
+        "x0": init.x0.tolist(),
+        "x0_hat": init.x0_hat.tolist(),
+        "q0_bar": spec.dfa.states[init.q0_bar],
+        "epsilon": float(relation.epsilon),
+        "delta": float(relation.delta),
+        "value": init.value,
+        "guarantee": result.guarantee(init.value),
+        "guarantee_best": result.guarantee(init.best_value),
+        "x0_hat_best": centers[init.best_cell].tolist(),
+        "x0_hat_projection": None if init.projection_cell < 0 else centers[init.projection_cell].tolist(),
+        "guarantee_projection": None if init.projection_value is None
+        else result.guarantee(init.projection_value),
+        "related_cells": init.related_cells,
+        "sizes": sizes,
+        "memory_gib": memory,
+        "timings_s": {k: round(v, 4) for k, v in timer.seconds.items()},
+        "relation": rel,
+    }
+
+
+def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spec: Spec,
+                  result: SynthesisResult, save_policy: bool = True) -> None:
+    """Write results.json, values.npz and (optionally) policy.npz into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    grid = abstraction.grid
+    arrays = {"V": result.V.reshape(spec.dfa.n_states, *grid.shape), "V_phi": result.V_phi,
+              "Q": np.array(spec.dfa.states)}
+    for k in range(grid.dim):
+        arrays[f"centers_{k}"] = grid.centers_along(k)
+    np.savez(out_dir / "values.npz", **arrays)
+    if save_policy:
+        extra = {} if result.adversary is None else {"adversary": result.adversary}
+        np.savez_compressed(out_dir / "policy.npz", policy=result.policy, u_hat=abstraction.u_hat,
+                            w_hat=abstraction.w_hat, **extra)
+    tmp = out_dir / "results.json.tmp"
+    tmp.write_text(json.dumps(results, indent=2, default=_json_default))
+    tmp.replace(out_dir / "results.json")
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj)}")
+
+
+def summary_lines(results: Mapping) -> list[str]:
+    """A short human summary of a run."""
+    kind = "satisfaction lower bound" if results["problem"] == "satisfaction" else "violation upper bound"
+    ver = (results["relation"].get("verification") or {})
+    lines = [
+        f"experiment {results['experiment']}: spec {results['spec']} ({results['problem']}), "
+        f"H = {results['sizes']['horizon']}, |X̂| = {results['sizes']['states']}, "
+        f"|Û′| = {results['sizes']['inputs']}, |Ŵ| = {results['sizes']['adversary_inputs']}",
+        f"relation {results['relation']['source']}: ε = {results['epsilon']:.4g}, δ = {results['delta']:.4g}, "
+        f"verified: {ver.get('valid')}",
+        f"x0 = {results['x0']}, x̂0 = {np.round(results['x0_hat'], 6).tolist()}, q̄0 = {results['q0_bar']}",
+        f"{kind}: {results['value']:.6f}  →  P_f ≥ {100 * results['guarantee']:.3f} %"
+        f"  (best related x̂0 {np.round(results['x0_hat_best'], 6).tolist()}: {100 * results['guarantee_best']:.3f} %)",
+        f"memory as the paper counts it: kernel {results['memory_gib']['dense_kernel']:.4g} GiB, "
+        f"policy {results['memory_gib']['policy']:.4g} GiB; peak RSS {results['memory_gib']['peak_rss']:.3f} GiB",
+        "timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in results["timings_s"].items()),
+    ]
+    if "empirical" in results:
+        e = results["empirical"]
+        lines.append(f"Monte Carlo ({e['n_runs']} runs, adversary {e['adversary']}): P_e = {100 * e['p']:.3f} % "
+                     f"[{100 * e['ci_low']:.3f}, {100 * e['ci_high']:.3f}] (99 % CI)")
+    return lines

@@ -1,0 +1,77 @@
+"""The Bellman operators against a plain-loop reference on a dense kernel."""
+
+import numpy as np
+import pytest
+
+from repro.synthesis import synthesize
+
+from systems import (brute_force_operator, random_abstraction, reach_avoid_spec, sequence_spec,
+                     tiny_quadrotor)
+
+CASES = [
+    ("quadrotor-sat", tiny_quadrotor, lambda: reach_avoid_spec(5, "satisfaction"), 0.0, 0.0),
+    ("quadrotor-sat-eps", tiny_quadrotor, lambda: reach_avoid_spec(5, "satisfaction"), 0.03, 0.01),
+    ("quadrotor-vio-eps", tiny_quadrotor, lambda: reach_avoid_spec(6, "violation"), 0.05, 0.002),
+    ("quadrotor-sequence", tiny_quadrotor, lambda: sequence_spec(5), 0.02, 0.0),
+    ("1d-sin-vio", lambda: random_abstraction(5, 1, nonlinear=True), lambda: reach_avoid_spec(4, "violation"), 0.1, 0.01),
+    ("2d-dense-sat", lambda: random_abstraction(6, 2), lambda: sequence_spec(4), 0.05, 0.001),
+]
+
+
+@pytest.mark.parametrize("name,make_ab,make_spec,eps,delta", CASES, ids=[c[0] for c in CASES])
+def test_operator_matches_brute_force(name, make_ab, make_spec, eps, delta):
+    ab, spec = make_ab(), make_spec()
+    res = synthesize(ab, spec, eps, delta)
+    V_ref, _, per_input = brute_force_operator(ab, spec, eps, delta)
+    np.testing.assert_allclose(res.V, V_ref[:, :-1], atol=1e-12, rtol=0)
+    np.testing.assert_allclose(res.V_phi, V_ref[:, -1], atol=1e-12, rtol=0)
+    assert np.all((res.V >= 0) & (res.V <= 1))
+    assert res.policy.shape == (spec.horizon, spec.dfa.n_states, ab.grid.size)
+    assert res.adversary.shape == (spec.horizon, spec.dfa.n_states, ab.grid.size, ab.u_hat.shape[0])
+    # the input ρ_0 picks attains the reference optimum (ties may pick another input)
+    live = [q for q in range(spec.dfa.n_states) if spec.dfa.can_reach_accepting()[q]
+            and q not in spec.dfa.accepting]
+    for q in live:
+        chosen = np.take_along_axis(per_input[q], res.policy[0, q][:, None].astype(int), axis=1)[:, 0]
+        np.testing.assert_allclose(chosen, V_ref[q, :-1], atol=1e-12, rtol=0)
+
+
+def test_adversary_never_helps_player_one():
+    ab = tiny_quadrotor()
+    spec = reach_avoid_spec(5, "satisfaction")
+    with_w = synthesize(ab, spec, 0.02, 0.0).V
+    ab0 = tiny_quadrotor()
+    ab0.w_hat = np.zeros((1, 1))
+    without = synthesize(ab0, spec, 0.02, 0.0).V
+    assert np.all(with_w <= without + 1e-15)
+
+
+def test_larger_eps_or_delta_never_helps():
+    ab = tiny_quadrotor()
+    for problem in ("satisfaction", "violation"):
+        spec = reach_avoid_spec(5, problem)
+        base = synthesize(ab, spec, 0.02, 0.001).V
+        more_eps = synthesize(ab, spec, 0.06, 0.001).V
+        more_delta = synthesize(ab, spec, 0.02, 0.01).V
+        if problem == "satisfaction":
+            assert np.all(more_eps <= base + 1e-15) and np.all(more_delta <= base + 1e-15)
+        else:
+            assert np.all(more_eps >= base - 1e-15) and np.all(more_delta >= base - 1e-15)
+
+
+def test_dead_state_closed_form_under_delta():
+    ab = tiny_quadrotor()
+    spec = reach_avoid_spec(7, "satisfaction")
+    res = synthesize(ab, spec, 0.0, 0.01)
+    trap = spec.dfa.states.index("q2")
+    assert np.all(res.V[trap] == 0.0)
+    vio = reach_avoid_spec(7, "violation")
+    res = synthesize(ab, vio, 0.0, 0.01)
+    assert np.all(res.V[1] == 1.0)  # the accepting (bad) state
+    assert res.meta["dead_states"] == []
+
+
+def test_horizon_monotone_for_reachability():
+    ab = tiny_quadrotor()
+    values = [synthesize(ab, reach_avoid_spec(h, "satisfaction"), 0.0, 0.0).V[0] for h in (1, 3, 6)]
+    assert np.all(values[0] <= values[1] + 1e-15) and np.all(values[1] <= values[2] + 1e-15)
