@@ -453,10 +453,40 @@ class RelationSDP:
         self.n_solved = 0
         self.time_solving = 0.0
 
+    def strictly_infeasible(self, kappa: float, tol: float = 1e-7) -> bool:
+        """True when no M̄ ≻ 0 satisfies the contraction LMIs for this κ.
+
+        The log-det SDP is never infeasible in the closed sense (M̄ = 0 is
+        feasible); its solvers fail instead when only singular M̄ remain.  This
+        auxiliary SDP maximises t with M̄ ⪰ tI, tr M̄ = 1 (the contraction LMIs
+        are homogeneous; M ⪰ CᵀC and the input LMIs then hold after scaling).
+        """
+        cp = self.cp
+        g = self.game
+        s, m = g.s, g.m
+        Mb = cp.Variable((s, s), symmetric=True)
+        Kb = cp.Variable((m, s))
+        Lb = cp.Variable((m, s)) if self.nonlinear else None
+        t = cp.Variable()
+        cons = [cp.trace(Mb) == 1, Mb - t * np.eye(s) >> 0]
+        for b in self.b_values:
+            Gb = Kb + b * Lb if Lb is not None else Kb
+            Ab = (g.A + b * g.E @ g.F) @ Mb + g.B @ Gb
+            X = cp.bmat([[Mb, Ab], [Ab.T, float(kappa) * Mb]])
+            cons.append(0.5 * (X + X.T) >> 0)
+        prob = cp.Problem(cp.Maximize(t), cons)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                prob.solve(solver=cp.CLARABEL)
+        except Exception:
+            return False
+        return prob.status in ("optimal", "optimal_inaccurate") and float(t.value) <= tol
+
     def _solve_raw(self) -> None:
         cp = self.cp
         if self.solver == "SCS":
-            self.problem.solve(solver=cp.SCS, eps=1e-9, max_iters=200000)
+            self.problem.solve(solver=cp.SCS, eps=1e-7, max_iters=20000)
         else:
             self.problem.solve(solver=cp.CLARABEL)
 
@@ -479,6 +509,8 @@ class RelationSDP:
         status = {"optimal": "optimal", "optimal_inaccurate": "inaccurate",
                   "infeasible": "infeasible", "infeasible_inaccurate": "infeasible",
                   "unbounded": "unbounded", "unbounded_inaccurate": "unbounded"}.get(raw, "error")
+        if status in ("error", "unbounded") and self.strictly_infeasible(kappa):
+            status = "infeasible"
         if status not in ("optimal", "inaccurate"):
             return SDPResult(status, kappa, epsilon, solve_time=dt)
         Mb, Kb, Lb = (v.value if v is not None else None for v in self.vars)
@@ -562,7 +594,8 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
                   kappa_grid: Sequence[float] | None = None, n_kappa: int = 20, n_refine: int = 10,
                   eps_tol: float = 1e-3, R_tilde: np.ndarray | None = None,
                   R_r: str | np.ndarray = "optimal", u_prime: Box | None = None,
-                  source: str = "sdp", below_range: bool = True) -> Relation:
+                  source: str = "sdp", below_range: bool = True,
+                  refine_rounds: int = 2) -> Relation:
     """Algorithm 1, improved: smallest ε (to ``eps_tol``) with a verified relation.
 
     For each κ of a grid (``kappa_grid``, default ``n_kappa`` points in (0, 1)),
@@ -592,6 +625,9 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
         Interface input map; default (BᵀB)⁻¹BᵀPB̂_r (Remark 4.3).
     R_r
         ``"optimal"`` (eq. (4.17) with the found M), ``"reduction"`` or an array.
+    refine_rounds
+        How many times the κ grid is refined around the best κ (each round
+        ``n_refine`` points over the two neighbouring intervals).
     below_range
         When ε_min already passes, keep bisecting below it (down to ``eps_tol``):
         a smaller ε is a tighter relation.  False keeps the search inside the range.
@@ -664,12 +700,16 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
     for k in grid:
         search_kappa(float(k))
     refined: list[float] = []
-    if best is not None and n_refine > 0 and grid.size > 1:
+    h = float(np.max(np.diff(np.sort(grid)))) if grid.size > 1 else 0.0
+    for _ in range(refine_rounds if n_refine > 0 and grid.size > 1 else 0):
+        if best is None:
+            break
         kb = best["sdp_kappa"]
-        h = float(np.max(np.diff(np.sort(grid))))
-        refined = [float(k) for k in np.linspace(max(kb - h, 1e-6), min(kb + h, 1 - 1e-6), n_refine + 2)[1:-1]]
-        for k in refined:
+        new = [float(k) for k in np.linspace(max(kb - h, 1e-6), min(kb + h, 1 - 1e-6), n_refine + 2)[1:-1]]
+        for k in new:
             search_kappa(k)
+        refined += new
+        h = 2 * h / (n_refine + 1)
     if best is None:
         raise RelationError(
             f"Algorithm 1 found no κ ∈ grid and ε ∈ [{eps_min}, {eps_max}] with γ̃ ≤ ε(1 − √κ) "
