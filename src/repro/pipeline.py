@@ -214,11 +214,38 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         x0_hat = init_cfg.get("x0_hat")
         init = initial_state(x0, None if x0_hat is None else np.asarray(x0_hat, float), game,
                              abstraction, reduction, relation, spec, result)
+    val_cfg = cfg.get("validation") or {}
+    mc = None
+    if val_cfg.get("enabled", False):
+        with timer.stage("validation"):
+            mc = validate(cfg, game, reduction, abstraction, spec, relation, result, init)
     results = results_record(cfg, game, reduction, abstraction, spec, relation, result, init, timer)
+    if mc is not None:
+        results["empirical"] = mc.summary()
     if out_dir is not None:
         write_outputs(Path(out_dir), results, abstraction, spec, result,
                       save_policy=bool(syn_cfg.get("save_policy", True)))
+        if mc is not None:
+            from .plots import plot_trajectories
+            plot_trajectories(mc, spec, Path(out_dir) / "trajectories.png",
+                              title=f"{results['experiment']}: {spec.name}")
     return results
+
+
+def validate(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
+             relation: Relation, result: SynthesisResult, init: InitialState):
+    """Monte Carlo validation of the refined controller (``validation`` and ``executor`` groups)."""
+    from .validation import monte_carlo
+
+    val = cfg.get("validation") or {}
+    ex = cfg.get("executor") or {}
+    return monte_carlo(
+        game, abstraction, spec, relation, result, reduction, init.x0, init.cell,
+        n_runs=int(val.get("n_runs", 100_000)), adversary=str(val.get("adversary", "uniform")),
+        seed=int(val.get("seed", 0)), executor=str(ex.get("backend", "loky")),
+        n_jobs=ex.get("n_jobs", -1), chunk_size=val.get("chunk_size"), address=ex.get("address"),
+        block_size=int(val.get("block_size", 1000)), n_samples=int(val.get("n_samples", 100)),
+        n_workers=int(ex.get("n_workers", 2)), latency_steps=int(val.get("latency_steps", 1000)))
 
 
 def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,

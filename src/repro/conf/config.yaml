@@ -6,6 +6,8 @@ defaults:
   - abstraction: quadrotor_psi3
   - relation: paper_quadrotor
   - synthesis: default
+  - validation: default
+  - executor: local
   - _self_
   - experiment: null
 

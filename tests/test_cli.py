@@ -1,0 +1,81 @@
+"""The command line: results.json and values.npz as documented, clear errors, wheel install."""
+
+import json
+import os
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULT_KEYS = {"experiment", "problem", "x0", "x0_hat", "q0_bar", "epsilon", "delta", "value",
+               "guarantee", "guarantee_best", "sizes", "memory_gib", "timings_s", "relation"}
+
+
+def run_cli(args, cwd, python=sys.executable, env=None):
+    return subprocess.run([python, "-m", "repro", *args], cwd=cwd, capture_output=True, text=True,
+                          env=env, timeout=600)
+
+
+def check_outputs(run_dir: Path):
+    res = json.loads((run_dir / "results.json").read_text())
+    assert RESULT_KEYS <= set(res)
+    assert set(res["sizes"]) >= {"states", "inputs", "adversary_inputs", "dfa_states", "horizon"}
+    assert set(res["memory_gib"]) >= {"dense_kernel", "policy", "peak_rss"}
+    assert set(res["relation"]) >= {"M", "K", "L", "epsilon", "delta", "kappa"}
+    assert res["guarantee"] == pytest.approx(res["value"])            # ψ3 is a satisfaction problem
+    vals = np.load(run_dir / "values.npz")
+    assert vals["V"].shape == (6, 80, 55) and vals["V_phi"].shape == (6,)
+    assert vals["Q"].tolist() == ["q0", "q1", "q2", "q3", "q4", "q5"]
+    np.testing.assert_allclose(vals["centers_0"][[0, -1]], [-0.79, 0.79])
+    assert vals["V"][0].flat[0] >= 0
+    return res
+
+
+def test_main_command_writes_the_contract(tmp_path):
+    out = tmp_path / "run"
+    proc = run_cli(["experiment=quadrotor_psi3", "spec.horizon=3", "validation.n_runs=2000", f"hydra.run.dir={out}"], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "P_f ≥" in proc.stdout
+    res = check_outputs(out)
+    assert res["experiment"] == "quadrotor_psi3" and res["q0_bar"] == "q0"
+    emp = res["empirical"]
+    assert set(emp) >= {"p", "ci_low", "ci_high", "n_runs", "adversary", "breaches_per_step",
+                        "input_faults", "step_latency_ms"}
+    assert emp["n_runs"] == 2000 and emp["ci_low"] <= emp["p"] <= emp["ci_high"]
+    assert (out / "trajectories.png").stat().st_size > 0
+
+
+def test_user_error_exits_2_without_traceback(tmp_path):
+    proc = run_cli(["experiment=quadrotor_psi3", "initial.x0=[5.0,5.0]", "initial.x0_hat=null",
+                    f"hydra.run.dir={tmp_path / 'bad'}"], cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "initial.x0" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_built_wheel_runs_from_a_fresh_venv(tmp_path):
+    """The wheel carries the configs; run it from a venv outside the source tree."""
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "-w", str(wheels), str(ROOT)], check=True, capture_output=True, timeout=600)
+    wheel = next(wheels.glob("repro-*.whl"))
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    py = venv / "bin" / "python"
+    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          check=True, capture_output=True, text=True).stdout.strip()
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--target", site, str(wheel)],
+                   check=True, capture_output=True, timeout=600)
+    # dependencies come from the test environment; repro itself only from the wheel
+    env = dict(os.environ, PYTHONPATH=sysconfig.get_paths()["purelib"])
+    where = subprocess.run([str(py), "-c", "import repro; print(repro.__file__)"], env=env,
+                           cwd=tmp_path, capture_output=True, text=True, check=True).stdout
+    assert where.startswith(site), where
+    out = tmp_path / "wheel_run"
+    proc = run_cli(["experiment=quadrotor_psi3", "spec.horizon=3", "validation.n_runs=2000", f"hydra.run.dir={out}"],
+                   cwd=tmp_path, python=str(py), env=env)
+    assert proc.returncode == 0, proc.stderr
+    check_outputs(out)
