@@ -35,9 +35,9 @@ def app(cfg: DictConfig) -> None:
     except ReproError as err:
         print(f"repro: error: {err.describe()}", file=sys.stderr)
         sys.exit(2)
-    for line in summary_lines(results):
+    for line in (summary_lines(results) if "guarantee" in results else results.get("summary", [])):
         print(line)
-    print(f"results: {out / 'results.json'}")
+    print(f"results: {out}")
 
 
 def main() -> None:

@@ -211,15 +211,18 @@ def _shift_correlate(T, parent, start0, probs, n_index, out2):  # pragma: no cov
     K, w = probs.shape
     for u in numba.prange(K):
         p = parent[u]
+        acc = np.empty(n_index)
         for b in range(B):
+            acc[:] = 0.0
+            for j in range(w):
+                c = probs[u, j]
+                off = start0[u] + j
+                i0 = max(0, -off)
+                i1 = min(n_index, n - off)
+                for i in range(i0, i1):
+                    acc[i] += c * T[b, p, off + i]
             for i in range(n_index):
-                s = start0[u] + i
-                j0 = max(0, -s)
-                j1 = min(w, n - s)
-                acc = 0.0
-                for j in range(j0, j1):
-                    acc += probs[u, j] * T[b, p, s + j]
-                out2[b, i, u] = acc
+                out2[b, i, u] = acc[i]
 
 
 @numba.njit(parallel=True, cache=True)
@@ -239,6 +242,7 @@ class _AxisStep:
     probs: np.ndarray   # (K, w) cell probabilities of the band
     key: np.ndarray | None = None    # shift mode: band of each mean
     index: np.ndarray | None = None  # shift mode: cell offset of each mean
+    dense: np.ndarray | None = None  # first step on a short axis: the band as a dense (K, n) matrix
 
 
 class GaussianGridKernel:
@@ -310,7 +314,12 @@ class GaussianGridKernel:
             cells = start[a:b, None] + offsets[None, :]
             probs[a:b] = _cell_probabilities(lo + eta * cells, lo + eta * (cells + 1),
                                              mu_u[a:b, None], self.sigma[axis])
-        self.steps.append(_AxisStep(axis, np.ascontiguousarray(parent_u), start, probs))
+        step = _AxisStep(axis, np.ascontiguousarray(parent_u), start, probs)
+        if not self.steps and n <= 8 * width:
+            dense = np.zeros((mu_u.size, n))
+            np.put_along_axis(dense, start[:, None] + np.arange(width)[None, :], probs, axis=1)
+            step.dense = dense
+        self.steps.append(step)
         return inverse
 
     def _plan_shift_axis(self, axis: int, parent_key: np.ndarray) -> None:
@@ -382,8 +391,11 @@ class GaussianGridKernel:
                 _gather_shift(out2, step.key, step.index, out)
                 T = out
                 break
-            out = np.empty((T.shape[0], step.probs.shape[0]))
-            _band_contract(T, step.parent, step.start, step.probs, out)
+            if step.dense is not None:
+                out = T[:, 0, :] @ step.dense.T   # first step, short axis: BLAS beats the band
+            else:
+                out = np.empty((T.shape[0], step.probs.shape[0]))
+                _band_contract(T, step.parent, step.start, step.probs, out)
             if i + 1 < len(self.steps):
                 n_next = shape[-(i + 2)]
                 T = out.reshape(-1, n_next, out.shape[1]).transpose(0, 2, 1)

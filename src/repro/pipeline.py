@@ -180,6 +180,9 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         The content of ``results.json``.
     """
     cfg = _plain(cfg)
+    task = str(cfg.get("task") or "synthesis")
+    if task != "synthesis":
+        return run_task(task, cfg, None if out_dir is None else Path(out_dir))
     timer = Timer()
     with timer.stage("model"):
         game = Game.from_config(cfg["model"])
@@ -246,6 +249,19 @@ def validate(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstra
         n_jobs=ex.get("n_jobs", -1), chunk_size=val.get("chunk_size"), address=ex.get("address"),
         block_size=int(val.get("block_size", 1000)), n_samples=int(val.get("n_samples", 100)),
         n_workers=int(ex.get("n_workers", 2)), latency_steps=int(val.get("latency_steps", 1000)))
+
+
+#: Experiments other than one synthesis run: ``task: <name>`` in the experiment config,
+#: implemented by ``repro.comparisons.run_<name>(cfg, out_dir) -> dict``.
+TASKS = ("compare_grid_bound", "compare_haesaert")
+
+
+def run_task(task: str, cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
+    """Run a comparison experiment (Sections 6.3 and 6.4)."""
+    if task not in TASKS:
+        raise ConfigError(f"unknown task {task!r}", key="task", fix=f"use one of {['synthesis', *TASKS]}")
+    from . import comparisons
+    return getattr(comparisons, f"run_{task}")(cfg, out_dir)
 
 
 def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
