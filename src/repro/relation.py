@@ -552,6 +552,8 @@ def certify(game: Game, reduction, M: np.ndarray, K: np.ndarray, L: np.ndarray |
         (with the reason in ``"reason"`` of a dict having ``valid`` False).
     """
     b_values = slope_values(game)
+    if np.linalg.eigvalsh(_sym(M))[0] <= 0:
+        return {"valid": False, "reason": "M is not positive definite"}
     kap = contraction_kappas(game, M, K, L, b_values)
     k_act = max(kap.values())
     if not k_act < 1.0:
@@ -598,7 +600,9 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
                   refine_rounds: int = 2) -> Relation:
     """Algorithm 1, improved: smallest ε (to ``eps_tol``) with a verified relation.
 
-    For each κ of a grid (``kappa_grid``, default ``n_kappa`` points in (0, 1)),
+    For each κ of a grid (``kappa_grid``, default ``n_kappa`` points uniformly in
+    (0, 1) plus 5 geometric ones in [1e-5, 0.02], since fully actuated games
+    do best at κ → 0),
     then of a finer grid of ``n_refine`` points around the best κ, the smallest
     passing ε is found by bisection on ``eps_range`` (see the module notes);
     a κ is skipped after one SDP when it cannot beat the best ε so far.
@@ -696,7 +700,7 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
                 lo = mid
 
     grid = np.asarray(kappa_grid, float) if kappa_grid is not None else \
-        np.linspace(0.0, 1.0, n_kappa + 2)[1:-1]
+        np.unique(np.concatenate([np.geomspace(1e-5, 0.02, 5), np.linspace(0.0, 1.0, n_kappa + 2)[1:-1]]))
     for k in grid:
         search_kappa(float(k))
     refined: list[float] = []
