@@ -8,8 +8,10 @@ defaults:
   - synthesis: default
   - validation: default
   - executor: local
+  - tracking: mlflow
   - _self_
   - experiment: null
+  - override hydra/launcher: joblib   # sweeps (-m) run in parallel
 
 name: custom      # experiments set their own name
 initial:
@@ -24,3 +26,5 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  launcher:
+    n_jobs: 2          # sweeps (-m) run in parallel with the joblib launcher

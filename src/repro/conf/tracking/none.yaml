@@ -1,0 +1,4 @@
+# No tracking.
+enabled: false
+experiment: repro
+uri: null
