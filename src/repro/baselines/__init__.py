@@ -10,6 +10,7 @@ from repro.baselines.grid_bound import (
     per_dimension_bound,
     required_eta,
 )
+from repro.baselines.haesaert import HaesaertResult, haesaert_operator
 
 __all__ = [
     "GridBound",
@@ -20,4 +21,6 @@ __all__ = [
     "grid_bound_table",
     "per_dimension_bound",
     "required_eta",
+    "HaesaertResult",
+    "haesaert_operator",
 ]
