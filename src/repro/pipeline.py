@@ -27,6 +27,7 @@ from .models import Box, Game
 from .reduction import Reduction, reduction_from_config
 from .relation import Relation, relation_from_config
 from .synthesis import SynthesisResult, synthesize
+from .cache import cached, content_key
 
 GIB = 2.0 ** 30
 BYTES_PER_ENTRY = 4  # the paper stores single-precision floats
@@ -190,9 +191,16 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         spec = Spec.from_config(cfg["spec"])
     rel_cfg = cfg["relation"]
     u_prime = None if rel_cfg.get("u_prime") is None else Box.from_config(rel_cfg["u_prime"], "relation.u_prime")
+    cache_cfg = dict(cfg.get("cache") or {})
+    hits: dict[str, bool] = {}
     with timer.stage("relation"):
         candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
-        relation = build_relation(rel_cfg, game, reduction, candidate)
+        if rel_cfg.get("M") is not None:
+            relation = build_relation(rel_cfg, game, reduction, candidate)
+        else:  # Algorithm 1: cached by content
+            key = content_key("relation", cfg["model"], cfg.get("reduction"), cfg["abstraction"], rel_cfg)
+            relation, hits["relation"] = cached(
+                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate), cache_cfg)
         if relation.R_r is not None:
             reduction = reduction.with_R_r(relation.R_r)
         if relation.verification is None:
@@ -207,8 +215,13 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         _ = abstraction.kernel
     syn_cfg = cfg.get("synthesis") or {}
     with timer.stage("synthesis"):
-        result = synthesize(abstraction, spec, relation.epsilon, relation.delta,
-                            store_adversary=bool(syn_cfg.get("store_adversary", True)))
+        key = content_key("synthesis", cfg["model"], cfg.get("reduction"), cfg["abstraction"],
+                          {k: v for k, v in relation.summary().items() if k != "verification"},
+                          _jsonable(relation.R_r), cfg["spec"], syn_cfg)
+        result, hits["synthesis"] = cached(
+            "synthesis", key, lambda: synthesize(abstraction, spec, relation.epsilon, relation.delta,
+                                                 store_adversary=bool(syn_cfg.get("store_adversary", True))),
+            cache_cfg)
     init_cfg = cfg.get("initial") or {}
     if init_cfg.get("x0") is None:
         raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
@@ -223,6 +236,7 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         with timer.stage("validation"):
             mc = validate(cfg, game, reduction, abstraction, spec, relation, result, init)
     results = results_record(cfg, game, reduction, abstraction, spec, relation, result, init, timer)
+    results["cache_hits"] = hits
     if mc is not None:
         results["empirical"] = mc.summary()
     if out_dir is not None:
@@ -320,6 +334,10 @@ def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spe
     tmp = out_dir / "results.json.tmp"
     tmp.write_text(json.dumps(results, indent=2, default=_json_default))
     tmp.replace(out_dir / "results.json")
+
+
+def _jsonable(a: Any) -> Any:
+    return None if a is None else np.asarray(a, float).tolist()
 
 
 def _json_default(obj: Any) -> Any:

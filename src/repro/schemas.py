@@ -139,6 +139,12 @@ class TrackingSchema:
 
 
 @dataclass
+class CacheSchema:
+    enabled: bool = True
+    dir: Optional[str] = None
+
+
+@dataclass
 class InitialSchema:
     x0: Any = None
     x0_hat: Any = None
@@ -148,7 +154,7 @@ GROUPS: dict[str, type] = {
     "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema,
     "abstraction": AbstractionSchema, "relation": RelationSchema, "synthesis": SynthesisSchema,
     "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema,
+    "initial": InitialSchema, "cache": CacheSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
 TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report"}

@@ -14,6 +14,9 @@ defaults:
   - override hydra/launcher: joblib   # sweeps (-m) run in parallel
 
 name: custom      # experiments set their own name
+cache:
+  enabled: true     # relation search and synthesis are cached by content
+  dir: null         # null: $REPRO_CACHE_DIR or ./.cache/repro
 initial:
   x0: [-0.48, 0.45]
   x0_hat: null      # pin the abstract initial state (a point in its cell); null = Π_x((PᵀMP)⁻¹PᵀM x0)

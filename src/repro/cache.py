@@ -1,0 +1,105 @@
+"""A content-addressed cache for expensive stages (relation search, synthesis).
+
+An entry's key is the SHA-256 of the canonical JSON of everything the stage
+depends on (the config blocks it reads and the package version).  Entries are
+pickles written atomically (temporary file + rename) under a per-entry file
+lock, so parallel sweep jobs compute a stage once and never see a torn file.
+A corrupt entry is reported, recomputed and replaced; nothing else is touched.
+The directory is ``cache.dir``, else ``$REPRO_CACHE_DIR``, else ``./.cache/repro``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import pickle
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, TypeVar
+
+T = TypeVar("T")
+VERSION = "1"  # bump when a cached stage changes its meaning
+
+
+def cache_dir(cfg: Mapping | None = None) -> Path:
+    """Where entries live."""
+    if cfg and cfg.get("dir"):
+        return Path(cfg["dir"])
+    env = os.environ.get("REPRO_CACHE_DIR")
+    return Path(env) if env else Path.cwd() / ".cache" / "repro"
+
+
+def content_key(*parts: Any) -> str:
+    """SHA-256 of the canonical JSON of ``parts`` (and the package version)."""
+    from . import __version__
+
+    text = json.dumps([VERSION, __version__, *parts], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _load(path: Path) -> tuple[bool, Any]:
+    try:
+        with open(path, "rb") as fh:
+            return True, pickle.load(fh)
+    except FileNotFoundError:
+        return False, None
+    except Exception as exc:  # noqa: BLE001 - any unreadable entry is recomputed
+        warnings.warn(f"cache entry {path} is corrupt ({type(exc).__name__}); recomputing it",
+                      RuntimeWarning, stacklevel=3)
+        return False, None
+
+
+def _store(path: Path, value: Any) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None = None) -> tuple[T, bool]:
+    """Return ``(value, hit)`` for a stage, computing and storing it on a miss.
+
+    Parameters
+    ----------
+    stage
+        Sub-directory of the cache (``"relation"``, ``"synthesis"``).
+    key
+        :func:`content_key` of the stage's inputs.
+    compute
+        Called once on a miss.
+    cfg
+        The ``cache`` config block (``enabled``, ``dir``); disabled → always compute.
+    """
+    if cfg is not None and not cfg.get("enabled", True):
+        return compute(), False
+    path = cache_dir(cfg) / stage / f"{key}.pkl"
+    hit, value = _load(path)
+    if hit:
+        return value, True
+    with _locked(path.with_suffix(".lock")):
+        hit, value = _load(path)  # another job may have written it meanwhile
+        if hit:
+            return value, True
+        value = compute()
+        _store(path, value)
+    return value, False
