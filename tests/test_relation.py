@@ -297,3 +297,30 @@ def test_published_comparison_not_positive_definite(comparison):
     v = verify_relation(comparison["game"], red, rel, **abs_kwargs(comparison))
     assert not v["valid"] and "M_positive_definite" in v["failed"]
     assert v["margins"]["M_positive_definite"] == pytest.approx(-5.8e-5, abs=2e-6)
+
+
+# ----------------------------------------------------------------------------- homogeneity
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.floats(1.0, 50.0))
+def test_verifier_scaling_invariance(quad, quad_relation, s):
+    """(sM, √s ε) stays valid for s ≥ 1: γ̃ and the input bound scale with √s, M ⪰ CᵀC improves."""
+    rel = replace(quad_relation, M=quad_relation.M * s, epsilon=quad_relation.epsilon * np.sqrt(s) * (1 + 1e-9))
+    v = verify_relation(quad["game"], quad["reduction"], rel, **abs_kwargs(quad))
+    assert v["margins"]["M_succeq_CtC"] >= 0
+    assert v["margins"]["sqrt_kappa_le_1_minus_gamma_over_eps"] >= 0
+    assert v["margins"]["input_constraints"] == pytest.approx(
+        quad_relation.verification["margins"]["input_constraints"], abs=1e-7)
+
+
+def test_running_example_literal_reading(running):
+    """The literal radius c = χ⁻¹(1−δ) inflates γ2 by √χ⁻¹ ≈ 3.29 and gives a larger ε."""
+    rel = find_relation(running["game"], running["reduction"], delta=1e-3, eps_range=[0.01, 2.0],
+                        chi2_radius="literal", **abs_kwargs(running))
+    assert rel.verification["valid"] and rel.verification["chi2_radius"] == "literal"
+    assert 0.0386 < rel.epsilon < 0.1509
+    g = rel.search["gamma"]
+    assert g["gamma2"] > 0 and np.isfinite(g["total"])
