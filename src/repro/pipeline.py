@@ -163,6 +163,21 @@ def memory_gib(abstraction: Abstraction, spec: Spec) -> dict[str, float]:
             "policy": policy_entries * BYTES_PER_ENTRY / GIB}
 
 
+def unreduced_sizes(cfg: Mapping) -> dict[str, int]:
+    """Grid sizes of the abstraction built without reduction (``unreduced`` block)."""
+    def count(box: Mapping, eta) -> int:
+        lo, hi = np.asarray(box["lo"], float), np.asarray(box["hi"], float)
+        return int(np.prod(np.rint((hi - lo) / np.broadcast_to(np.asarray(eta, float), lo.shape))))
+    return {"states": count(cfg["region"], cfg["eta"]) + 1, "inputs": count(cfg["u"], cfg["u"]["eta"]),
+            "adversary_inputs": count(cfg["w"], cfg["w"]["eta"])}
+
+
+def unreduced_memory_gib(cfg: Mapping) -> float:
+    """Dense kernel memory without reduction, |X̂|²·|Û|·|Ŵ| at 4 bytes (Section 6.1)."""
+    n = unreduced_sizes(cfg)
+    return n["states"] ** 2 * n["inputs"] * n["adversary_inputs"] * BYTES_PER_ENTRY / GIB
+
+
 def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
     """Run the pipeline for a composed config and write its results.
 
@@ -237,6 +252,9 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
             mc = validate(cfg, game, reduction, abstraction, spec, relation, result, init)
     results = results_record(cfg, game, reduction, abstraction, spec, relation, result, init, timer)
     results["cache_hits"] = hits
+    if cfg.get("unreduced"):
+        results["memory_gib"]["dense_kernel_unreduced"] = unreduced_memory_gib(cfg["unreduced"])
+        results["sizes"]["unreduced"] = unreduced_sizes(cfg["unreduced"])
     if mc is not None:
         results["empirical"] = mc.summary()
     if out_dir is not None:
@@ -267,15 +285,60 @@ def validate(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstra
 
 #: Experiments other than one synthesis run: ``task: <name>`` in the experiment config,
 #: implemented by ``repro.comparisons.run_<name>(cfg, out_dir) -> dict``.
-TASKS = ("compare_grid_bound", "compare_haesaert")
+TASKS = ("compare_grid_bound", "compare_haesaert", "paper")
 
 
 def run_task(task: str, cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
-    """Run a comparison experiment (Sections 6.3 and 6.4)."""
+    """Run a comparison experiment (Sections 6.3 and 6.4) or the whole paper."""
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}", key="task", fix=f"use one of {['synthesis', *TASKS]}")
+    if task == "paper":
+        return run_paper(cfg, out_dir)
     from . import comparisons
     return getattr(comparisons, f"run_{task}")(cfg, out_dir)
+
+
+def compose_experiment(name: str, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
+    """The composed config of ``experiment=<name>`` as a plain dict (inside or outside Hydra)."""
+    from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    args = [f"experiment={name}", *overrides]
+    if GlobalHydra.instance().is_initialized():
+        cfg = compose("config", overrides=args)
+    else:
+        with initialize_config_module("repro.conf", version_base="1.3"):
+            cfg = compose("config", overrides=args)
+    from .schemas import validate
+    validate(cfg)
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def run_paper(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
+    """Run every experiment of the paper, each tracked as a child run, then write the report."""
+    from .tracking import Tracker
+
+    records: dict[str, dict[str, Any]] = {}
+    base = Path(out_dir) if out_dir is not None else None
+    for name in cfg.get("experiments") or []:
+        sub = compose_experiment(str(name), list(cfg.get("overrides") or []))
+        sub["tracking"] = dict(cfg.get("tracking") or {})
+        sub_dir = None if base is None else base / str(name)
+        with Tracker(sub, sub_dir or Path.cwd(), nested=True) as tracker:
+            res = run_experiment(sub, sub_dir)
+            if sub_dir is not None:
+                tracker.log_results(res)
+        records[str(name)] = {"results": res, "run_dir": None if sub_dir is None else str(sub_dir)}
+    report_cfg = dict(cfg.get("report") or {})
+    summary = [f"ran {len(records)} experiments: {', '.join(records)}"]
+    if report_cfg.get("enabled", True):
+        from .report import build_report
+        paths = build_report(records, Path(report_cfg.get("dir") or "reports"),
+                             str(report_cfg.get("name") or "paper_reproduction"))
+        summary.append(f"report: {paths['md']} and {paths['html']}")
+    return {"experiment": "paper", "experiments": list(records), "summary": summary,
+            "metrics": {}}
 
 
 def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,

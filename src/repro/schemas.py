@@ -157,7 +157,7 @@ GROUPS: dict[str, type] = {
     "initial": InitialSchema, "cache": CacheSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
-TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report"}
+TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report", "overrides", "unreduced"}
 
 
 def register() -> None:

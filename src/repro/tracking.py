@@ -96,10 +96,14 @@ class Tracker:
     sweep_dir
         For a sweep job, the sweep directory: the parent run is created once
         per sweep (under a file lock) and this run becomes its child.
+    nested
+        Start as a child of the active run (the experiments of ``experiment=paper``).
     """
 
-    def __init__(self, cfg: Mapping, run_dir: Path, sweep_dir: Path | None = None):
+    def __init__(self, cfg: Mapping, run_dir: Path, sweep_dir: Path | None = None,
+                 nested: bool = False):
         tcfg = dict(cfg.get("tracking") or {})
+        self.nested = nested
         self.enabled = bool(tcfg.get("enabled", False))
         self.cfg, self.run_dir, self.sweep_dir = cfg, Path(run_dir), sweep_dir
         self.tcfg = tcfg
@@ -120,6 +124,7 @@ class Tracker:
         mlflow.set_experiment(name)
         parent = self._parent_run_id(mlflow) if self.sweep_dir is not None else None
         run = mlflow.start_run(run_name=str(self.cfg.get("name") or "run"), parent_run_id=parent,
+                               nested=self.nested,
                                tags={"repro.experiment": str(self.cfg.get("name")),
                                      "repro.run_dir": str(self.run_dir)})
         self.run_id = run.info.run_id

@@ -12,3 +12,11 @@ name: running_example_psi
 initial:
   x0: [3.8, 4.1, 2.9]
   x0_hat: null
+
+# Section 6.1: the abstraction without reduction, for the memory comparison (10⁶ states,
+# 1.25·10⁵ inputs, 10 adversary inputs).
+unreduced:
+  region: {lo: [-12.0, -12.0, -12.0], hi: [12.0, 12.0, 12.0]}
+  eta: [0.24, 0.24, 0.24]
+  u: {lo: [-1.5, -1.5, -1.5], hi: [1.5, 1.5, 1.5], eta: [0.06, 0.06, 0.06]}
+  w: {lo: [-0.5], hi: [0.5], eta: [0.1]}

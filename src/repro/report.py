@@ -1,0 +1,329 @@
+"""Reports that set the paper's claims beside the reproduction, with pass or fail.
+
+    python -m repro.report [--name paper_reproduction] [--out reports]
+
+reads the latest finished tracked run of every experiment named in the claims
+(``experiments/claims.yaml``) from MLflow and writes ``<out>/<name>.md`` and
+``.html`` with Tables 2, 4 and 5 (paper vs reproduction), the trajectory
+figures (Figures 5/6), value-function heatmaps per DFA state, Figure 9, the
+memory comparison and every claim that fails or finding that disagrees.
+``experiment=paper`` calls :func:`build_report` directly after its runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+import yaml
+
+PACKAGE_CLAIMS = Path(__file__).parent / "data" / "claims.yaml"
+
+
+def claims_path() -> Path:
+    """``experiments/claims.yaml`` of the working tree, else the copy shipped in the package."""
+    local = Path.cwd() / "experiments" / "claims.yaml"
+    return local if local.exists() else PACKAGE_CLAIMS
+
+
+def load_claims(path: Path | None = None) -> list[dict[str, Any]]:
+    """The claims as a list of mappings."""
+    with open(path or claims_path()) as fh:
+        return list(yaml.safe_load(fh)["claims"])
+
+
+def _dig(d: Mapping, dotted: str) -> Any:
+    cur: Any = d
+    for part in dotted.split("."):
+        if not isinstance(cur, Mapping) or part not in cur:
+            return None
+        cur = cur[part]
+    return cur
+
+
+def claim_value(claim: Mapping, record: Mapping | None) -> float | None:
+    """The reproduced value of a claim from a run record (results and run directory)."""
+    if record is None:
+        return None
+    if "path" in claim:
+        v = _dig(record["results"], claim["path"])
+        return None if v is None else float(v)
+    run_dir = record.get("run_dir")
+    if not run_dir or not (Path(run_dir) / claim["csv"]).exists():
+        return None
+    df = pd.read_csv(Path(run_dir) / claim["csv"])
+    if claim.get("reduce") == "min_gap":
+        return float((df["ours"] - df["haesaert"]).min())
+    for col, val in (claim.get("row") or {}).items():
+        df = df[df[col].astype(str) == str(val)]
+    if df.empty:
+        return None
+    return float(df.iloc[0][claim["column"]]) * float(claim.get("scale", 1.0))
+
+
+def check(claim: Mapping, value: float | None) -> bool | None:
+    """Whether the reproduced value supports the claim (None: not reproduced)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    paper, tol, kind = float(claim["paper"]), float(claim.get("tolerance", 0.0)), claim["check"]
+    if kind == "approx":
+        return abs(value - paper) <= tol + 1e-12 * max(1.0, abs(paper))
+    if kind == "rel":
+        return abs(value / paper - 1.0) <= tol
+    if kind == "at_least":
+        return value >= paper - tol
+    if kind == "at_most":
+        return value <= paper + tol
+    raise ValueError(f"unknown check {kind!r} in claim {claim.get('id')}")
+
+
+def evaluate(claims: list[Mapping], records: Mapping[str, Mapping]) -> pd.DataFrame:
+    """One row per claim: paper value, reproduced value, pass/fail."""
+    rows = []
+    for c in claims:
+        value = claim_value(c, records.get(c["experiment"]))
+        ok = check(c, value)
+        rows.append({"id": c["id"], "where": c.get("table", ""), "what": c.get("what", ""),
+                     "experiment": c["experiment"], "paper": c["paper"], "reproduced": value,
+                     "check": f"{c['check']} ± {c.get('tolerance', 0)}",
+                     "status": "not run" if ok is None else ("pass" if ok else "FAIL")})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------
+
+def _heatmaps(run_dir: Path, name: str, out: Path) -> Path | None:
+    vals = run_dir / "values.npz"
+    if not vals.exists():
+        return None
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = np.load(vals)
+    V, Q = data["V"], [str(q) for q in data["Q"]]
+    show = [i for i in range(len(Q)) if not (np.all(V[i] == V[i].flat[0]))] or list(range(len(Q)))
+    fig, axes = plt.subplots(1, len(show), figsize=(3.2 * len(show), 3.0), squeeze=False,
+                             sharey=True, constrained_layout=True)
+    for ax, i in zip(axes[0], show):
+        if V.ndim == 3:
+            c0, c1 = data["centers_0"], data["centers_1"]
+            im = ax.imshow(V[i].T, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
+                           extent=[c0[0], c0[-1], c1[0], c1[-1]])
+            ax.set_xlabel("x̂₁")
+            if ax is axes[0][0]:
+                ax.set_ylabel("x̂₂")
+        else:
+            ax.plot(data["centers_0"], V[i])
+            ax.set_ylim(-0.02, 1.02)
+            ax.set_xlabel("x̂")
+            im = None
+        ax.set_title(f"V_H(·, {Q[i]})", fontsize=9)
+    if V.ndim == 3 and im is not None:
+        fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    path = out / f"{name}_values.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _copy(src: Path, dst: Path) -> Path | None:
+    if not src.exists():
+        return None
+    shutil.copyfile(src, dst)
+    return dst
+
+
+# ---------------------------------------------------------------------------
+# the report
+# ---------------------------------------------------------------------------
+
+def _fmt(x: Any) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if isinstance(x, float):
+        return f"{x:.4g}" if abs(x) >= 1e-3 or x == 0 else f"{x:.3e}"
+    return str(x)
+
+
+def _md_table(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, row in df.iterrows():
+        lines.append("| " + " | ".join(_fmt(row[c]).replace("|", "\\|") for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "-C", str(Path(__file__).parent), "rev-parse", "--short", "HEAD"],
+                              capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except Exception:  # noqa: BLE001 - not a git checkout
+        return "unknown"
+
+
+def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_reproduction",
+                 claims: list[Mapping] | None = None) -> dict[str, Path]:
+    """Write ``<out>/<name>.md`` and ``.html`` (figures under ``<out>/figures``)."""
+    out = Path(out)
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    table = evaluate(claims or load_claims(), records)
+    n_pass = int((table.status == "pass").sum())
+    n_fail = int((table.status == "FAIL").sum())
+    n_skip = int((table.status == "not run").sum())
+    md = [f"# Paper reproduction: {name}", "",
+          f"Generated {_dt.datetime.now().isoformat(timespec='seconds')} from commit `{_git_commit()}` "
+          f"by `python -m repro experiment=paper` / `python -m repro.report`.", "",
+          f"**{n_pass} claims pass, {n_fail} fail, {n_skip} not run** "
+          f"(of {len(table)}; the claims are data in `experiments/claims.yaml`).", ""]
+    for where in dict.fromkeys(table["where"]):
+        part = table[table["where"] == where].drop(columns=["where"])
+        md += [f"## {where}", "", _md_table(part), ""]
+
+    md += ["## Guarantees in detail", ""]
+    rows = []
+    for exp, rec in records.items():
+        r = rec["results"]
+        if "guarantee" not in r:
+            continue
+        emp = r.get("empirical") or {}
+        ver = (r.get("relation") or {}).get("verification") or {}
+        rows.append({"experiment": exp, "x0": r["x0"], "x̂0": r["x0_hat"], "q̄0": r["q0_bar"],
+                     "ε": r["epsilon"], "δ": r["delta"], "relation valid": ver.get("valid"),
+                     "P_f": r["guarantee"], "P_f best x̂0": r["guarantee_best"],
+                     "P_e": emp.get("p"), "P_e 99% CI": None if not emp else
+                     f"[{emp['ci_low']:.5f}, {emp['ci_high']:.5f}]",
+                     "ms/step": emp.get("step_latency_ms")})
+    if rows:
+        md += [_md_table(pd.DataFrame(rows)), ""]
+
+    md += ["## Memory: the paper's dense kernel against what we store", ""]
+    mem = []
+    for exp, rec in records.items():
+        r = rec["results"]
+        if "memory_gib" not in r:
+            continue
+        m, s = r["memory_gib"], r["sizes"]
+        mem.append({"experiment": exp, "dense kernel (GiB, paper's count)": m["dense_kernel"],
+                    "band entries stored": s.get("kernel_band_entries"),
+                    "band memory (GiB, 8 B)": (s.get("kernel_band_entries") or 0) * 8 / 2**30,
+                    "peak RSS (GiB)": m.get("peak_rss"), "synthesis (s)": r["timings_s"].get("synthesis")})
+    if mem:
+        md += [_md_table(pd.DataFrame(mem)), ""]
+
+    md += ["## Figures", ""]
+    for exp, rec in records.items():
+        run_dir = Path(rec["run_dir"]) if rec.get("run_dir") else None
+        if run_dir is None:
+            continue
+        t = _copy(run_dir / "trajectories.png", figs / f"{exp}_trajectories.png")
+        if t is not None:
+            md += [f"### {exp}: closed-loop outputs (Figures 5/6)", "", f"![{exp}](figures/{t.name})", ""]
+        h = _heatmaps(run_dir, exp, figs)
+        if h is not None:
+            md += [f"### {exp}: value functions per DFA state", "", f"![{exp} values](figures/{h.name})", ""]
+        c = _copy(run_dir / "comparison.png", figs / f"{exp}_comparison.png")
+        if c is not None:
+            md += [f"### {exp} (Figure 9 / Section 6.3)", "", f"![{exp}](figures/{c.name})", ""]
+        if (run_dir / "comparison.csv").exists():
+            df = pd.read_csv(run_dir / "comparison.csv")
+            if len(df) <= 12:
+                md += [_md_table(df), ""]
+            else:
+                gap = (df["ours"] - df["haesaert"]) if {"ours", "haesaert"} <= set(df) else None
+                if gap is not None:
+                    md += [f"Gap ours − Haesaert over {len(df)} points: min {gap.min():.4g}, "
+                           f"mean {gap.mean():.4g}, max {gap.max():.4g}.", ""]
+
+    failed = table[table.status == "FAIL"]
+    md += ["## Where the paper and the computation disagree", ""]
+    if failed.empty:
+        md += ["No claim fails.", ""]
+    else:
+        for _, row in failed.iterrows():
+            md.append(f"- **{row['id']}** ({row['where']}, {row['what']}): paper {_fmt(row['paper'])}, "
+                      f"reproduced {_fmt(row['reproduced'])}.")
+        md.append("")
+    for f in sorted(Path("reports").glob("findings_*.md")) if Path("reports").exists() else []:
+        md.append(f"- See [{f.name}]({f.name}) for the findings of that stage.")
+    md.append("")
+
+    text = "\n".join(md)
+    md_path = out / f"{name}.md"
+    md_path.write_text(text)
+    import markdown
+
+    html = markdown.markdown(text, extensions=["tables"])
+    html_path = out / f"{name}.html"
+    html_path.write_text("<!doctype html><meta charset='utf-8'><title>" + name + "</title>"
+                         "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
+                         "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
+                         "img{max-width:100%}</style>" + html)
+    (out / f"{name}.claims.csv").write_text(table.to_csv(index=False))
+    return {"md": md_path, "html": html_path}
+
+
+def records_from_mlflow(experiments: list[str], tracking: Mapping | None = None) -> dict[str, dict]:
+    """The latest finished tracked run of each experiment: its results and run directory."""
+    import mlflow
+
+    from .tracking import DEFAULT_EXPERIMENT, tracking_uri
+
+    mlflow.set_tracking_uri(tracking_uri(tracking))
+    client = mlflow.tracking.MlflowClient()
+    exp = client.get_experiment_by_name(str((tracking or {}).get("experiment") or DEFAULT_EXPERIMENT))
+    if exp is None:
+        return {}
+    records: dict[str, dict] = {}
+    for name in experiments:
+        runs = client.search_runs([exp.experiment_id],
+                                  filter_string=f"tags.`repro.experiment` = '{name}' and attributes.status = 'FINISHED'",
+                                  order_by=["attributes.start_time DESC"], max_results=1)
+        if not runs:
+            continue
+        run = runs[0]
+        run_dir = Path(run.data.tags.get("repro.run_dir", ""))
+        if not (run_dir / "results.json").exists():
+            run_dir = Path(tempfile.mkdtemp(prefix=f"repro-{name}-"))
+            client.download_artifacts(run.info.run_id, "", str(run_dir))
+        if (run_dir / "results.json").exists():
+            records[name] = {"results": json.loads((run_dir / "results.json").read_text()),
+                             "run_dir": str(run_dir), "run_id": run.info.run_id}
+    return records
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m repro.report``."""
+    parser = argparse.ArgumentParser(description="Write the paper-vs-reproduction report from tracked runs.")
+    parser.add_argument("--name", default="paper_reproduction")
+    parser.add_argument("--out", default="reports")
+    parser.add_argument("--claims", default=None, help="claims file (default experiments/claims.yaml)")
+    args = parser.parse_args(argv)
+    claims = load_claims(Path(args.claims) if args.claims else None)
+    names = list(dict.fromkeys(c["experiment"] for c in claims))
+    records = records_from_mlflow(names)
+    if not records:
+        print("repro.report: no tracked runs found; run `python -m repro experiment=paper` first",
+              file=sys.stderr)
+        return 2
+    paths = build_report(records, Path(args.out), args.name, claims)
+    print(f"wrote {paths['md']} and {paths['html']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
