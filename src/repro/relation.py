@@ -771,7 +771,7 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     margins: dict[str, float] = {}
     lam_M = np.linalg.eigvalsh(_sym(M))
     margins["M_positive_definite"] = float(lam_M[0])
-    margins["M_symmetric"] = -float(np.max(np.abs(M - M.T)))
+    margins["M_symmetric"] = 0.0 - float(np.max(np.abs(M - M.T))) + 0.0
     margins["M_succeq_CtC"] = float(np.linalg.eigvalsh(_sym(M) - game.C.T @ game.C)[0])
     out: dict[str, Any] = {"margins": margins}
     if lam_M[0] <= 0:
