@@ -345,14 +345,7 @@ class GaussianGridKernel:
         return None
 
     def _outside_mass(self, means: np.ndarray) -> np.ndarray:
-        log_inside = np.zeros(self.n_means)
-        for k in range(self.grid.dim):
-            a = (self.grid.box.lo[k] - means[:, k]) / self.sigma[k]
-            b = (self.grid.box.hi[k] - means[:, k]) / self.sigma[k]
-            outside = ndtr(a) + ndtr(-b)
-            with np.errstate(divide="ignore"):
-                log_inside += np.log1p(-np.minimum(outside, 1.0))
-        return -np.expm1(log_inside)
+        return outside_mass(self.grid, means, self.sigma)
 
     # evaluation -------------------------------------------------------------
     @property
@@ -416,6 +409,18 @@ def shift_axes(game: Game) -> list[int]:
     """
     return [k for k in range(game.s)
             if game.A[k, k] == 1.0 and not (game.E[k, 0] != 0 and game.F[0, k] != 0)]
+
+
+def outside_mass(grid: UniformGrid, means: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """T̂(φ | μ) = 1 − Π_k P(μ_k + σ_k ς_k ∈ [lo_k, hi_k]), computed from the tails (no cancellation)."""
+    log_inside = np.zeros(means.shape[0])
+    for k in range(grid.dim):
+        a = (grid.box.lo[k] - means[:, k]) / sigma[k]
+        b = (grid.box.hi[k] - means[:, k]) / sigma[k]
+        outside = ndtr(a) + ndtr(-b)
+        with np.errstate(divide="ignore"):
+            log_inside += np.log1p(-np.minimum(outside, 1.0))
+    return -np.expm1(log_inside)
 
 
 def _mean_coordinates(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -548,8 +553,8 @@ class Abstraction:
             shape[k] = -1
             probs = probs * pk.reshape(means.shape[:3] + tuple(shape))
         inside = probs.reshape(means.shape[:3] + (-1,))
-        phi = 1.0 - inside.sum(axis=-1, keepdims=True)
-        return np.concatenate([inside, phi], axis=-1)
+        phi = outside_mass(self.grid, means.reshape(-1, self.grid.dim), self.sigma)
+        return np.concatenate([inside, phi.reshape(means.shape[:3] + (1,))], axis=-1)
 
     def dense_kernel_entries(self) -> int:
         """|X̂|² · |Û′| · |Ŵ|, the entries of the dense kernel as the paper counts them."""

@@ -72,6 +72,25 @@ def metrics_of(results: Mapping) -> dict[str, float]:
     return keep
 
 
+def _open_store(uri: str, experiment: str) -> None:
+    """Point MLflow at ``uri`` and make ``experiment`` current, creating both at most once.
+
+    Parallel sweep jobs would otherwise race to create the sqlite schema and the
+    experiment; a lock file per store serialises that first contact.
+    """
+    import hashlib
+    import tempfile
+
+    import mlflow
+
+    lock = Path(tempfile.gettempdir()) / f"repro-mlflow-{hashlib.sha1(uri.encode()).hexdigest()[:16]}.lock"
+    with _file_lock(lock):
+        mlflow.set_tracking_uri(uri)
+        if mlflow.get_experiment_by_name(experiment) is None:
+            mlflow.create_experiment(experiment, artifact_location=(Path.cwd() / "mlruns").resolve().as_uri())
+        mlflow.set_experiment(experiment)
+
+
 @contextlib.contextmanager
 def _file_lock(path: Path) -> Iterator[None]:
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -116,12 +135,8 @@ class Tracker:
 
         logging.getLogger("mlflow").setLevel(logging.WARNING)
         logging.getLogger("alembic").setLevel(logging.WARNING)
-        mlflow.set_tracking_uri(tracking_uri(self.tcfg))
         name = str(self.tcfg.get("experiment") or DEFAULT_EXPERIMENT)
-        if mlflow.get_experiment_by_name(name) is None:
-            with contextlib.suppress(Exception):  # another job may have created it meanwhile
-                mlflow.create_experiment(name, artifact_location=(Path.cwd() / "mlruns").resolve().as_uri())
-        mlflow.set_experiment(name)
+        _open_store(tracking_uri(self.tcfg), name)
         parent = self._parent_run_id(mlflow) if self.sweep_dir is not None else None
         run = mlflow.start_run(run_name=str(self.cfg.get("name") or "run"), parent_run_id=parent,
                                nested=self.nested,
@@ -191,12 +206,7 @@ def record_failure(argv: list[str], message: str, cfg: Mapping | None = None) ->
     import mlflow
 
     logging.getLogger("mlflow").setLevel(logging.WARNING)
-    mlflow.set_tracking_uri(tracking_uri(cfg))
-    if mlflow.get_experiment_by_name(DEFAULT_EXPERIMENT) is None:
-        with contextlib.suppress(Exception):
-            mlflow.create_experiment(DEFAULT_EXPERIMENT,
-                                     artifact_location=(Path.cwd() / "mlruns").resolve().as_uri())
-    mlflow.set_experiment(DEFAULT_EXPERIMENT)
+    _open_store(tracking_uri(cfg), DEFAULT_EXPERIMENT)
     with mlflow.start_run(run_name="refused: " + " ".join(argv)[:200]) as run:
         mlflow.log_param("overrides", " ".join(argv)[:MAX_PARAM_CHARS])
         mlflow.set_tag("error", message[:5000])

@@ -1,0 +1,106 @@
+"""The framework: configs compose and validate, user YAML experiments, sweeps, MLflow, reports."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from repro.abstraction import abstraction_from_config
+from repro.automata import Spec
+from repro.errors import ConfigError
+from repro.models import Game
+from repro.reduction import reduction_from_config
+from repro.schemas import validate
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "src" / "repro" / "conf"
+EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
+SYNTHESIS = ["quadrotor_psi1", "quadrotor_psi2", "quadrotor_psi3", "running_example_psi"]
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_composes_validates_and_instantiates(name, compose_config):
+    cfg = compose_config([f"experiment={name}"])
+    validate(cfg)
+    if (cfg.get("task") or "synthesis") != "synthesis":
+        return
+    game = Game.from_config(cfg.model)
+    red = reduction_from_config(game, cfg.reduction)
+    spec = Spec.from_config(cfg.spec)
+    ab = abstraction_from_config(red.game_r, cfg.abstraction)
+    assert ab.grid.size > 0 and spec.horizon > 0 and game.s == np.size(cfg.initial.x0)
+
+
+@pytest.mark.parametrize("override,key", [
+    ("model.nonlinearity=1.5", None),
+    ("+model.foo=1", "model.foo"),
+    ("+bar=1", "bar"),
+])
+def test_schema_refuses_unknown_keys(override, key, compose_config):
+    cfg = compose_config(["experiment=quadrotor_psi1", override])
+    if key is None:
+        validate(cfg)  # a float is a valid string for OmegaConf: refused later, by the model
+        return
+    with pytest.raises(ConfigError) as err:
+        validate(cfg)
+    assert err.value.key == key
+
+
+def cli(args, cwd, env):
+    return subprocess.run([sys.executable, "-m", "repro", *args], cwd=cwd, capture_output=True,
+                          text=True, env=env, timeout=900)
+
+
+def test_user_experiment_in_own_folder(tmp_path):
+    """The README's worked example: a new model and spec written in YAML only."""
+    env = dict(os.environ)
+    proc = cli(["--config-dir", str(ROOT / "examples" / "user_config"), "experiment=lane_keeping",
+                "tracking=none", "spec.horizon=5", "validation.n_runs=2000", f"hydra.run.dir={tmp_path / 'run'}"],
+               tmp_path, env)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert res["experiment"] == "lane_keeping" and res["relation"]["source"] == "sdp"
+    assert res["relation"]["verification"]["valid"] is True
+    assert res["empirical"]["ci_high"] >= res["guarantee"]
+
+
+def test_sweep_tracking_and_report(tmp_path):
+    """A miniature sweep of every synthesis experiment, tracked in sqlite, then the report."""
+    import mlflow
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    env = dict(os.environ, MLFLOW_TRACKING_URI=uri)
+    proc = cli(["-m", f"experiment={','.join(SYNTHESIS)}", "spec.horizon=2", "validation.n_runs=500",
+                "validation.latency_steps=10", f"hydra.sweep.dir={tmp_path / 'sweep'}"], tmp_path, env)
+    assert proc.returncode == 0, proc.stderr
+    mlflow.set_tracking_uri(uri)
+    runs = mlflow.search_runs(experiment_names=["repro"])
+    parents = runs[runs["tags.mlflow.parentRunId"].isna()]
+    children = runs[runs["tags.mlflow.parentRunId"].notna()]
+    assert len(parents) == 1 and len(children) == len(SYNTHESIS)
+    assert set(children["tags.repro.experiment"]) == set(SYNTHESIS)
+    assert (children["status"] == "FINISHED").all()
+    assert children["metrics.P_f"].between(0, 1).all() and "params.spec.horizon" in children
+    client = mlflow.tracking.MlflowClient()
+    names = {a.path for a in client.list_artifacts(children.iloc[0]["run_id"])}
+    assert {"results.json", "values.npz", "policy.npz", ".hydra"} <= names
+    # a refused run is tracked as FAILED with its message
+    bad = cli(["experiment=quadrotor_psi3", "initial.x0=[9.0,9.0]", "validation.n_runs=10",
+               f"hydra.run.dir={tmp_path / 'bad'}"], tmp_path, env)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    runs = mlflow.search_runs(experiment_names=["repro"])
+    failed = runs[runs["status"] == "FAILED"]
+    assert len(failed) == 1 and "initial" in failed.iloc[0]["tags.error"]
+    # the report reads the tracked runs back
+    rep = subprocess.run([sys.executable, "-m", "repro.report", "--out", str(tmp_path / "reports"),
+                          "--claims", str(ROOT / "experiments" / "claims.yaml")],
+                         cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
+    assert rep.returncode == 0, rep.stderr
+    md = (tmp_path / "reports" / "paper_reproduction.md").read_text()
+    assert "## Table 2" in md and "pass" in md and "quadrotor_psi3" in md
+    assert (tmp_path / "reports" / "paper_reproduction.html").exists()
+    assert (tmp_path / "reports" / "figures" / "quadrotor_psi1_values.png").exists()
