@@ -46,7 +46,7 @@ def test_compare_haesaert_miniature(compose_config, tmp_path):
 
 
 def test_compare_haesaert_sdp_relation(compose_config):
-    cfg = compose_config(["experiment=compare_haesaert", "relation=sdp", "comparison.x_tilde=[-5.0,0.0,5.0]",
+    cfg = compose_config(["experiment=compare_haesaert", "relation=sdp", "comparison.x_tilde.n=3",
                           "spec.horizon=10", "relation.n_kappa=6", "relation.n_refine=2"])
     res = run_compare_haesaert(cfg, None)
     assert res["relation"]["source"] != "paper_comparison" and res["delta"] == pytest.approx(0.1)
