@@ -226,12 +226,12 @@ def _shift_correlate(T, parent, start0, probs, n_index, out2):  # pragma: no cov
 
 
 @numba.njit(parallel=True, cache=True)
-def _gather_shift(out2, key, index, out):  # pragma: no cover - compiled
-    """out[b, m] = out2[b, index[m], key[m]]."""
+def _gather_shift(out2, key, index, v_phi, phi_mass, out):  # pragma: no cover - compiled
+    """out[b, m] = out2[b, index[m], key[m]] + v_phi[b] · phi_mass[m]."""
     B = out.shape[0]
     for m in numba.prange(key.shape[0]):
         for b in range(B):
-            out[b, m] = out2[b, index[m], key[m]]
+            out[b, m] = out2[b, index[m], key[m]] + v_phi[b] * phi_mass[m]
 
 
 @dataclass
@@ -273,6 +273,7 @@ class GaussianGridKernel:
                  shift: dict[int, tuple[np.ndarray, np.ndarray]] | None = None):
         means = np.asarray(means, dtype=float)
         self.shift = shift or {}
+        self._buffers: dict[str, np.ndarray] = {}
         if means.ndim != 2 or means.shape[1] != grid.dim:
             raise DimensionError(f"means have shape {means.shape}, expected (N, {grid.dim})")
         self.grid = grid
@@ -369,36 +370,48 @@ class GaussianGridKernel:
             Shape ``(B, N)``: Σ_cells V T̂ + v_phi · T̂(φ | μ).
         """
         V = np.asarray(V, dtype=float)
+        v_phi = np.ascontiguousarray(v_phi, dtype=float)
         B = V.shape[0]
         # Bring the axes into contraction order: order[0] outermost, order[-1] innermost.
-        T = np.transpose(V, (0, *[1 + k for k in self.order]))
+        T = np.ascontiguousarray(np.transpose(V, (0, *[1 + k for k in self.order])))
         shape = [self.grid.shape[k] for k in self.order]
-        prefix = B * int(np.prod(shape[:-1]))
-        T = np.ascontiguousarray(T).reshape(prefix, 1, shape[-1])
+        T = T.reshape(B * int(np.prod(shape[:-1])), 1, shape[-1])
         for i, step in enumerate(self.steps):
-            if step.key is not None:
+            if step.key is not None:  # final step along a shift axis, φ added in the gather
                 n_index = self.grid.shape[step.axis]
-                out2 = np.empty((T.shape[0], n_index, step.probs.shape[0]))
+                out2 = self._buffer("corr", (T.shape[0], n_index, step.probs.shape[0]))
                 _shift_correlate(T, step.parent, step.start, step.probs, n_index, out2)
                 out = np.empty((T.shape[0], step.key.size))
-                _gather_shift(out2, step.key, step.index, out)
-                T = out
-                break
+                _gather_shift(out2, step.key, step.index, v_phi, self.phi_mass, out)
+                return out
+            last = i + 1 == len(self.steps)
+            if step.dense is not None and not last:
+                # first step on a short axis: BLAS, written straight into the next step's layout
+                n_next = shape[-(i + 2)]
+                T = np.matmul(step.dense, T.reshape(-1, n_next, shape[-1]).transpose(0, 2, 1))
+                continue
             if step.dense is not None:
-                out = T[:, 0, :] @ step.dense.T   # first step, short axis: BLAS beats the band
+                out = T[:, 0, :] @ step.dense.T
             else:
                 out = np.empty((T.shape[0], step.probs.shape[0]))
                 _band_contract(T, step.parent, step.start, step.probs, out)
-            if i + 1 < len(self.steps):
+            if not last:
                 n_next = shape[-(i + 2)]
-                T = out.reshape(-1, n_next, out.shape[1]).transpose(0, 2, 1)
-                T = np.ascontiguousarray(T)
+                T = np.ascontiguousarray(out.reshape(-1, n_next, out.shape[1]).transpose(0, 2, 1))
             else:
                 T = out
         values = T.reshape(B, -1)
         if self.final_key is not None:
             values = values[:, self.final_key]
-        return values + np.asarray(v_phi, dtype=float)[:, None] * self.phi_mass[None, :]
+        return values + v_phi[:, None] * self.phi_mass[None, :]
+
+    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """A scratch array reused across calls (no page faults in the Bellman loop)."""
+        buf = self._buffers.get(name)
+        if buf is None or buf.shape != shape:
+            buf = np.empty(shape)
+            self._buffers[name] = buf
+        return buf
 
 
 def shift_axes(game: Game) -> list[int]:

@@ -77,7 +77,7 @@ class SpecSchema:
 @dataclass
 class AbstractionSchema:
     region: BoxSchema = field(default_factory=BoxSchema)
-    eta: List[float] = field(default_factory=list)
+    eta: Any = None   # a number (same on every axis) or one per axis
     u: Optional[InputGridSchema] = None
     w: Optional[InputGridSchema] = None
 

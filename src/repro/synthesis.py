@@ -28,6 +28,7 @@ from typing import Any
 
 import numba
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 from .abstraction import Abstraction
@@ -169,28 +170,30 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     dead_value = 0.0
 
     show = progress_enabled() if progress is None else progress
-    for n in tqdm(range(H), desc=f"Bellman {spec.name}", disable=not show, leave=False):
-        k = H - n - 1
-        dead_value = (1 - delta) * dead_value + (0.0 if satisfaction else delta)
-        if live_idx.size:
-            candidates = np.where(nbh_live, V.T[:, None, :], fill)      # (n_x, L, q')
-            V_eff = (candidates.min(axis=2) if satisfaction else candidates.max(axis=2)).T
-            V_eff_phi = V_phi[phi_next[live_idx]]
-            E = abstraction.expect(V_eff, V_eff_phi)                   # (L, n_x, n_u, n_w)
-            offset = 0.0 if satisfaction else delta
-            _saddle(E, 1.0 - delta, offset, satisfaction, V_live, u_star, w_star)
-            V_phi_live = (1 - delta) * V_eff_phi + offset
-            policy[k, live_idx] = u_star
-            if adversary is not None:
-                adversary[k, live_idx] = w_star
-        V_new = np.empty_like(V)
-        V_phi_new = np.empty_like(V_phi)
-        V_new[accepting], V_phi_new[accepting] = 1.0, 1.0
-        V_new[dead], V_phi_new[dead] = dead_value, dead_value
-        if live_idx.size:
-            V_new[live_idx] = V_live
-            V_phi_new[live_idx] = V_phi_live
-        V, V_phi = V_new, V_phi_new
+    # BLAS threads spin after each call and starve the compiled kernels: one is enough here.
+    with threadpool_limits(limits=1, user_api="blas"):
+        for n in tqdm(range(H), desc=f"Bellman {spec.name}", disable=not show, leave=False):
+            k = H - n - 1
+            dead_value = (1 - delta) * dead_value + (0.0 if satisfaction else delta)
+            if live_idx.size:
+                candidates = np.where(nbh_live, V.T[:, None, :], fill)      # (n_x, L, q')
+                V_eff = (candidates.min(axis=2) if satisfaction else candidates.max(axis=2)).T
+                V_eff_phi = V_phi[phi_next[live_idx]]
+                E = abstraction.expect(V_eff, V_eff_phi)                   # (L, n_x, n_u, n_w)
+                offset = 0.0 if satisfaction else delta
+                _saddle(E, 1.0 - delta, offset, satisfaction, V_live, u_star, w_star)
+                V_phi_live = (1 - delta) * V_eff_phi + offset
+                policy[k, live_idx] = u_star
+                if adversary is not None:
+                    adversary[k, live_idx] = w_star
+            V_new = np.empty_like(V)
+            V_phi_new = np.empty_like(V_phi)
+            V_new[accepting], V_phi_new[accepting] = 1.0, 1.0
+            V_new[dead], V_phi_new[dead] = dead_value, dead_value
+            if live_idx.size:
+                V_new[live_idx] = V_live
+                V_phi_new[live_idx] = V_phi_live
+            V, V_phi = V_new, V_phi_new
 
     return SynthesisResult(problem=spec.problem, V=V, V_phi=V_phi, policy=policy,
                            adversary=adversary, epsilon=float(epsilon), delta=float(delta),

@@ -1,0 +1,84 @@
+"""Every bad input through the command line: exit 2, a message naming the key, no traceback,
+the MLflow run FAILED with that message, and nothing tracked or cached lost."""
+
+import os
+import pickle  # noqa: F401 - used in the last test
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PSI3 = ["experiment=quadrotor_psi3", "spec.horizon=2", "validation.n_runs=200"]
+BAD = {
+    "non-total DFA": (PSI3 + ["~spec.transitions.q1"], "spec.transitions"),
+    "non-deterministic DFA": (PSI3 + ["spec.transitions.q0.p1=[q0,q1]"], "spec.transitions.q0.p1"),
+    "overlapping labels": (PSI3 + ["spec.labels.p1=[-0.2, 0.2]"], "spec.letters"),
+    "labels leave outputs uncovered": (PSI3 + ["spec.labels.p4=(0.9, inf)"], "spec.letters"),
+    "image conditions violated": (["experiment=running_example_psi", "validation.n_runs=200",
+                                   "model.B=[[1.0,0,0],[0,0,0],[0,0,0]]"], "im"),
+    "unstabilisable pair": (PSI3 + ["relation=sdp", "+relation.u_prime={lo:[-0.12],hi:[0.12]}",
+                                    "model.B=[[0.0],[0.0]]"], "stabil"),
+    "grid step does not divide region": (PSI3 + ["abstraction.eta=[0.03,0.02]"], "abstraction.eta"),
+    "x0 outside the region": (PSI3 + ["initial.x0=[5.0,5.0]", "initial.x0_hat=null"], "initial.x0"),
+    "x0 related to no abstract state": (PSI3 + ["initial.x0_hat=[0.5,0.3]"], "initial.x0_hat"),
+    "infeasible relation search": (PSI3 + ["relation=sdp", "+relation.u_prime={lo:[-0.24],hi:[0.24]}",
+                                           "relation.eps_range=[0.01,0.02]"], "relation"),
+    "unknown config key": (PSI3 + ["+model.gain=3"], "model.gain"),
+    "wrong type": (PSI3 + ["validation.n_runs=many"], "validation.n_runs"),
+    "unknown experiment": (["experiment=quadrotor_psi9"], "experiment"),
+}
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """One MLflow store and cache for the whole module, with one good run already in it."""
+    root = tmp_path_factory.mktemp("bad")
+    env = dict(os.environ, MLFLOW_TRACKING_URI=f"sqlite:///{root / 'mlflow.db'}",
+               REPRO_CACHE_DIR=str(root / "cache"))
+    good = subprocess.run([sys.executable, "-m", "repro", *PSI3, f"hydra.run.dir={root / 'good'}"],
+                          cwd=root, env=env, capture_output=True, text=True, timeout=600)
+    assert good.returncode == 0, good.stderr
+    cache = {p: p.read_bytes() for p in (root / "cache").rglob("*.pkl")}
+    assert cache
+    return root, env, cache
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_is_refused_clearly(case, store):
+    root, env, _ = store
+    args, key = BAD[case]
+    proc = subprocess.run([sys.executable, "-m", "repro", *args, f"hydra.run.dir={root / case.replace(' ', '_')}"],
+                          cwd=root, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("repro: error:") and key in proc.stderr, proc.stderr
+    assert "Fix:" in proc.stderr
+
+
+def test_failures_tracked_and_nothing_lost(store):
+    import mlflow
+
+    root, env, cache = store
+    mlflow.set_tracking_uri(env["MLFLOW_TRACKING_URI"])
+    runs = mlflow.search_runs(experiment_names=["repro"])
+    failed = runs[runs.status == "FAILED"]
+    assert len(failed) >= len(BAD) - 1   # every refused run is tracked (order of tests aside)
+    assert failed["tags.error"].str.contains("Fix:").all()
+    finished = runs[runs.status == "FINISHED"]
+    assert len(finished) == 1 and finished.iloc[0]["metrics.P_f"] >= 0
+    for path, content in cache.items():
+        assert path.read_bytes() == content
+
+
+def test_corrupt_cache_entry_is_recomputed(store, tmp_path):
+    root, env, cache = store
+    entry = next(iter(cache))
+    entry.write_bytes(b"not a pickle")
+    proc = subprocess.run([sys.executable, "-m", "repro", *PSI3, "tracking=none",
+                           f"hydra.run.dir={tmp_path / 'again'}"], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "corrupt" in proc.stderr
+    import pickle
+    assert pickle.loads(entry.read_bytes()) is not None   # replaced by a valid entry
