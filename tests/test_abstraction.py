@@ -59,7 +59,6 @@ def test_rows_are_probability_distributions():
 
 
 def test_far_outside_mass_goes_to_phi():
-    game = quadrotor_game()
     grid = UniformGrid(Box([-0.1, -0.1], [0.1, 0.1]), [0.02, 0.02])
     kernel = GaussianGridKernel(grid, np.array([[5.0, 5.0], [0.0, 0.0]]), np.array([0.02, 0.02]))
     out = kernel.expect(np.ones((1, *grid.shape)), np.zeros(1))[0]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from repro.automata import DFA, Interval, Labelling, Region, Spec
+from repro.automata import Interval, Labelling, Spec
 from repro.errors import SpecError
 
 PSI3 = dict(

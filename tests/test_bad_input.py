@@ -5,7 +5,6 @@ import os
 import pickle  # noqa: F401 - used in the last test
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -80,5 +79,4 @@ def test_corrupt_cache_entry_is_recomputed(store, tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "corrupt" in proc.stderr
-    import pickle
     assert pickle.loads(entry.read_bytes()) is not None   # replaced by a valid entry

@@ -116,7 +116,6 @@ def ours_policy_bruteforce(ab: Abstraction, spec: Spec, eps: float, delta: float
     T = ab.dense_kernel()[:, :, 0, :]
     n_x = T.shape[0]
     dfa = spec.dfa
-    nq = dfa.n_states
     acc = dfa.accepting_mask()
     tau_bar = neighbourhood_sets(ab, spec, eps)
     phi_next = dfa.delta[:, spec.phi_letter]

@@ -13,7 +13,7 @@ from scipy.stats import chi2
 from repro.errors import RelationError
 from repro.models import Box, Game
 from repro.reduction import identity_reduction, reduce_game, reduced_noise
-from repro.relation import (CHI2_READINGS, SDP_STATUSES, Relation, RelationSDP, chi2_radius,
+from repro.relation import (CHI2_READINGS, SDP_STATUSES, RelationSDP, chi2_radius,
                             check_stabilisable, constraint_polytope, find_relation, gamma_terms,
                             input_constraint_alphas, paper_case, relation_from_config, remove_redundant,
                             verify_relation)
@@ -200,7 +200,7 @@ def test_verifier_rejects_perturbations(quad, quad_relation):
 
 def test_input_margin_against_sampling(quad, quad_relation):
     """The support-function margin of Cd.3 matches sampling the ellipsoid boundary."""
-    rel, g = quad_relation, quad["game"]
+    rel = quad_relation
     Lc = np.linalg.cholesky(rel.M)
     th = np.linspace(0, 2 * np.pi, 200001)
     xbar = rel.epsilon * np.linalg.solve(Lc.T, np.stack([np.cos(th), np.sin(th)])).T

@@ -42,7 +42,8 @@ def content_key(*parts: Any) -> str:
 
 
 @contextlib.contextmanager
-def _locked(path: Path) -> Iterator[None]:
+def file_lock(path: Path) -> Iterator[None]:
+    """An exclusive advisory lock held on ``path`` (created if missing)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
@@ -96,7 +97,7 @@ def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None =
     hit, value = _load(path)
     if hit:
         return value, True
-    with _locked(path.with_suffix(".lock")):
+    with file_lock(path.with_suffix(".lock")):
         hit, value = _load(path)  # another job may have written it meanwhile
         if hit:
             return value, True

@@ -36,7 +36,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import time
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -366,7 +365,7 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
             ecfg["spec"] = {**ecfg["spec"], "horizon": int(h_override)}
         with timer.stage(f"{prop}.setup"):
             st = build_setup(ecfg)
-        game, spec, ab, rel = st.game, st.spec, st.abstraction, st.relation
+        game, spec, ab = st.game, st.spec, st.abstraction
         sigma = independent_noise_sigma(game.R)
         lengths = ab.grid.box.hi - ab.grid.box.lo
         eta = np.asarray(cmp_cfg.get("eta") or ab.grid.eta, float)

@@ -492,7 +492,6 @@ class RelationSDP:
 
     def solve(self, kappa: float, epsilon: float) -> SDPResult:
         """Solve for fixed (κ, ε); returns M = M̄⁻¹, K = K̄M, L = L̄M when solved."""
-        cp = self.cp
         self.params[0].value = float(kappa)
         self.params[1].value = 1.0 / float(epsilon) ** 2
         t0 = time.perf_counter()

@@ -11,13 +11,13 @@ See it all with ``mlflow ui --backend-store-uri sqlite:///mlflow.db``.
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
 import logging
 import os
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
+
+from .cache import file_lock
 
 DEFAULT_EXPERIMENT = "repro"
 MAX_PARAM_CHARS = 500
@@ -84,22 +84,11 @@ def _open_store(uri: str, experiment: str) -> None:
     import mlflow
 
     lock = Path(tempfile.gettempdir()) / f"repro-mlflow-{hashlib.sha1(uri.encode()).hexdigest()[:16]}.lock"
-    with _file_lock(lock):
+    with file_lock(lock):
         mlflow.set_tracking_uri(uri)
         if mlflow.get_experiment_by_name(experiment) is None:
             mlflow.create_experiment(experiment, artifact_location=(Path.cwd() / "mlruns").resolve().as_uri())
         mlflow.set_experiment(experiment)
-
-
-@contextlib.contextmanager
-def _file_lock(path: Path) -> Iterator[None]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 class Tracker:
@@ -149,7 +138,7 @@ class Tracker:
 
     def _parent_run_id(self, mlflow) -> str:
         marker = self.sweep_dir / ".mlflow_parent"
-        with _file_lock(self.sweep_dir / ".mlflow_lock"):
+        with file_lock(self.sweep_dir / ".mlflow_lock"):
             if marker.exists():
                 return marker.read_text().strip()
             client = mlflow.tracking.MlflowClient()
