@@ -104,3 +104,27 @@ def test_sweep_tracking_and_report(tmp_path):
     assert "## Table 2" in md and "pass" in md and "quadrotor_psi3" in md
     assert (tmp_path / "reports" / "paper_reproduction.html").exists()
     assert (tmp_path / "reports" / "figures" / "quadrotor_psi1_values.png").exists()
+
+
+def test_paper_task_in_miniature(compose_config, tmp_path, monkeypatch):
+    """experiment=paper: sub-experiments as child runs, then the report (miniature)."""
+    import mlflow
+
+    from repro.pipeline import run_experiment
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    cfg = compose_config(["experiment=paper", "experiments=[quadrotor_psi3,compare_haesaert]",
+                          'overrides=["validation.n_runs=300","spec.horizon=3","validation.latency_steps=10"]',
+                          f"report.dir={tmp_path / 'reports'}"])
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_experiment("repro")
+    with mlflow.start_run(run_name="paper"):
+        res = run_experiment(cfg, tmp_path / "run")
+    assert res["experiments"] == ["quadrotor_psi3", "compare_haesaert"]
+    md = (tmp_path / "reports" / "paper_reproduction.md").read_text()
+    assert "Figure 9" in md and "quadrotor_psi3" in md
+    assert (tmp_path / "run" / "compare_haesaert" / "comparison.csv").exists()
+    runs = mlflow.search_runs(experiment_names=["repro"])
+    assert runs["tags.mlflow.parentRunId"].notna().sum() == 2

@@ -286,6 +286,7 @@ class GaussianGridKernel:
             key = self._plan_axis(axis, means[:, axis], key)
         self.final_key = key  # None: the last step is already in the order of the means
         self.phi_mass = self._outside_mass(means)
+        self._check_probabilities()
 
     # planning ---------------------------------------------------------------
     @staticmethod
@@ -347,6 +348,15 @@ class GaussianGridKernel:
 
     def _outside_mass(self, means: np.ndarray) -> np.ndarray:
         return outside_mass(self.grid, means, self.sigma)
+
+    def _check_probabilities(self) -> None:
+        """No NaN, negative or >1 probability may reach the operators."""
+        for step in self.steps:
+            if not (np.all(np.isfinite(step.probs)) and np.all(step.probs >= 0) and np.all(step.probs <= 1)):
+                raise NoiseError("the abstraction produced cell probabilities outside [0, 1] or NaN",
+                                 key="model", fix="check the model for non-finite or huge coefficients")
+        if not (np.all(np.isfinite(self.phi_mass)) and np.all((self.phi_mass >= 0) & (self.phi_mass <= 1))):
+            raise NoiseError("the abstraction produced an exit probability to φ outside [0, 1]", key="model")
 
     # evaluation -------------------------------------------------------------
     @property

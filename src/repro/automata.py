@@ -119,8 +119,12 @@ class Region:
         """From a string (q = 1) or a list of q strings."""
         if isinstance(item, str):
             sides = (Interval.parse(item),)
-        else:
+        elif isinstance(item, (list, tuple)) and all(isinstance(t, str) for t in item):
             sides = tuple(Interval.parse(t) for t in item)
+        else:
+            raise SpecError(f"cannot read the region {item!r}", key="spec.letters",
+                            fix="write a region as an interval string like \"[-0.7, 0.7]\" "
+                                "(quote it on the command line) or a list of such strings")
         if len(sides) != q:
             raise SpecError(f"region {item!r} has {len(sides)} sides, the output has {q}",
                             key="spec.letters")

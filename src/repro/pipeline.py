@@ -131,8 +131,12 @@ def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
         best_cell=best, best_value=float(values[best]), related_cells=int(related.sum()))
 
 
-def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction) -> Relation:
-    """The relation of the run: published (``M`` given) or found by Algorithm 1."""
+def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
+                   solver: str | None = None) -> Relation:
+    """The relation of the run: published (``M`` given) or found by Algorithm 1.
+
+    ``solver`` is the ``solver`` group's choice; ``relation.solver`` overrides it.
+    """
     if cfg.get("M") is not None:
         return relation_from_config(cfg)
     if cfg.get("eps_range") is None:
@@ -144,7 +148,7 @@ def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: 
         w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
         M_tilde=cfg.get("M_tilde", 1.0), eps_tilde=float(cfg.get("eps_tilde", 0.05)),
         delta=float(cfg["delta"]), eps_range=list(cfg["eps_range"]),
-        solver=str(cfg.get("solver", "CLARABEL")), chi2_radius=str(cfg.get("chi2_radius", "sqrt")),
+        solver=str(cfg.get("solver") or solver or "CLARABEL"), chi2_radius=str(cfg.get("chi2_radius", "sqrt")),
         kappa_grid=cfg.get("kappa_grid"), n_kappa=int(cfg.get("n_kappa", 20)),
         n_refine=int(cfg.get("n_refine", 10)), eps_tol=float(cfg.get("eps_tol", 1e-3)),
         R_r=cfg.get("R_r", "optimal"),
@@ -213,9 +217,12 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         if rel_cfg.get("M") is not None:
             relation = build_relation(rel_cfg, game, reduction, candidate)
         else:  # Algorithm 1: cached by content
-            key = content_key("relation", cfg["model"], cfg.get("reduction"), cfg["abstraction"], rel_cfg)
+            key = content_key("relation", cfg["model"], cfg.get("reduction"), cfg["abstraction"], rel_cfg,
+                              cfg.get("solver"))
+            solver = (cfg.get("solver") or {}).get("name")
             relation, hits["relation"] = cached(
-                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate), cache_cfg)
+                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver),
+                cache_cfg)
         if relation.R_r is not None:
             reduction = reduction.with_R_r(relation.R_r)
         if relation.verification is None:
@@ -350,7 +357,9 @@ def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: 
              "inputs_all": int(abstraction.u_hat_all.shape[0]),
              "adversary_inputs": int(abstraction.w_hat.shape[0]),
              "dfa_states": spec.dfa.n_states, "horizon": spec.horizon,
-             "kernel_band_entries": abstraction.kernel.band_entries}
+             "kernel_band_entries": abstraction.kernel.band_entries,
+             "policy_entries": int(result.policy.size),
+             "adversary_entries": 0 if result.adversary is None else int(result.adversary.size)}
     memory = memory_gib(abstraction, spec)
     memory["peak_rss"] = peak_rss_gib()
     rel = relation.summary()

@@ -700,7 +700,10 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
 
     grid = np.asarray(kappa_grid, float) if kappa_grid is not None else \
         np.unique(np.concatenate([np.geomspace(1e-5, 0.02, 5), np.linspace(0.0, 1.0, n_kappa + 2)[1:-1]]))
-    for k in grid:
+    from tqdm.auto import tqdm
+
+    from .synthesis import progress_enabled
+    for k in tqdm(grid, desc="Algorithm 1 (κ grid)", disable=not progress_enabled(), leave=False):
         search_kappa(float(k))
     refined: list[float] = []
     h = float(np.max(np.diff(np.sort(grid)))) if grid.size > 1 else 0.0

@@ -98,7 +98,7 @@ class RelationSchema:
     eps_tilde: float = 0.05
     eps_range: Optional[List[float]] = None
     eps_tol: float = 1e-3
-    solver: str = "CLARABEL"
+    solver: Optional[str] = None
     chi2_radius: str = "sqrt"
     kappa_grid: Optional[List[float]] = None
     n_kappa: int = 20
@@ -139,6 +139,11 @@ class TrackingSchema:
 
 
 @dataclass
+class SolverSchema:
+    name: str = "CLARABEL"
+
+
+@dataclass
 class CacheSchema:
     enabled: bool = True
     dir: Optional[str] = None
@@ -154,7 +159,7 @@ GROUPS: dict[str, type] = {
     "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema,
     "abstraction": AbstractionSchema, "relation": RelationSchema, "synthesis": SynthesisSchema,
     "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema, "cache": CacheSchema,
+    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
 TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report", "overrides", "unreduced"}

@@ -311,12 +311,17 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     args = (x0, cell0)
     kw = dict(n_runs=n_runs, block_size=block_size, horizon=H, seed=int(seed), n_keep=int(n_samples))
 
+    from tqdm.auto import tqdm
+
+    from .synthesis import progress_enabled
+    bar = dict(total=len(chunks), desc=f"Monte Carlo {n_runs} runs", disable=not progress_enabled(), leave=False)
     if backend in ("serial",) or (backend in ("loky", "threads") and workers == 1):
-        parts = [_run_chunk(sim, *args, c, **kw) for c in chunks]
+        parts = [_run_chunk(sim, *args, c, **kw) for c in tqdm(chunks, **bar)]
     elif backend in ("loky", "threads"):
         from joblib import Parallel, delayed
-        parts = Parallel(n_jobs=workers, backend="loky" if backend == "loky" else "threading")(
-            delayed(_run_chunk)(sim, *args, c, **kw) for c in chunks)
+        parts = list(tqdm(Parallel(n_jobs=workers, backend="loky" if backend == "loky" else "threading",
+                                   return_as="generator")(
+            delayed(_run_chunk)(sim, *args, c, **kw) for c in chunks), **bar))
     elif backend == "dask":
         parts = _run_dask(sim, args, chunks, kw, client=client, address=address, n_workers=n_workers)
     else:

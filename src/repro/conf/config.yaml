@@ -5,6 +5,7 @@ defaults:
   - spec: psi3
   - abstraction: quadrotor_psi3
   - relation: paper_quadrotor
+  - solver: clarabel
   - synthesis: default
   - validation: default
   - executor: local

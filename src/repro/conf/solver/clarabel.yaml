@@ -1,0 +1,2 @@
+# SDP solver of Algorithm 1 (Corollary 4.6): Clarabel, the default (interior point, accurate).
+name: CLARABEL

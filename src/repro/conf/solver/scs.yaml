@@ -1,0 +1,2 @@
+# SDP solver of Algorithm 1: SCS (first order; 30-100x slower here, same relations).
+name: SCS
