@@ -84,6 +84,9 @@ def check(claim: Mapping, value: float | None) -> bool | None:
         return value >= paper - tol
     if kind == "at_most":
         return value <= paper + tol
+    if kind == "digits":
+        d = int(claim["digits"]) - 1
+        return f"{value:.{d}e}" == f"{paper:.{d}e}"
     raise ValueError(f"unknown check {kind!r} in claim {claim.get('id')}")
 
 
@@ -95,7 +98,9 @@ def evaluate(claims: list[Mapping], records: Mapping[str, Mapping]) -> pd.DataFr
         ok = check(c, value)
         rows.append({"id": c["id"], "where": c.get("table", ""), "what": c.get("what", ""),
                      "experiment": c["experiment"], "paper": c["paper"], "reproduced": value,
-                     "check": f"{c['check']} ± {c.get('tolerance', 0)}",
+                     "check": (f"{c['digits']} digits" if c["check"] == "digits"
+                               else f"{c['check']} ± {c.get('tolerance', 0)}"),
+                     "note": c.get("note", ""),
                      "status": "not run" if ok is None else ("pass" if ok else "FAIL")})
     return pd.DataFrame(rows)
 
@@ -191,7 +196,7 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
           f"**{n_pass} claims pass, {n_fail} fail, {n_skip} not run** "
           f"(of {len(table)}; the claims are data in `experiments/claims.yaml`).", ""]
     for where in dict.fromkeys(table["where"]):
-        part = table[table["where"] == where].drop(columns=["where"])
+        part = table[table["where"] == where].drop(columns=["where", "note"])
         md += [f"## {where}", "", _md_table(part), ""]
 
     md += ["## Guarantees in detail", ""]
@@ -202,9 +207,11 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
             continue
         emp = r.get("empirical") or {}
         ver = (r.get("relation") or {}).get("verification") or {}
-        rows.append({"experiment": exp, "x0": r["x0"], "x̂0": r["x0_hat"], "q̄0": r["q0_bar"],
+        rows.append({"experiment": exp, "x0": r["x0"], "x̂0": np.round(r["x0_hat"], 6).tolist(),
+                     "q̄0": r["q0_bar"],
                      "ε": r["epsilon"], "δ": r["delta"], "relation valid": ver.get("valid"),
                      "P_f": r["guarantee"], "P_f best x̂0": r["guarantee_best"],
+                     "best x̂0": np.round(r.get("x0_hat_best") or [], 6).tolist(),
                      "P_e": emp.get("p"), "P_e 99% CI": None if not emp else
                      f"[{emp['ci_low']:.5f}, {emp['ci_high']:.5f}]",
                      "ms/step": emp.get("step_latency_ms")})
@@ -256,7 +263,9 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
     else:
         for _, row in failed.iterrows():
             md.append(f"- **{row['id']}** ({row['where']}, {row['what']}): paper {_fmt(row['paper'])}, "
-                      f"reproduced {_fmt(row['reproduced'])}.")
+                      f"reproduced {_fmt(row['reproduced'])}. {row['note']}".rstrip())
+    for _, row in table[(table.status == "pass") & (table.note != "")].iterrows():
+        md.append(f"- {row['id']} passes within its tolerance, but: {row['note']}")
         md.append("")
     for f in sorted(Path("reports").glob("findings_*.md")) if Path("reports").exists() else []:
         md.append(f"- See [{f.name}]({f.name}) for the findings of that stage.")
