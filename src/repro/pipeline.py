@@ -233,7 +233,9 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
                 M_tilde=rel_cfg.get("M_tilde", 1.0), eps_tilde=float(rel_cfg.get("eps_tilde", 0.05)),
                 chi2_radius=str(rel_cfg.get("chi2_radius", "sqrt"))))
     with timer.stage("abstraction"):
-        abstraction = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
+        abstraction = candidate if relation.R_r is None else \
+            abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
         _ = abstraction.kernel
     syn_cfg = cfg.get("synthesis") or {}
     with timer.stage("synthesis"):
@@ -256,7 +258,7 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
     mc = None
     if val_cfg.get("enabled", False):
         with timer.stage("validation"):
-            mc = validate(cfg, game, reduction, abstraction, spec, relation, result, init)
+            mc = monte_carlo_validation(cfg, game, reduction, abstraction, spec, relation, result, init)
     results = results_record(cfg, game, reduction, abstraction, spec, relation, result, init, timer)
     results["cache_hits"] = hits
     if cfg.get("unreduced"):
@@ -274,7 +276,7 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
     return results
 
 
-def validate(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
+def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
              relation: Relation, result: SynthesisResult, init: InitialState):
     """Monte Carlo validation of the refined controller (``validation`` and ``executor`` groups)."""
     from .validation import monte_carlo
