@@ -359,6 +359,7 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
             keep_cell[i, 0] = cell
             keep_q[i, 0] = q
         for k in range(H):
+            undecided = hit_time[i] < 0  # the relation matters only until F is reached
             # Player I: u = ν(x, x̂, ρ_k(x̂, q))
             _abstract_point(cell, x, centers, Pfit, xh)
             ui = policy[k, q, cell] if cell >= 0 else u0_idx
@@ -422,9 +423,9 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
                 related = _mdist(x, xh, P, M) <= eps
             if not related:
                 breach_count[k + 1] += 1
-            if was_related:
+            if was_related and undecided:
                 related_count[k] += 1
-                if not related:
+                if not related and cell >= 0:  # an exit to φ is failure in the operator, not a breach
                     new_breach[k] += 1
             if keep:
                 for j in range(qdim):
@@ -542,7 +543,9 @@ class BlockResult:
     ``hit_time[i]``: first k ≤ H with q(k) ∈ F, or −1; ``faults[i]``: steps with
     u ∉ U; ``phi_time[i]``: first k with x̂(k) = φ, or −1; ``breach_count[k]``:
     realisations with (x(k), x̂(k)) ∉ R; ``related_count[k]`` / ``new_breach[k]``:
-    transitions k → k+1 that start related / start related and end unrelated;
+    transitions k → k+1 taken before F is reached that start related / start related
+    and end unrelated with x̂(k+1) ≠ φ (an exit to φ counts as failure in the operator and
+    is reported by ``phi_time``);
     ``keep_*``: the kept sample trajectories (outputs, inputs, cells, DFA states).
     """
 

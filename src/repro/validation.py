@@ -168,7 +168,12 @@ class MonteCarloResult:
 
     @property
     def breaches_per_step(self) -> float:
-        """Empirical P{(x', x̂') ∉ R | (x, x̂) ∈ R} per step, to compare with δ."""
+        """Empirical P{(x', x̂') ∉ R | (x, x̂) ∈ R} per step, to compare with δ.
+
+        Only steps taken while the property is undecided (F not reached yet) count:
+        afterwards the controller is idle.  An exit of x̂ to φ is not a breach (the
+        operators count φ as failure); ``details()["realisations_reaching_phi"]`` has those.
+        """
         n = int(self.related_count.sum())
         return float(self.new_breach.sum()) / n if n else 0.0
 
