@@ -49,7 +49,8 @@ from .baselines.grid_bound import grid_bound
 from .baselines.haesaert import haesaert_operator
 from .errors import ConfigError, InitialStateError
 from .models import Box, Game
-from .pipeline import Timer, _json_default, _plain, build_relation, initial_state, peak_rss_gib, validate
+from .pipeline import (Timer, _json_default, _plain, build_relation, initial_state, monte_carlo_validation,
+                       peak_rss_gib)
 from .reduction import Reduction, reduction_from_config
 from .relation import Relation, verify_relation
 from .synthesis import synthesize
@@ -428,9 +429,9 @@ def _controllers(prop: str, ecfg: Mapping, st: Setup, e: float, do_mc: bool, mc_
     }
     if do_mc:
         with timer.stage(f"{prop}.monte_carlo_ours"):
-            mc_ours = validate(mc_cfg, game, st.reduction, ab, spec, rel, ours, init)
+            mc_ours = monte_carlo_validation(mc_cfg, game, st.reduction, ab, spec, rel, ours, init)
         with timer.stage(f"{prop}.monte_carlo_grid"):
-            mc_grid = validate(mc_cfg, game, st.reduction, ab, spec, rel, dp, init)
+            mc_grid = monte_carlo_validation(mc_cfg, game, st.reduction, ab, spec, rel, dp, init)
         s_o, s_g = mc_ours.summary(), mc_grid.summary()
         out.update(p_emp_ours=s_o["p"], p_emp_grid=s_g["p"], mc_ours=s_o, mc_grid=s_g)
     return out
