@@ -256,17 +256,32 @@ def _greedy_w(x, u, q, cands, bad_lo, bad_hi, bad_n, A, B, E, F, D, C, sig_y, ph
 # one control step and the compiled block kernel
 # ----------------------------------------------------------------------------
 @numba.njit(cache=True, inline="always")
+def _matvec(Mat, v, out):  # pragma: no cover - compiled
+    """out = Mat v."""
+    for j in range(out.shape[0]):
+        acc = 0.0
+        for l in range(v.shape[0]):
+            acc += Mat[j, l] * v[l]
+        out[j] = acc
+
+
+@numba.njit(cache=True, inline="always")
 def _abstract_point(cell, x, centers, Pfit, xh):  # pragma: no cover - compiled
     """x̂ = centre of the cell, or the fallback x̄ = Pfit x when the cell is φ."""
     if cell >= 0:
         for j in range(xh.shape[0]):
             xh[j] = centers[cell, j]
     else:
-        for j in range(xh.shape[0]):
-            acc = 0.0
-            for l in range(x.shape[0]):
-                acc += Pfit[j, l] * x[l]
-            xh[j] = acc
+        _matvec(Pfit, x, xh)
+
+
+@numba.njit(cache=True, inline="always")
+def _related(cell, x, centers, Pfit, xh, P, M, eps):  # pragma: no cover - compiled
+    """(x, x̂) ∈ R with x̂ the centre of ``cell``; never at φ."""
+    if cell < 0:
+        return False
+    _abstract_point(cell, x, centers, Pfit, xh)
+    return _mdist(x, xh, P, M) <= eps
 
 
 @numba.njit(cache=True, inline="always")
@@ -336,21 +351,14 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
         for j in range(s):
             x[j] = x0[j]
         cell = cell0
-        for j in range(qdim):
-            acc = 0.0
-            for l in range(s):
-                acc += C[j, l] * x[l]
-            y[j] = acc
+        _matvec(C, x, y)
         q = tau[q0, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
         hit_time[i] = 0 if accepting[q] else -1
         faults[i] = 0
         phi_time[i] = 0 if cell < 0 else -1
         for j in range(p):
             w[j] = w_hat[w0_idx, j]
-        related = False
-        if cell >= 0:
-            _abstract_point(cell, x, centers, Pfit, xh)
-            related = _mdist(x, xh, P, M) <= eps
+        related = _related(cell, x, centers, Pfit, xh, P, M, eps)
         if not related:
             breach_count[0] += 1
         if keep:
@@ -406,21 +414,14 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
                           mean, vs, xhn)
             for j in range(s):
                 x[j] = xn[j]
-            for j in range(qdim):
-                acc = 0.0
-                for l in range(s):
-                    acc += C[j, l] * x[l]
-                y[j] = acc
+            _matvec(C, x, y)
             q = tau[q, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
             if hit_time[i] < 0 and accepting[q]:
                 hit_time[i] = k + 1
             if cell < 0 and phi_time[i] < 0:
                 phi_time[i] = k + 1
             was_related = related
-            related = False
-            if cell >= 0:
-                _abstract_point(cell, x, centers, Pfit, xh)
-                related = _mdist(x, xh, P, M) <= eps
+            related = _related(cell, x, centers, Pfit, xh, P, M, eps)
             if not related:
                 breach_count[k + 1] += 1
             if was_related and undecided:
@@ -460,11 +461,7 @@ def _step_kernel(k, first, cell, q, x_prev, u_prev, ui_prev, w_prev, x, mats, gr
         cell = _track(cell, x_prev, u_prev, w_prev, x, u_hat[ui_prev], w_hat[wh_i], xh,
                       A, B, E, F, D, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh, g_lo, g_hi, g_eta, g_shape,
                       phicode, mean, vs, xhn)
-    for j in range(C.shape[0]):
-        acc = 0.0
-        for l in range(s):
-            acc += C[j, l] * x[l]
-        y[j] = acc
+    _matvec(C, x, y)
     q = tau[q, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
     _abstract_point(cell, x, centers, Pfit, xh)
     ui = policy[k, q, cell] if cell >= 0 else u0_idx
