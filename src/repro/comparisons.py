@@ -36,26 +36,21 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
-from .abstraction import Abstraction, abstraction_from_config, independent_noise_sigma
-from .automata import Spec
+from .abstraction import independent_noise_sigma
 from .baselines.grid_bound import grid_bound
 from .baselines.haesaert import haesaert_operator
 from .errors import ConfigError, InitialStateError
-from .models import Box, Game
-from .pipeline import (Timer, _json_default, _plain, build_relation, initial_state, monte_carlo_validation,
-                       peak_rss_gib)
-from .reduction import Reduction, reduction_from_config
-from .relation import Relation, verify_relation
+from .pipeline import (Setup, Timer, _json_default, _plain, build_setup, compose_experiment, initial_state,
+                       monte_carlo_validation, peak_rss_gib)
+from .relation import Relation
 from .synthesis import synthesize
 
-__all__ = ["Setup", "build_setup", "load_group", "experiment_groups", "run_compare_grid_bound",
+__all__ = ["Setup", "build_setup", "experiment_groups", "run_compare_grid_bound",
            "run_compare_haesaert", "GRID_BOUND_COLUMNS", "HAESAERT_COLUMNS"]
 
 #: Columns of the Section 6.3 table (``comparison.csv`` of ``compare_grid_bound``).
@@ -68,76 +63,9 @@ HAESAERT_COLUMNS = ("x_tilde", "y0", "ours", "haesaert", "ours_best", "haesaert_
 
 
 # --------------------------------------------------------------------------- configs
-def load_group(group: str, name: str) -> dict[str, Any]:
-    """One YAML file of the package's config groups (``repro/conf/<group>/<name>.yaml``)."""
-    import yaml
-    path = resources.files("repro.conf").joinpath(group, f"{name}.yaml")
-    if not path.is_file():
-        raise ConfigError(f"no config {group}/{name}.yaml", key=group)
-    return yaml.safe_load(path.read_text()) or {}
-
-
 def experiment_groups(name: str) -> dict[str, Any]:
-    """The config of ``experiment=<name>`` composed from the group files.
-
-    Reads the experiment's ``override /<group>: <option>`` defaults and merges the
-    experiment's own keys on top (enough for the flat paper experiments; it avoids
-    re-entering Hydra from inside a running Hydra app).
-    """
-    exp = load_group("experiment", name)
-    out: dict[str, Any] = {}
-    for item in exp.get("defaults") or []:
-        if not isinstance(item, Mapping):
-            continue
-        for key, option in item.items():
-            group = str(key).replace("override", "").strip().lstrip("/")
-            if option is not None and group not in ("_self_",):
-                out[group] = load_group(group, str(option))
-    for key, value in exp.items():
-        if key == "defaults":
-            continue
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = {**out[key], **value}
-        else:
-            out[key] = value
-    return out
-
-
-# --------------------------------------------------------------------------- one system
-@dataclass
-class Setup:
-    """Game, reduction, property, relation and abstraction of one synthesis run."""
-
-    game: Game
-    reduction: Reduction
-    spec: Spec
-    relation: Relation
-    abstraction: Abstraction
-
-
-def build_setup(cfg: Mapping, *, verify: bool = True) -> Setup:
-    """The stages of :func:`repro.pipeline.run_experiment` up to the abstraction.
-
-    ``cfg`` has the groups ``model``, ``reduction``, ``spec``, ``abstraction`` and
-    ``relation`` (published, or Algorithm 1 via :func:`repro.pipeline.build_relation`).
-    """
-    game = Game.from_config(cfg["model"])
-    reduction = reduction_from_config(game, cfg.get("reduction"))
-    spec = Spec.from_config(cfg["spec"])
-    rel_cfg = cfg["relation"]
-    u_prime = None if rel_cfg.get("u_prime") is None else Box.from_config(rel_cfg["u_prime"], "relation.u_prime")
-    candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
-    relation = build_relation(rel_cfg, game, reduction, candidate)
-    if relation.R_r is not None:
-        reduction = reduction.with_R_r(relation.R_r)
-    if verify and relation.verification is None:
-        relation = replace(relation, verification=verify_relation(
-            game, reduction, relation, eta=candidate.grid.eta, u_prime_points=candidate.u_hat,
-            w_hat_points=candidate.w_hat, x_hat_points=candidate.centers,
-            M_tilde=rel_cfg.get("M_tilde", 1.0), eps_tilde=float(rel_cfg.get("eps_tilde", 0.05)),
-            chi2_radius=str(rel_cfg.get("chi2_radius", "sqrt"))))
-    abstraction = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
-    return Setup(game, reduction, spec, relation, abstraction)
+    """The composed config of ``experiment=<name>`` (Hydra composition, inside or outside an app)."""
+    return compose_experiment(name)
 
 
 def _write_csv(path: Path, columns, rows) -> None:

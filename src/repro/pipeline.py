@@ -182,6 +182,62 @@ def unreduced_memory_gib(cfg: Mapping) -> float:
     return n["states"] ** 2 * n["inputs"] * n["adversary_inputs"] * BYTES_PER_ENTRY / GIB
 
 
+@dataclass
+class Setup:
+    """Game, reduction, property, verified relation and abstraction of one run."""
+
+    game: Game
+    reduction: Reduction
+    spec: Spec
+    relation: Relation
+    abstraction: Abstraction
+    cache_hits: dict[str, bool] = field(default_factory=dict)
+
+
+def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
+    """The stages up to the abstraction: model, reduction, spec, relation, abstraction.
+
+    The relation is the published one or Algorithm 1's (cached by content), verified
+    independently; R̂_r follows the relation (eq. (4.17)) and the abstraction is built
+    on the reduced game with it.  Stages are timed under ``model``, ``relation`` and
+    ``abstraction``.
+    """
+    timer = timer or Timer()
+    with timer.stage("model"):
+        game = Game.from_config(cfg["model"])
+        reduction = reduction_from_config(game, cfg.get("reduction"))
+        spec = Spec.from_config(cfg["spec"])
+    rel_cfg = cfg["relation"]
+    u_prime = None if rel_cfg.get("u_prime") is None else Box.from_config(rel_cfg["u_prime"], "relation.u_prime")
+    hits: dict[str, bool] = {}
+    with timer.stage("relation"):
+        candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        if rel_cfg.get("M") is not None:
+            relation = build_relation(rel_cfg, game, reduction, candidate)
+        else:  # Algorithm 1: cached by content
+            key = content_key("relation", cfg["model"], cfg.get("reduction"), cfg["abstraction"], rel_cfg,
+                              cfg.get("solver"))
+            solver = (cfg.get("solver") or {}).get("name")
+            relation, hits["relation"] = cached(
+                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver),
+                dict(cfg.get("cache") or {}))
+        if relation.R_r is not None:
+            reduction = reduction.with_R_r(relation.R_r)
+        if relation.verification is None:
+            from .relation import verify_relation
+            relation = replace(relation, verification=verify_relation(
+                game, reduction, relation, eta=candidate.grid.eta, u_prime_points=candidate.u_hat,
+                w_hat_points=candidate.w_hat, x_hat_points=candidate.centers,
+                M_tilde=rel_cfg.get("M_tilde", 1.0), eps_tilde=float(rel_cfg.get("eps_tilde", 0.05)),
+                chi2_radius=str(rel_cfg.get("chi2_radius", "sqrt"))))
+    with timer.stage("abstraction"):
+        # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
+        abstraction = candidate if relation.R_r is None else \
+            abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        _ = abstraction.kernel
+    return Setup(game, reduction, spec, relation, abstraction, hits)
+
+
 def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
     """Run the pipeline for a composed config and write its results.
 
@@ -204,39 +260,11 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
     if task != "synthesis":
         return run_task(task, cfg, None if out_dir is None else Path(out_dir))
     timer = Timer()
-    with timer.stage("model"):
-        game = Game.from_config(cfg["model"])
-        reduction = reduction_from_config(game, cfg.get("reduction"))
-        spec = Spec.from_config(cfg["spec"])
-    rel_cfg = cfg["relation"]
-    u_prime = None if rel_cfg.get("u_prime") is None else Box.from_config(rel_cfg["u_prime"], "relation.u_prime")
     cache_cfg = dict(cfg.get("cache") or {})
-    hits: dict[str, bool] = {}
-    with timer.stage("relation"):
-        candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
-        if rel_cfg.get("M") is not None:
-            relation = build_relation(rel_cfg, game, reduction, candidate)
-        else:  # Algorithm 1: cached by content
-            key = content_key("relation", cfg["model"], cfg.get("reduction"), cfg["abstraction"], rel_cfg,
-                              cfg.get("solver"))
-            solver = (cfg.get("solver") or {}).get("name")
-            relation, hits["relation"] = cached(
-                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver),
-                cache_cfg)
-        if relation.R_r is not None:
-            reduction = reduction.with_R_r(relation.R_r)
-        if relation.verification is None:
-            from .relation import verify_relation
-            relation = replace(relation, verification=verify_relation(
-                game, reduction, relation, eta=candidate.grid.eta, u_prime_points=candidate.u_hat,
-                w_hat_points=candidate.w_hat, x_hat_points=candidate.centers,
-                M_tilde=rel_cfg.get("M_tilde", 1.0), eps_tilde=float(rel_cfg.get("eps_tilde", 0.05)),
-                chi2_radius=str(rel_cfg.get("chi2_radius", "sqrt"))))
-    with timer.stage("abstraction"):
-        # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
-        abstraction = candidate if relation.R_r is None else \
-            abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
-        _ = abstraction.kernel
+    setup = build_setup(cfg, timer=timer)
+    game, reduction, spec, relation, abstraction = (
+        setup.game, setup.reduction, setup.spec, setup.relation, setup.abstraction)
+    hits = dict(setup.cache_hits)
     syn_cfg = cfg.get("synthesis") or {}
     with timer.stage("synthesis"):
         key = content_key("synthesis", cfg["model"], cfg.get("reduction"), cfg["abstraction"],
