@@ -878,56 +878,36 @@ def relation_from_config(cfg: Mapping) -> Relation:
 # the paper's three settings (plain arrays, independent of the abstraction module)
 # ---------------------------------------------------------------------------
 
-def grid_centres(lo: float, hi: float, step: float) -> np.ndarray:
-    """Centres of the uniform cells of [lo, hi] with the given step."""
-    n = int(round((hi - lo) / step))
-    if n <= 0 or abs(n * step - (hi - lo)) > 1e-9 * max(1.0, abs(hi - lo)):
-        raise ConfigError(f"step {step} does not divide [{lo}, {hi}]", key="abstraction.eta")
-    return lo + step * (np.arange(n) + 0.5)
-
-
-def quadrotor_game() -> Game:
-    """The quadrotor of Section 6.2 (Δt = 0.05 s, g = 9.8)."""
-    dt, g = 0.05, 9.8
-    return Game(A=np.array([[1.0, dt], [0.0, 1.0]]), B=np.array([[dt ** 2 * g / 2], [dt * g]]),
-                C=np.array([[1.0, 0.0]]), D=np.array([[dt ** 2 / 2], [dt]]), E=np.zeros((2, 1)),
-                F=np.zeros((1, 2)), R=0.4 * dt * np.eye(2), U=Box([-0.25], [0.25]), W=Box([-0.6], [0.6]),
-                nonlinearity="zero", name="quadrotor")
+#: The paper's systems: the experiment that configures each, and Algorithm 1's ε range
+#: as the paper states it (Sections 6.2, 4.3 and 6.4).
+PAPER_CASES = {"quadrotor": ("quadrotor_psi1", [0.05, 0.4]),
+               "running_example": ("running_example_psi", [0.05, 1.0]),
+               "comparison": ("compare_haesaert", [0.05, 1.0])}
 
 
 def paper_case(name: str) -> dict[str, Any]:
     """Game, reduction and abstraction arrays of one of the paper's systems.
 
-    ``name`` is ``"quadrotor"`` (ψ1 region), ``"running_example"`` or ``"comparison"``.
-    Returns a dict with ``game``, ``reduction``, ``eta``, ``u_prime_points``,
-    ``w_hat_points``, ``x_hat_points``, ``M_tilde``, ``eps_tilde``, ``delta``,
-    ``eps_range``, ``u_prime`` and ``paper_epsilon``.
+    ``name`` is ``"quadrotor"`` (ψ1 region), ``"running_example"`` or ``"comparison"``;
+    everything comes from the experiment configs (``conf/``).  Returns a dict with
+    ``game``, ``reduction``, ``eta``, ``u_prime_points``, ``w_hat_points``,
+    ``x_hat_points``, ``M_tilde``, ``eps_tilde``, ``delta``, ``eps_range``, ``u_prime``
+    and ``paper_epsilon``.
     """
-    from pathlib import Path
+    from .abstraction import abstraction_from_config
+    from .pipeline import compose_experiment
+    from .reduction import reduction_from_config
 
-    import yaml
-
-    from .reduction import identity_reduction, reduction_from_config
-    conf = Path(__file__).parent / "conf"
-    if name == "quadrotor":
-        game = quadrotor_game()
-        X1, X2 = np.meshgrid(grid_centres(-0.7, 0.7, 0.02), grid_centres(-0.5, 0.5, 0.02), indexing="ij")
-        u_all = grid_centres(-0.25, 0.25, 0.02)
-        up = u_all[np.abs(u_all) <= 0.12 + 1e-12]
-        return dict(game=game, reduction=identity_reduction(game), eta=[0.02, 0.02],
-                    u_prime_points=up[:, None], w_hat_points=grid_centres(-0.6, 0.6, 0.1)[:, None],
-                    x_hat_points=np.stack([X1.ravel(), X2.ravel()], axis=1), M_tilde=1.0, eps_tilde=0.05,
-                    delta=0.0, eps_range=[0.05, 0.4], u_prime=Box([-0.12], [0.12]), paper_epsilon=0.2911)
-    if name in ("running_example", "comparison"):
-        game = Game.from_config(yaml.safe_load((conf / "model" / f"{name}.yaml").read_text()))
-        red = reduction_from_config(game, yaml.safe_load((conf / "reduction" / f"{name}.yaml").read_text()))
-        if name == "running_example":
-            return dict(game=game, reduction=red, eta=[0.24], x_hat_points=grid_centres(-12, 12, 0.24)[:, None],
-                        u_prime_points=grid_centres(-1.5, 1.5, 0.06)[:, None],
-                        w_hat_points=grid_centres(-0.5, 0.5, 0.1)[:, None], M_tilde=1.0, eps_tilde=0.05,
-                        delta=0.001, eps_range=[0.05, 1.0], u_prime=Box([-1.5], [1.5]), paper_epsilon=0.1509)
-        return dict(game=game, reduction=red, eta=[0.15], x_hat_points=grid_centres(-15, 15, 0.15)[:, None],
-                    u_prime_points=grid_centres(-3, 3, 6 / 48)[:, None], w_hat_points=np.zeros((1, 1)),
-                    M_tilde=1.0, eps_tilde=0.05, delta=0.1, eps_range=[0.05, 1.0], u_prime=Box([-3.0], [3.0]),
-                    paper_epsilon=0.2466)
-    raise ConfigError(f"unknown paper case {name!r}", fix="use quadrotor, running_example or comparison")
+    if name not in PAPER_CASES:
+        raise ConfigError(f"unknown paper case {name!r}", fix=f"use one of {sorted(PAPER_CASES)}")
+    experiment, eps_range = PAPER_CASES[name]
+    cfg = compose_experiment(experiment)
+    rel = cfg["relation"]
+    game = Game.from_config(cfg["model"])
+    red = reduction_from_config(game, cfg["reduction"])
+    u_prime = Box.from_config(rel["u_prime"], "relation.u_prime")
+    ab = abstraction_from_config(red.game_r, cfg["abstraction"], u_prime)
+    return dict(game=game, reduction=red, eta=ab.grid.eta.tolist(), u_prime_points=ab.u_hat,
+                w_hat_points=ab.w_hat, x_hat_points=ab.centers, M_tilde=rel["M_tilde"],
+                eps_tilde=rel["eps_tilde"], delta=rel["delta"], eps_range=eps_range, u_prime=u_prime,
+                paper_epsilon=rel["epsilon"])
