@@ -117,6 +117,27 @@ def _saddle(E, scale, offset, maximise, V_out, u_out, w_out):  # pragma: no cove
         u_out[q, x] = best_u
 
 
+def neighbourhood_extreme(V: np.ndarray, nbh: np.ndarray, minimise: bool) -> np.ndarray:
+    """min (q̲) or max (q̄) over q' ∈ Q'_ε(x̂', q) of V(x̂', q').
+
+    Parameters
+    ----------
+    V
+        Values on the cells, shape ``(|Q|, n_cells)``.
+    nbh
+        Q'_ε as a mask ``(n_cells, n_rows, |Q|)`` (rows: the current states q of interest).
+    minimise
+        True for robust satisfaction (eq. (5.11)), False for worst-case violation (5.19).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n_rows, n_cells)``.
+    """
+    cand = np.where(nbh, V.T[:, None, :], np.inf if minimise else -np.inf)
+    return (cand.min(axis=2) if minimise else cand.max(axis=2)).T
+
+
 def _nearest_zero(points: np.ndarray) -> int:
     return int(np.argmin(np.linalg.norm(points, axis=1)))
 
@@ -163,7 +184,6 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     w_dtype = np.int8 if n_w < 2**7 else np.int16
     policy = np.full((H, nq, n_x), _nearest_zero(abstraction.u_hat), dtype=u_dtype)
     adversary = np.zeros((H, nq, n_x, n_u), dtype=w_dtype) if store_adversary else None
-    fill = np.inf if satisfaction else -np.inf
     V_live = np.empty((live_idx.size, n_x))
     u_star = np.empty((live_idx.size, n_x), dtype=np.int64)
     w_star = np.empty((live_idx.size, n_x, n_u), dtype=np.int64)
@@ -176,8 +196,7 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
             k = H - n - 1
             dead_value = (1 - delta) * dead_value + (0.0 if satisfaction else delta)
             if live_idx.size:
-                candidates = np.where(nbh_live, V.T[:, None, :], fill)      # (n_x, L, q')
-                V_eff = (candidates.min(axis=2) if satisfaction else candidates.max(axis=2)).T
+                V_eff = neighbourhood_extreme(V, nbh_live, minimise=satisfaction)   # (L, n_x)
                 V_eff_phi = V_phi[phi_next[live_idx]]
                 E = abstraction.expect(V_eff, V_eff_phi)                   # (L, n_x, n_u, n_w)
                 offset = 0.0 if satisfaction else delta

@@ -47,6 +47,7 @@ import numpy as np
 
 from ..abstraction import Abstraction
 from ..automata import Spec
+from ..synthesis import neighbourhood_extreme
 
 __all__ = ["HaesaertResult", "haesaert_operator", "haesaert_step", "effective_values"]
 
@@ -111,8 +112,7 @@ def effective_values(V: np.ndarray, V_phi: np.ndarray, nbh: np.ndarray, acceptin
     """
     W = np.maximum(V, accepting[:, None].astype(float))
     W_phi = np.maximum(V_phi, accepting.astype(float))
-    cand = np.where(nbh, W.T[:, None, :], np.inf)           # (n_cells, q, q')
-    return cand.min(axis=2).T, W_phi[phi_next]
+    return neighbourhood_extreme(W, nbh, minimise=True), W_phi[phi_next]
 
 
 def haesaert_step(abstraction: Abstraction, V_eff: np.ndarray, V_eff_phi: np.ndarray, delta: float,
