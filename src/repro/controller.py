@@ -45,6 +45,7 @@ import numba
 import numpy as np
 
 from .errors import DimensionError, NoiseError, ConfigError
+from .reduction import default_R_tilde
 
 #: Nonlinearity codes of the compiled kernels.
 _PHI_CODES = {"zero": 0, "sin": 1, "tanh": 2}
@@ -618,7 +619,7 @@ class RefinedController:
         Rt = relation.R_tilde if R_tilde is None else R_tilde
         m_hat = abstraction.u_hat.shape[1]
         if Rt is None:
-            Rt = np.linalg.lstsq(game.B, P @ gr.B, rcond=None)[0]
+            Rt = default_R_tilde(game.B, P, gr.B)
         Rt = _f2(Rt, m, m_hat)
         K = _f2(relation.K, m, s)
         L = np.zeros((m, s)) if relation.L is None else _f2(relation.L, m, s)
