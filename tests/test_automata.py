@@ -106,3 +106,49 @@ def test_neighbourhood_ties_respect_open_ends():
     assert mask.shape == (2, 6, 6)
     # from q0 at y = 0 ± 0.2: letters p1, p2 → {q3, q1}
     assert np.flatnonzero(mask[0, 0]).tolist() == [1, 3]
+
+
+def test_box_syntax_is_unambiguous():
+    """A box is one string with ' x '; a flat list is always a union; the dimension comes from C."""
+    lab = Labelling.from_config({"in": "[0, 1] x [0, 1]", "out": "else"}, q=2)
+    assert lab.label(np.array([[0.5, 0.5], [1.5, 0.5], [1.0, 1.0]])).tolist() == [0, 1, 0]
+    same = Labelling.from_config({"in": "[0, 1] × [0, 1]", "out": "else"}, q=2)
+    assert same.regions == lab.regions
+    # two boxes in a list: their union
+    two = Labelling.from_config({"in": ["[0, 1] x [0, 1]", "[2, 3] x (0, 1)"], "out": "else"}, q=2)
+    assert two.label(np.array([[2.5, 0.5], [2.5, 1.0], [1.5, 0.5]])).tolist() == [0, 1, 1]
+    # a flat list of intervals with a 2-D output is a union of 1-D regions: refused, with the hint
+    with pytest.raises(SpecError, match=r"has 1 side\(s\) but the output y = C x has 2.*x \[c, d\]"):
+        Labelling.from_config({"in": ["[19.5, 20.5]", "[19.5, 20.5]"], "out": "else"}, q=2)
+    # a box for a scalar output
+    with pytest.raises(SpecError, match="has 2 side"):
+        Labelling.from_config({"in": "[0, 1] x [0, 1]", "out": "else"}, q=1)
+
+
+def test_spec_takes_its_output_dimension_from_the_model():
+    cfg = dict(name="box", problem="satisfaction", horizon=3, states=["q0", "q1"], initial="q0",
+               accepting=["q1"], labels={"goal": "[0, 1] x [0, 1]", "other": "else"},
+               transitions={"q0": {"goal": "q1", "other": "q0"}, "q1": "q1"})
+    assert Spec.from_config(cfg, output_dim=2).labelling.q == 2
+    with pytest.raises(SpecError, match="has 2 side"):
+        Spec.from_config(cfg, output_dim=1)
+    with pytest.raises(SpecError, match="output_dim"):
+        Spec.from_config(dict(cfg, output_dim=3), output_dim=2)
+
+
+@pytest.mark.parametrize("text,match", [("[nan, 0.1]", "NaN"), ("[0.1, -0.1]", "empty"),
+                                        ("(0.2, 0.2]", "empty"), ("[0.1, abc]", "not a number")])
+def test_empty_or_nan_intervals_are_refused(text, match):
+    with pytest.raises(SpecError, match=match) as err:
+        Labelling.from_config({"a": text, "b": "else"})
+    assert err.value.key == "spec.labels.a"
+
+
+def test_gaps_absorbed_by_else_are_named():
+    lab = Labelling.from_config({"a": "[0, 0.5]", "b": "[0.6, 1]", "c": "else"})
+    assert lab.gaps(np.array([-2.0]), np.array([2.0])) == ["(0.5, 0.6)"]
+    assert lab.gaps(np.array([0.7]), np.array([2.0])) == []          # the gap is outside the outputs
+    tight = Labelling.from_config({"a": "[0, 0.5]", "b": "(0.5, 1]", "c": "else"})
+    assert tight.gaps(np.array([-2.0]), np.array([2.0])) == []
+    point = Labelling.from_config({"a": "[0, 0.5)", "b": "(0.5, 1]", "c": "else"})
+    assert point.gaps(np.array([-2.0]), np.array([2.0])) == ["[0.5, 0.5]"]

@@ -12,8 +12,8 @@ PSI3 = ["experiment=quadrotor_psi3", "spec.horizon=2", "validation.n_runs=200"]
 BAD = {
     "non-total DFA": (PSI3 + ["~spec.transitions.q1"], "spec.transitions"),
     "non-deterministic DFA": (PSI3 + ["spec.transitions.q0.p1=[q0,q1]"], "spec.transitions.q0.p1"),
-    "overlapping labels": (PSI3 + ["spec.labels.p1='[-0.2, 0.2]'"], "spec.letters"),
-    "labels leave outputs uncovered": (PSI3 + ["spec.labels.p4='(0.9, inf)'"], "spec.letters"),
+    "overlapping labels": (PSI3 + ["spec.labels.p1='[-0.2, 0.2]'"], "spec.labels"),
+    "labels leave outputs uncovered": (PSI3 + ["spec.labels.p4='(0.9, inf)'"], "spec.labels"),
     "image conditions violated": (["experiment=running_example_psi", "validation.n_runs=200",
                                    "model.B=[[1.0,0,0],[0,0,0],[0,0,0]]"], "im"),
     "unstabilisable pair": (PSI3 + ["relation=sdp", "relation.u_prime={lo:[-0.12],hi:[0.12]}",

@@ -5,8 +5,16 @@ function L : Y → Π whose letters are unions of boxes (intervals for a scalar
 output) with open or closed ends.  One letter may be ``else``: the complement
 of all the others.  Everything here is exact interval geometry, never sampling.
 
-Interval syntax in configs: ``"[-0.7, 0.7]"``, ``"(0.1, 0.45]"``, ``"(-inf, -2)"``;
-a box in R^q is a list of q such strings.
+Region syntax in configs (one grammar, no guessing from the output dimension):
+
+* an interval: ``"[-0.7, 0.7]"``, ``"(0.1, 0.45]"``, ``"(-inf, -2)"``;
+* a box in R^q: the product of q intervals joined by ``x`` (or ``×``):
+  ``"[19.5, 20.5] x [19.5, 20.5]"``;
+* a letter's set: one region, a *list* of regions (their union), or ``else``
+  (the complement of all other letters).
+
+Every region must have as many sides as the output y = C x has coordinates;
+the dimension comes from the model's C, never from the shape of the YAML.
 """
 
 from __future__ import annotations
@@ -22,6 +30,8 @@ import numpy as np
 from .errors import SpecError
 
 _INTERVAL = re.compile(r"^\s*([\[\(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\]\)])\s*$")
+#: The product sign between the sides of a box: `x` or `×` between a closing and an opening bracket.
+_PRODUCT = re.compile(r"(?<=[\]\)])\s*[x×]\s*(?=[\[\(])")
 
 
 @dataclass(frozen=True)
@@ -40,14 +50,24 @@ class Interval:
             object.__setattr__(self, "hi_closed", False)
 
     @classmethod
-    def parse(cls, text: str) -> "Interval":
-        """Parse ``"[a, b)"``-style text."""
+    def parse(cls, text: str, key: str = "spec.labels") -> "Interval":
+        """Parse ``"[a, b)"``-style text; NaN ends and empty intervals are refused."""
         m = _INTERVAL.match(str(text))
+        fix = "write intervals like \"[-0.7, 0.7]\" or \"(0.1, 0.45]\""
         if not m:
-            raise SpecError(f"cannot read interval {text!r}", key="spec.letters",
-                            fix="write intervals like \"[-0.7, 0.7]\" or \"(0.1, 0.45]\"")
-        lo, hi = float(m.group(2)), float(m.group(3))
-        return cls(lo, hi, m.group(1) == "[", m.group(4) == "]")
+            raise SpecError(f"cannot read interval {text!r}", key=key, fix=fix)
+        try:
+            lo, hi = float(m.group(2)), float(m.group(3))
+        except ValueError:
+            raise SpecError(f"interval {text!r} has an end that is not a number", key=key,
+                            fix=fix) from None
+        if math.isnan(lo) or math.isnan(hi):
+            raise SpecError(f"interval {text!r} has a NaN end", key=key, fix=fix)
+        iv = cls(lo, hi, m.group(1) == "[", m.group(4) == "]")
+        if iv.empty:
+            raise SpecError(f"interval {text!r} is empty, so its letter would label nothing",
+                            key=key, fix="give the lower end first, with lo < hi (or [a, a] for a point)")
+        return iv
 
     @property
     def empty(self) -> bool:
@@ -115,19 +135,27 @@ class Region:
         return dist == r and bool(self.contains(closest))
 
     @classmethod
-    def parse(cls, item, q: int) -> "Region":
-        """From a string (q = 1) or a list of q strings."""
+    def parse(cls, item, q: int, key: str = "spec.labels") -> "Region":
+        """From ``"[a, b]"`` (q = 1) or ``"[a, b] x [c, d]"`` (a box), or a list of q interval strings.
+
+        A nested list of q strings (``[["[a, b]", "[c, d]"]]`` in a letter's list) is the
+        older spelling of a box and stays accepted; a flat list is always a union.
+        """
         if isinstance(item, str):
-            sides = (Interval.parse(item),)
-        elif isinstance(item, (list, tuple)) and all(isinstance(t, str) for t in item):
-            sides = tuple(Interval.parse(t) for t in item)
+            parts = [t for t in _PRODUCT.split(item)]
+            sides = tuple(Interval.parse(t, key) for t in parts)
+        elif isinstance(item, (list, tuple)) and item and all(isinstance(t, str) for t in item):
+            sides = tuple(Interval.parse(t, key) for t in item)
         else:
-            raise SpecError(f"cannot read the region {item!r}", key="spec.letters",
-                            fix="write a region as an interval string like \"[-0.7, 0.7]\" "
-                                "(quote it on the command line) or a list of such strings")
+            raise SpecError(f"cannot read the region {item!r}", key=key,
+                            fix="write a region as an interval string like \"[-0.7, 0.7]\" or a box "
+                                "\"[a, b] x [c, d]\" (quote it on the command line)")
         if len(sides) != q:
-            raise SpecError(f"region {item!r} has {len(sides)} sides, the output has {q}",
-                            key="spec.letters")
+            hint = (" A list of intervals is a union; write a box as \"[a, b] x [c, d]\"."
+                    if q > 1 and len(sides) == 1 else "")
+            raise SpecError(f"region {item!r} has {len(sides)} side(s) but the output y = C x has {q} "
+                            f"coordinate(s).{hint}", key=key,
+                            fix=f"give every region {q} interval(s) joined by ' x '")
         return cls(sides)
 
 
@@ -177,11 +205,16 @@ class Labelling:
         Letter names in order.
     regions
         For each letter, the tuple of boxes whose union is its set.
+    q
+        Output dimension.
+    rest
+        Index of the ``else`` letter, if any.
     """
 
     letters: tuple[str, ...]
     regions: tuple[tuple[Region, ...], ...]
     q: int = 1
+    rest: int | None = None
 
     def __post_init__(self) -> None:
         self._check_partition()
@@ -194,9 +227,9 @@ class Labelling:
             if len(hits) != 1:
                 where = " × ".join(str(s) for s in piece.sides)
                 if not hits:
-                    raise SpecError(f"no letter labels the outputs {where}", key="spec.letters",
+                    raise SpecError(f"no letter labels the outputs {where}", key="spec.labels",
                                     fix="extend a letter to cover them, or add a letter `else`")
-                raise SpecError(f"letters {hits} overlap on {where}", key="spec.letters",
+                raise SpecError(f"letters {hits} overlap on {where}", key="spec.labels",
                                 fix="make the letters' sets disjoint (mind open and closed ends)")
 
     def label(self, y: np.ndarray) -> np.ndarray:
@@ -211,6 +244,25 @@ class Labelling:
             out[mask] = i
         return out
 
+    def gaps(self, lo: np.ndarray, hi: np.ndarray) -> list[str]:
+        """Bounded pieces of the ``else`` letter that meet the box [lo, hi] of outputs.
+
+        ``else`` is meant for the outside of the other letters; a bounded piece of it
+        inside the outputs the region can produce is usually a gap between letters
+        that the user did not intend.  Returns the pieces as text (empty: none).
+        """
+        if self.rest is None:
+            return []
+        lo = np.atleast_1d(np.asarray(lo, float))
+        hi = np.atleast_1d(np.asarray(hi, float))
+        out = []
+        for piece in self.regions[self.rest]:
+            if not all(math.isfinite(sd.lo) and math.isfinite(sd.hi) for sd in piece.sides):
+                continue
+            if all(sd.hi >= a and sd.lo <= b for sd, a, b in zip(piece.sides, lo, hi)):
+                out.append(" × ".join(str(sd) for sd in piece.sides))
+        return out
+
     def letters_near(self, y_hat: np.ndarray, eps: float) -> np.ndarray:
         """Letters whose sets meet the closed ball N_ε(ŷ), as a boolean mask."""
         y_hat = np.atleast_1d(np.asarray(y_hat, dtype=float))
@@ -223,22 +275,28 @@ class Labelling:
         regions: list[tuple[Region, ...] | None] = []
         rest = [a for a in letters if isinstance(cfg[a], str) and cfg[a].strip() == "else"]
         if len(rest) > 1:
-            raise SpecError(f"only one letter may be `else`, got {rest}", key="spec.letters")
+            raise SpecError(f"only one letter may be `else`, got {rest}", key="spec.labels")
         for a in letters:
             item = cfg[a]
             if a in rest:
                 regions.append(None)
                 continue
-            items = [item] if isinstance(item, str) else list(item)
-            if q > 1 and items and isinstance(items[0], str):
-                items = [items]
-            regions.append(tuple(Region.parse(i, q) for i in items))
+            key = f"spec.labels.{a}"
+            if isinstance(item, str):
+                items = [item]
+            elif isinstance(item, (list, tuple)) and item:
+                items = list(item)
+            else:
+                raise SpecError(f"letter {a!r} has no region ({item!r})", key=key,
+                                fix="give an interval, a box \"[a, b] x [c, d]\", a list of them, or else")
+            regions.append(tuple(Region.parse(i, q, key) for i in items))
         if rest:
             given = [reg for rs in regions if rs is not None for reg in rs]
             complement = tuple(p for p in _elementary_pieces(given, q)
                                if not any(g.contains(_representative(p)) for g in given))
             regions[letters.index(rest[0])] = complement
-        return cls(tuple(str(a) for a in letters), tuple(regions), q)  # type: ignore[arg-type]
+        return cls(tuple(str(a) for a in letters), tuple(regions), q,  # type: ignore[arg-type]
+                   letters.index(rest[0]) if rest else None)
 
 
 @dataclass(frozen=True)
@@ -386,13 +444,27 @@ class Spec:
         return out
 
     @classmethod
-    def from_config(cls, cfg: Mapping) -> "Spec":
-        """From a ``spec`` config block."""
+    def from_config(cls, cfg: Mapping, output_dim: int | None = None) -> "Spec":
+        """From a ``spec`` config block.
+
+        Parameters
+        ----------
+        cfg
+            The block (``problem``, ``horizon``, ``states``, ``initial``, ``accepting``,
+            ``labels``, ``transitions``, optional ``phi_letter``).
+        output_dim
+            The number of outputs q of the model (rows of C).  Every region must have q
+            sides.  The old key ``output_dim`` is accepted when it agrees with it.
+        """
         problem = str(cfg.get("problem", "satisfaction"))
         if problem not in ("satisfaction", "violation"):
             raise SpecError(f"unknown problem {problem!r}", key="spec.problem",
                             fix="use 'satisfaction' or 'violation'")
-        q = int(cfg.get("output_dim", 1))
+        given = cfg.get("output_dim")
+        if output_dim is not None and given is not None and int(given) != int(output_dim):
+            raise SpecError(f"spec.output_dim = {given} but the model's C has {output_dim} rows",
+                            key="spec.output_dim", fix="drop spec.output_dim: it is taken from C")
+        q = int(output_dim if output_dim is not None else (given if given is not None else 1))
         labelling = Labelling.from_config(cfg["labels"], q)
         dfa_cfg = dict(cfg)
         dfa_cfg["letters"] = list(labelling.letters)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import resource
 import time
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -206,7 +207,7 @@ def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
     with timer.stage("model"):
         game = Game.from_config(cfg["model"])
         reduction = reduction_from_config(game, cfg.get("reduction"))
-        spec = Spec.from_config(cfg["spec"])
+        spec = Spec.from_config(cfg["spec"], output_dim=game.q)
     rel_cfg = cfg["relation"]
     u_prime = None if rel_cfg.get("u_prime") is None else Box.from_config(rel_cfg["u_prime"], "relation.u_prime")
     hits: dict[str, bool] = {}
@@ -230,12 +231,33 @@ def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
                 w_hat_points=candidate.w_hat, x_hat_points=candidate.centers,
                 M_tilde=rel_cfg.get("M_tilde", 1.0), eps_tilde=float(rel_cfg.get("eps_tilde", 0.05)),
                 chi2_radius=str(rel_cfg.get("chi2_radius", "sqrt"))))
+    warn_label_gaps(spec, candidate)
     with timer.stage("abstraction"):
         # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
         abstraction = candidate if relation.R_r is None else \
             abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
         _ = abstraction.kernel
     return Setup(game, reduction, spec, relation, abstraction, hits)
+
+
+def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding box of the outputs ĥ(x̂) = Ĉ_r x̂ over the region of interest (interval arithmetic)."""
+    C = abstraction.game.C
+    box = abstraction.grid.box
+    lo = np.minimum(C * box.lo, C * box.hi).sum(axis=1)
+    hi = np.maximum(C * box.lo, C * box.hi).sum(axis=1)
+    return lo, hi
+
+
+def warn_label_gaps(spec: Spec, abstraction: Abstraction) -> None:
+    """Warn when ``else`` absorbs a bounded gap between the other letters inside the region."""
+    gaps = spec.labelling.gaps(*output_range(abstraction))
+    if gaps:
+        name = spec.labelling.letters[spec.labelling.rest]
+        warnings.warn(f"[spec.labels] the letter {name!r} (else) also labels the bounded set(s) "
+                      f"{', '.join(gaps)} between the other letters, inside the outputs the region "
+                      "can produce; if that is not intended, give those outputs a letter",
+                      UserWarning, stacklevel=2)
 
 
 def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:

@@ -71,7 +71,7 @@ class SpecSchema:
     labels: Dict[str, Any] = field(default_factory=dict)
     phi_letter: Optional[str] = None
     transitions: Dict[str, Any] = field(default_factory=dict)
-    output_dim: int = 1
+    output_dim: Optional[int] = None   # deprecated: the output dimension is taken from C
 
 
 @dataclass
