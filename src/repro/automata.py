@@ -284,8 +284,8 @@ class Labelling:
             key = f"spec.labels.{a}"
             if isinstance(item, str):
                 items = [item]
-            elif isinstance(item, (list, tuple)) and item:
-                items = list(item)
+            elif isinstance(item, Sequence) and not isinstance(item, str) and len(item):
+                items = [i if isinstance(i, str) else list(i) for i in item]
             else:
                 raise SpecError(f"letter {a!r} has no region ({item!r})", key=key,
                                 fix="give an interval, a box \"[a, b] x [c, d]\", a list of them, or else")
