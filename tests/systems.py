@@ -73,8 +73,14 @@ def sequence_spec(horizon: int = 5) -> Spec:
                      "acc": "acc", "trap": "trap"}))
 
 
-def brute_force_operator(abstraction: Abstraction, spec: Spec, eps: float, delta: float):
-    """The operator of Section 5 with the dense kernel and plain Python loops.
+def brute_force_operator(abstraction: Abstraction, spec: Spec, eps: float, delta: float,
+                         operator: str = "sound"):
+    """The operators of Section 5 (and the sound variant) with the dense kernel and plain loops.
+
+    ``operator="sound"``: V = max_û min_ŵ max(0, ΣVT̂ − δ) (satisfaction), min_û max_ŵ
+    min(1, ΣVT̂ + δ) (violation), dead DFA states 0; ``"paper"``: (1 − δ)ΣVT̂ (+ δ), dead
+    states of a violation spec 1 − (1 − δ)^n.  Leaving the region (φ) is failure in both:
+    value 0 (satisfaction) or 1 (violation) for every q ∉ F.
 
     Returns V_H over (cells + φ) for every DFA state, shape (|Q|, n_x + 1), the
     policy of the first step, shape (|Q|, n_x), and the value of each input at
@@ -86,38 +92,55 @@ def brute_force_operator(abstraction: Abstraction, spec: Spec, eps: float, delta
     nq = dfa.n_states
     y = abstraction.game.output(abstraction.centers)
     sat = spec.problem == "satisfaction"
-    # Q'_eps per (successor state, current q), φ last
-    succ = []
-    for j in range(n_x + 1):
-        row = []
+    # states that can reach F (plain fixed point)
+    reach = set(dfa.accepting)
+    changed = True
+    while changed:
+        changed = False
         for q in range(nq):
-            if j == n_x:
-                row.append({int(dfa.delta[q, spec.phi_letter])})
-            else:
-                letters = [a for a in range(len(lab.letters)) if lab.letters_near(y[j], eps)[a]]
-                row.append({int(dfa.delta[q, a]) for a in letters})
-        succ.append(row)
+            if q not in reach and any(int(dfa.delta[q, a]) in reach for a in range(len(lab.letters))):
+                reach.add(q)
+                changed = True
+    dead = [q for q in range(nq) if q not in reach]
+    # Q'_eps per (cell, current q)
+    succ = []
+    for j in range(n_x):
+        near = lab.letters_near(y[j], eps)
+        succ.append([{int(dfa.delta[q, a]) for a in range(len(lab.letters)) if near[a]} for q in range(nq)])
+    fail = 0.0 if sat else 1.0
     V = np.zeros((nq, n_x + 1))
+    for q in range(nq):
+        V[q, n_x] = 1.0 if q in dfa.accepting else (0.0 if q in dead else fail)
     for q in dfa.accepting:
         V[q] = 1.0
     policy = np.zeros((nq, n_x), dtype=int)
     per_input = np.zeros((nq, n_x, n_u))
+    dead_value = 0.0
+
+    def step_value(dot: float) -> float:
+        if operator == "sound":
+            return max(0.0, dot - delta) if sat else min(1.0, dot + delta)
+        return (1 - delta) * dot if sat else (1 - delta) * dot + delta
+
     for _ in range(spec.horizon):
-        Vn = np.zeros_like(V)
+        if operator == "paper" and not sat:
+            dead_value = (1 - delta) * dead_value + delta
+        Vn = V.copy()
         for q in range(nq):
             if q in dfa.accepting:
-                Vn[q] = 1.0
                 continue
-            eff = np.array([(min if sat else max)(V[qq, j] for qq in succ[j][q]) for j in range(n_x + 1)])
-            for i in range(n_x + 1):
-                if i == n_x:  # φ goes to φ
-                    Vn[q, i] = (1 - delta) * eff[n_x] + (0 if sat else delta)
-                    continue
+            if q in dead:
+                Vn[q, :n_x] = dead_value
+                Vn[q, n_x] = dead_value
+                continue
+            eff = np.array([(min if sat else max)(V[qq, j] for qq in succ[j][q]) for j in range(n_x)]
+                           + [fail])
+            for i in range(n_x):
                 best, best_u = None, 0
                 for u in range(n_u):
                     inner = None
                     for w in range(n_w):
-                        val = (1 - delta) * float(np.dot(T[i, u, w], eff)) + (0 if sat else delta)
+                        val = step_value(float(np.dot(T[i, u, w], eff)))
                         if inner is None or (val < inner if sat else val > inner):
                             inner = val
                     per_input[q, i, u] = inner

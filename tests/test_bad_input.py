@@ -23,6 +23,19 @@ BAD = {
     "x0 related to no abstract state": (PSI3 + ["initial.x0_hat=[0.5,0.3]"], "initial.x0_hat"),
     "infeasible relation search": (PSI3 + ["relation=sdp", "relation.u_prime={lo:[-0.24],hi:[0.24]}",
                                            "relation.eps_range=[0.01,0.02]"], "relation"),
+    "relation does not verify and cannot be repaired": (PSI3 + ["relation.epsilon=0.02"],
+                                                         "sqrt_kappa_le_1_minus_gamma_over_eps (-0.916)"),
+    "delta not a probability": (PSI3 + ["relation.delta=1.5"], "relation.delta"),
+    "M not symmetric": (PSI3 + ["relation.M=[[1.7699,0.5494],[0.5,0.392]]"], "relation.M"),
+    "kappa not below 1": (PSI3 + ["relation.kappa=1.5"], "relation.kappa"),
+    "R_w fails: eps_tilde below the covering radius": (PSI3 + ["abstraction.w.eta=[0.6]", "relation.eps_tilde=0"],
+                                                        "R_w_covering"),
+    "slope bounds do not hold": (["experiment=running_example_psi", "validation.n_runs=200",
+                                  "model.slope_bounds=[0,0.5]"], "model.slope_bounds"),
+    "literal chi-square reading beyond its range": (["experiment=running_example_psi", "validation.n_runs=200",
+                                                     "relation.chi2_radius=literal", "relation.delta=0.4"],
+                                                    "relation.chi2_radius"),
+    "unknown Bellman operator": (PSI3 + ["synthesis.operator=optimistic"], "synthesis.operator"),
     "unknown config key": (PSI3 + ["+model.gain=3"], "model.gain"),
     "wrong type": (PSI3 + ["validation.n_runs=many"], "validation.n_runs"),
     "unknown experiment": (["experiment=quadrotor_psi9"], "experiment"),
@@ -47,7 +60,7 @@ def store(tmp_path_factory):
 def test_bad_input_is_refused_clearly(case, store):
     root, env, _ = store
     args, key = BAD[case]
-    proc = subprocess.run([sys.executable, "-m", "repro", *args, f"hydra.run.dir={root / case.replace(' ', '_')}"],
+    proc = subprocess.run([sys.executable, "-m", "repro", *args, f"hydra.run.dir={root / case.replace(' ', '_').replace(':', '')}"],
                           cwd=root, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
     assert "Traceback" not in proc.stderr

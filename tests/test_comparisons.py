@@ -26,7 +26,7 @@ def test_compare_haesaert_miniature(compose_config, tmp_path):
     cfg = compose_config(["experiment=compare_haesaert", "comparison.x_tilde.n=11", "spec.horizon=25"])
     res = run_experiment(cfg, tmp_path)            # dispatched through the pipeline's task table
     rows, cols = read_csv(tmp_path / "comparison.csv")
-    assert cols[:4] == ["x_tilde", "y0", "ours", "haesaert"] and set(HAESAERT_COLUMNS) <= set(cols)
+    assert cols[:4] == ["x_tilde", "ours", "haesaert", "sound"] and set(HAESAERT_COLUMNS) <= set(cols)
     assert len(rows) == 11
     x = np.array([float(r["x_tilde"]) for r in rows])
     np.testing.assert_allclose(x, np.linspace(-5, 5, 11))
@@ -37,12 +37,28 @@ def test_compare_haesaert_miniature(compose_config, tmp_path):
     assert np.all(ours >= hs) and np.all((0 <= hs) & (ours <= 1))
     assert all(r["q0_bar"] == "q0" for r in rows)                 # y0 ∈ [0.5, 1.5] is labelled p1
     assert res["ours_ge_haesaert_everywhere"] and res["min_gap_all_states"] >= -1e-12
+    # the sound operator max(0, ΣVT̂ − δ) is Haesaert's operator up to the start state (here equal),
+    # strictly below the paper's (1 − δ)ΣVT̂, which needs Assumption 5.2
+    sound = np.array([float(r["sound"]) for r in rows])
+    np.testing.assert_allclose(sound, hs, atol=1e-12, rtol=0)
+    assert np.all(sound < ours - 0.01)
+    assert rec_relation_repaired(tmp_path)
     assert res["gap"]["min"] == pytest.approx((ours - hs).min())
     assert res["gap"]["min"] <= res["gap"]["mean"] <= res["gap"]["max"]
     assert (tmp_path / "comparison.png").stat().st_size > 0
     rec = json.loads((tmp_path / "results.json").read_text())
     assert rec["horizon"] == 25 and rec["relation"]["source"] == "paper_comparison"
     assert any("gap" in line for line in res["summary"])
+
+
+def rec_relation_repaired(run_dir) -> bool:
+    """The printed comparison relation (M indefinite) is repaired with a shift t·I, then verifies."""
+    rec = json.loads((run_dir / "results.json").read_text())
+    rep = rec["relation"]["repair"]
+    ver = rec["relation"]["verification"]
+    return (not rep["printed_valid"] and "M_positive_definite" in rep["printed_failed"]
+            and 5.8e-5 < rep["M_shift"] < 1e-3 and rep["M_scale"] == 1.0 and ver["valid"]
+            and rep["epsilon"] == rep["epsilon_printed"] == 0.2466)
 
 
 def test_compare_haesaert_sdp_relation(compose_config):

@@ -194,10 +194,14 @@ def test_lemma_5_5_random_systems(seed):
     H = int(rng.integers(3, 9))
     spec = (reach_avoid if seed % 2 == 0 else two_stage)(H)
     eps, delta = float(rng.uniform(0.0, 0.2)), float(rng.uniform(0.0, 0.15))
-    # Corollary 5.6: the optimal operators
-    ours = synthesize(ab, spec, eps, delta, store_adversary=False, progress=False)
+    # Corollary 5.6: the optimal operators (the paper's operator, eq. (5.9))
+    ours = synthesize(ab, spec, eps, delta, operator="paper", store_adversary=False, progress=False)
     hs = haesaert_operator(ab, spec, eps, delta)
     assert_dominates(ours.V, ours.V_phi, hs, ab, spec, eps)
+    # the sound operator max(0, ΣVT̂ − δ) is Haesaert's up to the start state: it dominates S too
+    sound = synthesize(ab, spec, eps, delta, operator="sound", store_adversary=False, progress=False)
+    assert_dominates(sound.V, sound.V_phi, hs, ab, spec, eps)
+    assert np.all(sound.V <= ours.V + 1e-15)
     # Lemma 5.5: one fixed Markov policy (random) evaluated by both operators
     pol = rng.integers(0, ab.u_hat.shape[0], size=(H, spec.dfa.n_states, ab.grid.size))
     V_r, Vphi_r = ours_policy_bruteforce(ab, spec, eps, delta, H, pol)
@@ -221,7 +225,8 @@ def test_corollary_5_6_comparison_system(comparison_system):
     ab, spec, rel = comparison_system
     assert (ab.grid.size, ab.u_hat.shape[0], ab.w_hat.shape[0], spec.horizon) == (200, 48, 1, 90)
     assert (rel.epsilon, rel.delta) == (0.2466, 0.1)
-    ours = synthesize(ab, spec, rel.epsilon, rel.delta, store_adversary=False, progress=False)
+    ours = synthesize(ab, spec, rel.epsilon, rel.delta, operator="paper", store_adversary=False,
+                      progress=False)
     hs = haesaert_operator(ab, spec, rel.epsilon, rel.delta)
     assert_dominates(ours.V, ours.V_phi, hs, ab, spec, rel.epsilon)
     # strictly less conservative where it matters: the start region [-2, 2] of ψ′ in y

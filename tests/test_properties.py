@@ -238,12 +238,15 @@ def test_dominates_haesaert(system, kind, H, eps, delta, seed):
     base = haesaert.haesaert_operator(ab, spec, eps, delta, policy=policy)
     assert np.all(ours[q0_bar, cells] >= base.S - TOL)                    # Lemma 5.5
     assert np.all(start_values(ours) >= base.S_all - TOL)
-    opt = synthesize(ab, spec, eps, delta)
+    opt = synthesize(ab, spec, eps, delta, operator="paper")
     base_opt = haesaert.haesaert_operator(ab, spec, eps, delta)
     assert np.all(opt.V[q0_bar, cells] >= base_opt.S - TOL)              # Corollary 5.6
     assert np.all(start_values(opt.V) >= base_opt.S_all - TOL)
     # our evaluation of a policy is never above our optimum (sanity of the evaluator)
     assert np.all(ours <= opt.V + TOL)
+    # the engine's policy evaluation (synthesize(policy=…)) is this plain evaluation
+    np.testing.assert_allclose(synthesize(ab, spec, eps, delta, operator="paper", policy=policy).V, ours,
+                               atol=1e-12, rtol=0)
 
 
 def _linear_1d(a: float, b: float, sigma: float, n: int, u_hat: np.ndarray) -> Abstraction:

@@ -18,11 +18,12 @@ CASES = [
 ]
 
 
+@pytest.mark.parametrize("operator", ["sound", "paper"])
 @pytest.mark.parametrize("name,make_ab,make_spec,eps,delta", CASES, ids=[c[0] for c in CASES])
-def test_operator_matches_brute_force(name, make_ab, make_spec, eps, delta):
+def test_operator_matches_brute_force(name, make_ab, make_spec, eps, delta, operator):
     ab, spec = make_ab(), make_spec()
-    res = synthesize(ab, spec, eps, delta)
-    V_ref, _, per_input = brute_force_operator(ab, spec, eps, delta)
+    res = synthesize(ab, spec, eps, delta, operator=operator)
+    V_ref, _, per_input = brute_force_operator(ab, spec, eps, delta, operator)
     np.testing.assert_allclose(res.V, V_ref[:, :-1], atol=1e-12, rtol=0)
     np.testing.assert_allclose(res.V_phi, V_ref[:, -1], atol=1e-12, rtol=0)
     assert np.all((res.V >= 0) & (res.V <= 1))

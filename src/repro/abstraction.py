@@ -360,6 +360,24 @@ class GaussianGridKernel:
 
     # evaluation -------------------------------------------------------------
     @property
+    def dropped_mass_bound(self) -> float:
+        """An upper bound of the in-region mass a row loses to the band truncation.
+
+        Every dropped cell of axis k lies at least ``half_k·η_k`` from the mean, so a
+        side loses at most Q(half_k·η_k/σ_k); an axis whose band always spans all its
+        cells loses nothing; the union bound sums the axes.
+        """
+        total = 0.0
+        for step in self.steps:
+            k = step.axis
+            n = self.grid.shape[k]
+            half = _band_half_width(self.sigma[k], self.grid.eta[k])
+            covers = (2 * half + 1 >= n) if step.key is None else (half >= n - 1)
+            if not covers:
+                total += 2.0 * float(ndtr(-half * self.grid.eta[k] / self.sigma[k]))
+        return total
+
+    @property
     def band_entries(self) -> int:
         """Number of stored band probabilities (the operator's memory, in entries)."""
         return int(sum(step.probs.size for step in self.steps))
@@ -536,6 +554,11 @@ class Abstraction:
     def n_states(self) -> int:
         """|X̂| including φ."""
         return self.grid.size + 1
+
+    @property
+    def dropped_mass_bound(self) -> float:
+        """Upper bound of the in-region probability a kernel row drops (see the kernel)."""
+        return self.kernel.dropped_mass_bound
 
     def means(self) -> np.ndarray:
         """Successor means for all (x̂, û, ŵ), shape ``(n_x, n_u, n_w, s)``."""

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, TypeVar
 
 T = TypeVar("T")
-VERSION = "1"  # bump when a cached stage changes its meaning
+VERSION = "2"  # bump when a cached stage changes its meaning
 
 
 def cache_dir(cfg: Mapping | None = None) -> Path:
@@ -33,11 +33,47 @@ def cache_dir(cfg: Mapping | None = None) -> Path:
     return Path(env) if env else Path.cwd() / ".cache" / "repro"
 
 
+def fingerprint(obj: Any) -> Any:
+    """A canonical JSON-able digest of the *content* of ``obj``.
+
+    Arrays become their dtype, shape and the SHA-256 of their bytes; dataclasses
+    their type and every init field; mappings, sequences and sets their items
+    (sorted where order carries no meaning); floats their ``repr``.  Anything else
+    is refused, so that no input of a stage is summarised by an accident of ``str``.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if isinstance(obj, float):
+        return repr(obj)
+    if isinstance(obj, np.generic):
+        return fingerprint(obj.item())
+    if isinstance(obj, np.ndarray):
+        arr = np.ascontiguousarray(obj)
+        if arr.dtype.kind in "OUS":
+            return {"array": arr.shape, "items": fingerprint(arr.tolist())}
+        return {"dtype": str(arr.dtype), "shape": list(arr.shape),
+                "sha256": hashlib.sha256(arr.tobytes()).hexdigest()}
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {"type": f"{type(obj).__module__}.{type(obj).__qualname__}",
+                **{f.name: fingerprint(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}}
+    if isinstance(obj, Mapping):
+        return {"mapping": sorted([str(k), fingerprint(v)] for k, v in obj.items())}
+    if isinstance(obj, (set, frozenset)):
+        return {"set": sorted(json.dumps(fingerprint(v), sort_keys=True) for v in obj)}
+    if isinstance(obj, (list, tuple)):
+        return [fingerprint(v) for v in obj]
+    raise TypeError(f"no content fingerprint for {type(obj).__name__}")
+
+
 def content_key(*parts: Any) -> str:
-    """SHA-256 of the canonical JSON of ``parts`` (and the package version)."""
+    """SHA-256 of the canonical JSON of the :func:`fingerprint` of ``parts`` (and the package version)."""
     from . import __version__
 
-    text = json.dumps([VERSION, __version__, *parts], sort_keys=True, default=str)
+    text = json.dumps([VERSION, __version__, *(fingerprint(p) for p in parts)], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -58,8 +58,8 @@ GRID_BOUND_COLUMNS = ("property", "e", "e_global", "eta_required_1", "eta_requir
                       "memory_gib_required", "p_hat", "grid_lower", "grid_upper", "ours",
                       "p_emp_grid", "p_emp_ours")
 #: Columns of the Section 6.4 curve (``comparison.csv`` of ``compare_haesaert``).
-HAESAERT_COLUMNS = ("x_tilde", "y0", "ours", "haesaert", "ours_best", "haesaert_best",
-                    "x0_hat", "q0_bar", "related_cells")
+HAESAERT_COLUMNS = ("x_tilde", "ours", "haesaert", "sound", "y0", "ours_best", "haesaert_best",
+                    "sound_best", "x0_hat", "q0_bar", "related_cells")
 
 
 # --------------------------------------------------------------------------- configs
@@ -136,7 +136,11 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
     with timer.stage("abstraction"):
         _ = ab.kernel
     with timer.stage("synthesis_ours"):
-        ours = synthesize(ab, spec, rel.epsilon, rel.delta, store_adversary=False, progress=False)
+        ours = synthesize(ab, spec, rel.epsilon, rel.delta, operator="paper", store_adversary=False,
+                          progress=False)
+    with timer.stage("synthesis_sound"):
+        sound = synthesize(ab, spec, rel.epsilon, rel.delta, operator="sound", store_adversary=False,
+                           progress=False)
     with timer.stage("synthesis_haesaert"):
         hs = haesaert_operator(ab, spec, rel.epsilon, rel.delta)
 
@@ -152,14 +156,17 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
             try:
                 init = initial_state(x0, None, st.game, ab, st.reduction, rel, spec, ours)
             except InitialStateError as err:
-                row.update(ours=math.nan, haesaert=math.nan, ours_best=math.nan, haesaert_best=math.nan,
+                row.update(ours=math.nan, haesaert=math.nan, sound=math.nan, ours_best=math.nan,
+                           haesaert_best=math.nan, sound_best=math.nan,
                            x0_hat=None, q0_bar=None, related_cells=0, error=str(err))
                 rows.append(row)
                 continue
             dist = rel.distance(x0[None, :], centers @ st.reduction.P.T)
             related = np.flatnonzero(dist <= rel.epsilon)
-            row.update(ours=init.value, haesaert=float(hs.S[init.cell]),
+            sound_q = sound.V[init.q0_bar]
+            row.update(ours=init.value, haesaert=float(hs.S[init.cell]), sound=float(sound_q[init.cell]),
                        ours_best=init.best_value, haesaert_best=float(hs.S[related].max()),
+                       sound_best=float(sound_q[related].max()),
                        x0_hat=float(centers[init.cell, 0]) if centers.shape[1] == 1 else centers[init.cell],
                        q0_bar=spec.dfa.states[init.q0_bar], related_cells=init.related_cells)
             rows.append(row)
@@ -167,7 +174,9 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
     ours_v = np.array([r["ours"] for r in rows], float)
     hs_v = np.array([r["haesaert"] for r in rows], float)
     ok = np.isfinite(ours_v) & np.isfinite(hs_v)
+    sound_v = np.array([r["sound"] for r in rows], float)
     gap = _stats(ours_v[ok] - hs_v[ok])
+    sound_gap = _stats(sound_v[ok] - hs_v[ok])
     gap_best = _stats(np.array([r["ours_best"] - r["haesaert_best"] for r in rows], float)[ok])
     # the inequality of Lemma 5.5 / Corollary 5.6 at every abstract state, not just along x̃
     from .baselines.haesaert import effective_values
@@ -181,11 +190,14 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
         "task": "compare_haesaert",
         "spec": spec.name, "horizon": spec.horizon,
         "epsilon": float(rel.epsilon), "delta": float(rel.delta),
-        "relation": rel.summary(),
+        "relation": {**rel.summary(), **({"repair": st.repair} if st.repair is not None else {})},
         "sizes": {"states": ab.n_states, "inputs": int(ab.u_hat.shape[0]),
                   "adversary_inputs": int(ab.w_hat.shape[0]), "x_tilde_points": int(xs.size),
                   "evaluated_points": int(ok.sum())},
-        "gap": gap, "gap_best": gap_best,
+        "operators": {"ours": "paper (eq. (5.9), valid under Assumption 5.2)",
+                      "sound": "sound (max(0, ΣVT̂ − δ), Theorem 4.5 alone)",
+                      "haesaert": "Haesaert & Soudjani (2021) eq. (42)"},
+        "gap": gap, "gap_best": gap_best, "gap_sound_haesaert": sound_gap,
         "min_gap_all_states": min_state_gap,
         "ours_ge_haesaert_everywhere": bool(np.all(ours_v[ok] >= hs_v[ok] - 1e-12)) and min_state_gap >= -1e-12,
         "timings_s": {k: round(v, 4) for k, v in timer.seconds.items()},
@@ -216,6 +228,10 @@ def _haesaert_summary(rec: Mapping) -> list[str]:
         f"experiment {rec['experiment']}: {rec['spec']}, H = {rec['horizon']}, |X̂| = {rec['sizes']['states']}, "
         f"|Û′| = {rec['sizes']['inputs']}; relation {rel['source']}: ε = {rec['epsilon']:.4g}, "
         f"δ = {rec['delta']:.4g}, verified: {(rel.get('verification') or {}).get('valid')}",
+        *([f"  repaired (as printed it fails {', '.join(rel['repair']['printed_failed'])}): "
+           f"M × {rel['repair']['M_scale']:.6g} + {rel['repair']['M_shift']:.3g}·I, "
+           f"ε {rel['repair']['epsilon_printed']:.6g} → {rel['repair']['epsilon']:.6g}"]
+          if (rel.get("repair") or {}).get("repaired") else []),
         f"x0 = [5; 5; x̃], {rec['sizes']['x_tilde_points']} points of x̃ "
         f"({rec['sizes']['evaluated_points']} with a related Π_x cell)",
     ]
@@ -226,6 +242,9 @@ def _haesaert_summary(rec: Mapping) -> list[str]:
     lines += [
         f"gap ours − Haesaert at Π_x's cell: min {g['min']:.4g}, mean {g['mean']:.4g}, max {g['max']:.4g}",
         f"gap at the best related cells:     min {gb['min']:.4g}, mean {gb['mean']:.4g}, max {gb['max']:.4g}",
+        f"sound operator − Haesaert at Π_x's cell: min {rec['gap_sound_haesaert']['min']:.4g}, "
+        f"max {rec['gap_sound_haesaert']['max']:.4g} (the paper's operator needs Assumption 5.2, "
+        "which fails for δ > 0; the sound one does not)",
         f"ours ≥ Haesaert at every x̃ and every abstract state (min gap {rec['min_gap_all_states']:.3g}): "
         f"{rec['ours_ge_haesaert_everywhere']}",
         "timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in rec["timings_s"].items()),
@@ -240,8 +259,11 @@ def _plot_haesaert(rows, path: Path, rec: Mapping) -> None:
 
     x = np.array([r["x_tilde"] for r in rows])
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    ax.plot(x, [r["ours"] for r in rows], "-", color="tab:blue", label="ours (robust satisfaction, Section 5)")
+    ax.plot(x, [r["ours"] for r in rows], "-", color="tab:blue",
+            label="paper's operator (5.9), needs Assumption 5.2")
     ax.plot(x, [r["haesaert"] for r in rows], "--", color="tab:red", label="Haesaert & Soudjani, eq. (42)")
+    ax.plot(x, [r["sound"] for r in rows], ":", color="tab:green", lw=2,
+            label="sound operator max(0, ΣVT̂ − δ)")
     ax.set_xlabel(r"$\tilde{x}$  ($x_0 = [5; 5; \tilde{x}]$)")
     ax.set_ylabel("lower bound on P(ψ′)")
     ax.set_title(f"{rec['spec']}, H = {rec['horizon']}, ε = {rec['epsilon']:.4g}, δ = {rec['delta']:.3g}")

@@ -650,6 +650,19 @@ class RefinedController:
         if self.policy.shape[0] < spec.horizon:
             raise DimensionError(f"the policy has {self.policy.shape[0]} steps, the horizon is "
                                  f"{spec.horizon}", key="spec.horizon")
+        expected = (spec.dfa.n_states, abstraction.grid.size)
+        if self.policy.shape[1:] != expected:
+            raise DimensionError(f"the policy has shape {self.policy.shape}, expected (H, {expected[0]}, "
+                                 f"{expected[1]}) for this spec and grid", key="synthesis")
+        if self.policy.size and (self.policy.min() < 0 or self.policy.max() >= u_hat.shape[0]):
+            raise DimensionError(f"the policy holds input indices outside Û′ (|Û′| = {u_hat.shape[0]}): it "
+                                 "was synthesised for another abstraction", key="synthesis",
+                                 fix="re-synthesise (a stale cache entry would be a bug: please report it)")
+        adv = synthesis.adversary
+        if adv is not None and adv.size and (adv.shape[1:] != (*expected, u_hat.shape[0])
+                                             or adv.min() < 0 or adv.max() >= w_hat.shape[0]):
+            raise DimensionError("the adversary table λ* does not fit Ŵ and Û′ of this abstraction",
+                                 key="synthesis")
         self._greedy = None
         self.reset_stats()
         self._state: dict[str, Any] | None = None

@@ -156,8 +156,15 @@ class Game:
                               fix=f"use one of {sorted(NONLINEARITIES)}")
         fn, b_lo, b_hi = NONLINEARITIES[self.nonlinearity]
         bounds = (b_lo, b_hi) if self.slope_bounds is None else tuple(map(float, self.slope_bounds))
+        if len(bounds) != 2 or not all(np.isfinite(bounds)):
+            raise ConfigError(f"slope bounds {bounds} are not two finite numbers", key="model.slope_bounds")
         if bounds[0] > bounds[1]:
             raise ConfigError(f"slope bounds {bounds} have b_lo > b_hi", key="model.slope_bounds")
+        if bounds[0] > b_lo or bounds[1] < b_hi:
+            raise ConfigError(
+                f"slope bounds [{bounds[0]:g}, {bounds[1]:g}] do not hold for φ = {self.nonlinearity}, whose "
+                f"slopes (φ(c) − φ(d))/(c − d) range over [{b_lo:g}, {b_hi:g}] (eq. (4.3))",
+                key="model.slope_bounds", fix=f"use bounds containing [{b_lo:g}, {b_hi:g}], or null")
         for name, value in dict(A=A, B=B, C=C, D=D, E=E, F=F, R=R).items():
             object.__setattr__(self, name, value)
         object.__setattr__(self, "slope_bounds", bounds)

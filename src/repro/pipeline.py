@@ -23,7 +23,7 @@ import numpy as np
 
 from .abstraction import Abstraction, abstraction_from_config
 from .automata import Spec
-from .errors import InitialStateError, ConfigError
+from .errors import ConfigError, InitialStateError, RelationError
 from .models import Box, Game
 from .reduction import Reduction, reduction_from_config
 from .relation import Relation, relation_from_config
@@ -132,28 +132,83 @@ def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
         best_cell=best, best_value=float(values[best]), related_cells=int(related.sum()))
 
 
+def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, Any]:
+    """The arrays and settings the verifier checks a relation against (one home)."""
+    return dict(eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
+                w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
+                M_tilde=cfg.get("M_tilde", 1.0),
+                eps_tilde=None if cfg.get("eps_tilde") is None else float(cfg["eps_tilde"]),
+                chi2_radius=str(cfg.get("chi2_radius", "sqrt")))
+
+
 def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
                    solver: str | None = None) -> Relation:
-    """The relation of the run: published (``M`` given) or found by Algorithm 1.
+    """The relation of the run: published (``M`` given, not yet verified) or found by Algorithm 1.
 
     ``solver`` is the ``solver`` group's choice; ``relation.solver`` overrides it.
     """
     if cfg.get("M") is not None:
-        return relation_from_config(cfg)
+        return relation_from_config(cfg, game, reduction.game_r.m)
     if cfg.get("eps_range") is None:
         raise ConfigError("a relation config needs either M (published) or eps_range (Algorithm 1)",
                           key="relation", fix="use relation=paper_* or relation=sdp")
     from .relation import find_relation
+    kw = relation_verify_kwargs(cfg, abstraction)
     return find_relation(
-        game, reduction, eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
-        w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
-        M_tilde=cfg.get("M_tilde", 1.0), eps_tilde=float(cfg.get("eps_tilde", 0.05)),
+        game, reduction, eta=kw["eta"], u_prime_points=kw["u_prime_points"],
+        w_hat_points=kw["w_hat_points"], x_hat_points=kw["x_hat_points"],
+        M_tilde=kw["M_tilde"], eps_tilde=kw["eps_tilde"],
         delta=float(cfg["delta"]), eps_range=list(cfg["eps_range"]),
-        solver=str(cfg.get("solver") or solver or "CLARABEL"), chi2_radius=str(cfg.get("chi2_radius", "sqrt")),
+        solver=str(cfg.get("solver") or solver or "CLARABEL"), chi2_radius=kw["chi2_radius"],
         kappa_grid=cfg.get("kappa_grid"), n_kappa=int(cfg.get("n_kappa", 20)),
         n_refine=int(cfg.get("n_refine", 10)), eps_tol=float(cfg.get("eps_tol", 1e-3)),
         R_r=cfg.get("R_r", "optimal"),
         u_prime=None if cfg.get("u_prime") is None else Box.from_config(cfg["u_prime"], "relation.u_prime"))
+
+
+def is_published(relation: Relation) -> bool:
+    """A relation printed in the paper (``source: paper_*``), repaired before use if needed."""
+    return str(relation.source).startswith("paper_")
+
+
+def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
+                      relation: Relation) -> tuple[Relation, dict[str, Any] | None]:
+    """Verify a relation at zero tolerance; repair a published one that fails as printed.
+
+    Returns the relation to use (its ``verification`` is that relation's) and the repair
+    record (None when the relation is not a published one).
+
+    Raises
+    ------
+    RelationError
+        When the relation does not verify (after repair for a published one) and
+        ``relation.allow_unverified`` is not set: with the failed conditions and margins.
+    """
+    from .relation import repair_relation, verify_relation
+
+    kw = relation_verify_kwargs(cfg, abstraction)
+
+    def verify(rel: Relation) -> dict[str, Any]:
+        return verify_relation(game, reduction, rel, **kw)
+
+    repair = None
+    if is_published(relation):
+        relation, repair = repair_relation(relation, verify)
+    elif relation.verification is None:
+        relation = replace(relation, verification=verify(relation))
+    ver = relation.verification or {}
+    if not ver.get("valid"):
+        margins = ver.get("margins", {})
+        failed = ", ".join(f"{k} ({margins.get(k, float('nan')):.3g})" for k in ver.get("failed", []))
+        msg = (f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
+               + (" even after the repair scan of M and ε" if repair is not None else ""))
+        if not bool(cfg.get("allow_unverified", False)):
+            raise RelationError(msg + "; no guarantee can be given", key="relation",
+                                fix="fix the relation (or use relation=sdp); relation.allow_unverified=true "
+                                    "runs anyway and reports value_unverified instead of a guarantee")
+        warnings.warn(msg + ": relation.allow_unverified=true, so the run reports value_unverified "
+                      "and no guarantee", UserWarning, stacklevel=2)
+    return relation, repair
 
 
 def peak_rss_gib() -> float:
@@ -185,7 +240,12 @@ def unreduced_memory_gib(cfg: Mapping) -> float:
 
 @dataclass
 class Setup:
-    """Game, reduction, property, verified relation and abstraction of one run."""
+    """Game, reduction, property, verified relation and abstraction of one run.
+
+    ``repair`` is the repair record of a published relation (None otherwise);
+    ``verified`` tells whether the relation verifies at zero tolerance (only
+    ``relation.allow_unverified`` lets an unverified one through).
+    """
 
     game: Game
     reduction: Reduction
@@ -193,16 +253,24 @@ class Setup:
     relation: Relation
     abstraction: Abstraction
     cache_hits: dict[str, bool] = field(default_factory=dict)
+    repair: dict[str, Any] | None = None
+
+    @property
+    def verified(self) -> bool:
+        """The relation verifies at zero tolerance."""
+        return bool((self.relation.verification or {}).get("valid"))
 
 
 def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
     """The stages up to the abstraction: model, reduction, spec, relation, abstraction.
 
-    The relation is the published one or Algorithm 1's (cached by content), verified
-    independently; R̂_r follows the relation (eq. (4.17)) and the abstraction is built
-    on the reduced game with it.  Stages are timed under ``model``, ``relation`` and
-    ``abstraction``.
+    The relation is the published one (verified at zero tolerance, repaired if it fails
+    as printed) or Algorithm 1's (cached by content, verified); R̂_r follows the relation
+    (eq. (4.17)) and the abstraction is built on the reduced game with it.  Stages are
+    timed under ``model``, ``relation`` and ``abstraction``.
     """
+    from .cache import fingerprint
+
     timer = timer or Timer()
     with timer.stage("model"):
         game = Game.from_config(cfg["model"])
@@ -215,8 +283,10 @@ def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
         candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
         if rel_cfg.get("M") is not None:
             relation = build_relation(rel_cfg, game, reduction, candidate)
-        else:  # Algorithm 1: cached by content
-            key = content_key("relation", cfg["model"], cfg.get("reduction"), cfg["abstraction"], rel_cfg,
+        else:  # Algorithm 1: cached by the content of everything it reads
+            search = {k: v for k, v in rel_cfg.items() if k not in ("allow_unverified",)}
+            key = content_key("relation", fingerprint(game), fingerprint(reduction),
+                              fingerprint(candidate.grid), candidate.u_hat, candidate.w_hat, search,
                               cfg.get("solver"))
             solver = (cfg.get("solver") or {}).get("name")
             relation, hits["relation"] = cached(
@@ -224,20 +294,14 @@ def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
                 dict(cfg.get("cache") or {}))
         if relation.R_r is not None:
             reduction = reduction.with_R_r(relation.R_r)
-        if relation.verification is None:
-            from .relation import verify_relation
-            relation = replace(relation, verification=verify_relation(
-                game, reduction, relation, eta=candidate.grid.eta, u_prime_points=candidate.u_hat,
-                w_hat_points=candidate.w_hat, x_hat_points=candidate.centers,
-                M_tilde=rel_cfg.get("M_tilde", 1.0), eps_tilde=float(rel_cfg.get("eps_tilde", 0.05)),
-                chi2_radius=str(rel_cfg.get("chi2_radius", "sqrt"))))
+        relation, repair = verified_relation(rel_cfg, game, reduction, candidate, relation)
     warn_label_gaps(spec, candidate)
     with timer.stage("abstraction"):
         # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
         abstraction = candidate if relation.R_r is None else \
             abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
         _ = abstraction.kernel
-    return Setup(game, reduction, spec, relation, abstraction, hits)
+    return Setup(game, reduction, spec, relation, abstraction, hits, repair)
 
 
 def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
@@ -289,13 +353,8 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
     hits = dict(setup.cache_hits)
     syn_cfg = cfg.get("synthesis") or {}
     with timer.stage("synthesis"):
-        key = content_key("synthesis", cfg["model"], cfg.get("reduction"), cfg["abstraction"],
-                          {k: v for k, v in relation.summary().items() if k != "verification"},
-                          _jsonable(relation.R_r), cfg["spec"], syn_cfg)
-        result, hits["synthesis"] = cached(
-            "synthesis", key, lambda: synthesize(abstraction, spec, relation.epsilon, relation.delta,
-                                                 store_adversary=bool(syn_cfg.get("store_adversary", True))),
-            cache_cfg)
+        cert = synthesis_stage(setup, syn_cfg, cache_cfg, hits)
+    result = cert.result
     init_cfg = cfg.get("initial") or {}
     if init_cfg.get("x0") is None:
         raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
@@ -303,27 +362,95 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         x0 = np.asarray(init_cfg["x0"], dtype=float)
         x0_hat = init_cfg.get("x0_hat")
         init = initial_state(x0, None if x0_hat is None else np.asarray(x0_hat, float), game,
-                             abstraction, reduction, relation, spec, result)
+                             abstraction, reduction, relation, spec, cert.sound)
     val_cfg = cfg.get("validation") or {}
     mc = None
     if val_cfg.get("enabled", False):
         with timer.stage("validation"):
             mc = monte_carlo_validation(cfg, game, reduction, abstraction, spec, relation, result, init)
-    results = results_record(cfg, game, reduction, abstraction, spec, relation, result, init, timer)
+    results = results_record(cfg, setup, cert, init, timer)
     results["cache_hits"] = hits
     if cfg.get("unreduced"):
         results["memory_gib"]["dense_kernel_unreduced"] = unreduced_memory_gib(cfg["unreduced"])
         results["sizes"]["unreduced"] = unreduced_sizes(cfg["unreduced"])
     if mc is not None:
-        results["empirical"] = mc.summary()
+        results["empirical"] = empirical_record(mc, results.get("guarantee"))
     if out_dir is not None:
         write_outputs(Path(out_dir), results, abstraction, spec, result,
-                      save_policy=bool(syn_cfg.get("save_policy", True)))
+                      save_policy=bool(syn_cfg.get("save_policy", True)),
+                      V_sound=None if cert.sound is result else cert.sound)
         if mc is not None:
             from .plots import plot_trajectories
             plot_trajectories(mc, spec, Path(out_dir) / "trajectories.png",
                               title=f"{results['experiment']}: {spec.name}")
     return results
+
+
+@dataclass
+class Certificate:
+    """The synthesis results of a run.
+
+    Attributes
+    ----------
+    result
+        The run's operator (``synthesis.operator``): its policy and adversary drive the
+        controller, ``values.npz``, ``policy.npz`` and the Monte Carlo.
+    sound
+        The sound operator's values *for that policy*: ``result`` itself when the run's
+        operator is sound or δ = 0 (the two operators then coincide), else the sound
+        evaluation of the paper operator's policy.  ``guarantee`` comes from here.
+    paper
+        The paper operator's values (eqs. (5.9)/(5.17)) when δ > 0, else None:
+        ``guarantee_paper_operator``, valid under Assumption 5.2 only.
+    """
+
+    result: SynthesisResult
+    sound: SynthesisResult
+    paper: SynthesisResult | None
+
+
+def synthesis_stage(setup: Setup, syn_cfg: Mapping, cache_cfg: Mapping,
+                    hits: dict[str, bool] | None = None) -> Certificate:
+    """Synthesise with ``synthesis.operator`` and compute the sound certificate (cached by content)."""
+    from .cache import fingerprint
+    from .synthesis import check_operator
+
+    operator = check_operator(str(syn_cfg.get("operator", "sound")))
+    store = bool(syn_cfg.get("store_adversary", True))
+    ab, spec, rel = setup.abstraction, setup.spec, setup.relation
+    hits = {} if hits is None else hits
+    base = (fingerprint(ab), fingerprint(spec), float(rel.epsilon), float(rel.delta))
+
+    def run(op: str, keep: bool, policy: np.ndarray | None = None, tag: str = "synthesis") -> SynthesisResult:
+        key = content_key("synthesis", *base, op, keep, policy)
+        res, hit = cached("synthesis", key,
+                          lambda: synthesize(ab, spec, rel.epsilon, rel.delta, operator=op, policy=policy,
+                                             store_adversary=keep), dict(cache_cfg))
+        hits[tag] = hit
+        return res
+
+    result = run(operator, store)
+    if rel.delta == 0:
+        return Certificate(result, result, None)
+    if operator == "sound":
+        return Certificate(result, result, run("paper", False, tag="synthesis_paper_operator"))
+    return Certificate(result, run("sound", False, result.policy, tag="synthesis_sound_certificate"), result)
+
+
+def empirical_record(mc, guarantee: float | None) -> dict[str, Any]:
+    """The ``empirical`` block: the Monte Carlo summary, checked against the guarantee.
+
+    A 99 % interval of P_e entirely below a certified lower bound contradicts it: that
+    is a bug report, never noise, so it is flagged and warned about.
+    """
+    out = mc.summary()
+    contradicts = guarantee is not None and out["ci_high"] < float(guarantee)
+    out["contradicts_guarantee"] = bool(contradicts)
+    if contradicts:
+        warnings.warn(f"the Monte Carlo's 99 % interval [{out['ci_low']:.6f}, {out['ci_high']:.6f}] of P_e "
+                      f"lies below the guarantee {guarantee:.6f}: the certificate or the simulation is "
+                      "wrong; please report it", RuntimeWarning, stacklevel=2)
+    return out
 
 
 def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
@@ -400,10 +527,11 @@ def run_paper(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
             "metrics": {}}
 
 
-def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
-                   spec: Spec, relation: Relation, result: SynthesisResult, init: InitialState,
+def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialState,
                    timer: Timer) -> dict[str, Any]:
     """The ``results.json`` record (see the README for every key)."""
+    abstraction, spec, relation = setup.abstraction, setup.spec, setup.relation
+    result, sound = cert.result, cert.sound
     centers = abstraction.centers
     sizes = {"states": abstraction.n_states, "inputs": int(abstraction.u_hat.shape[0]),
              "inputs_all": int(abstraction.u_hat_all.shape[0]),
@@ -417,7 +545,12 @@ def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: 
     rel = relation.summary()
     if relation.search is not None:
         rel["search"] = relation.search
-    return {
+    if setup.repair is not None:
+        rel["repair"] = setup.repair
+    guarantee = sound.guarantee(init.value)
+    best = sound.guarantee(init.best_value)
+    projection = None if init.projection_value is None else sound.guarantee(init.projection_value)
+    record: dict[str, Any] = {
         "experiment": str(cfg.get("name") or "custom"),
         "spec": spec.name,
         "problem": spec.problem,
@@ -426,28 +559,45 @@ def results_record(cfg: Mapping, game: Game, reduction: Reduction, abstraction: 
         "q0_bar": spec.dfa.states[init.q0_bar],
         "epsilon": float(relation.epsilon),
         "delta": float(relation.delta),
+        "operator": {"synthesis": result.operator,
+                     "guarantee": "sound" if sound is result else "sound at the paper operator's policy"},
         "value": init.value,
-        "guarantee": result.guarantee(init.value),
-        "guarantee_best": result.guarantee(init.best_value),
+        "guarantee": guarantee,
+        "guarantee_best": best,
         "x0_hat_best": centers[init.best_cell].tolist(),
         "x0_hat_projection": None if init.projection_cell < 0 else centers[init.projection_cell].tolist(),
-        "guarantee_projection": None if init.projection_value is None
-        else result.guarantee(init.projection_value),
+        "guarantee_projection": projection,
         "related_cells": init.related_cells,
         "sizes": sizes,
         "memory_gib": memory,
         "timings_s": {k: round(v, 4) for k, v in timer.seconds.items()},
         "relation": rel,
     }
+    if cert.paper is not None:
+        record["guarantee_paper_operator"] = cert.paper.guarantee(float(cert.paper.V[init.q0_bar, init.cell]))
+    if not setup.verified:
+        record["value_unverified"] = guarantee
+        for key in ("value", "guarantee", "guarantee_best", "guarantee_projection", "guarantee_paper_operator"):
+            if key in record:
+                record[key] = None
+    return record
 
 
 def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spec: Spec,
-                  result: SynthesisResult, save_policy: bool = True) -> None:
-    """Write results.json, values.npz and (optionally) policy.npz into ``out_dir``."""
+                  result: SynthesisResult, save_policy: bool = True,
+                  V_sound: SynthesisResult | None = None) -> None:
+    """Write results.json, values.npz and (optionally) policy.npz into ``out_dir``.
+
+    ``V_sound``: the sound certificate when it differs from ``result`` (stored as
+    ``V_sound`` and ``V_sound_phi`` in values.npz).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     grid = abstraction.grid
     arrays = {"V": result.V.reshape(spec.dfa.n_states, *grid.shape), "V_phi": result.V_phi,
               "Q": np.array(spec.dfa.states)}
+    if V_sound is not None:
+        arrays["V_sound"] = V_sound.V.reshape(spec.dfa.n_states, *grid.shape)
+        arrays["V_sound_phi"] = V_sound.V_phi
     for k in range(grid.dim):
         arrays[f"centers_{k}"] = grid.centers_along(k)
     np.savez(out_dir / "values.npz", **arrays)
@@ -475,16 +625,36 @@ def _json_default(obj: Any) -> Any:
 def summary_lines(results: Mapping) -> list[str]:
     """A short human summary of a run."""
     kind = "satisfaction lower bound" if results["problem"] == "satisfaction" else "violation upper bound"
-    ver = (results["relation"].get("verification") or {})
+    rel = results["relation"]
+    ver = rel.get("verification") or {}
+    repair = rel.get("repair")
     lines = [
         f"experiment {results['experiment']}: spec {results['spec']} ({results['problem']}), "
         f"H = {results['sizes']['horizon']}, |X̂| = {results['sizes']['states']}, "
         f"|Û′| = {results['sizes']['inputs']}, |Ŵ| = {results['sizes']['adversary_inputs']}",
-        f"relation {results['relation']['source']}: ε = {results['epsilon']:.4g}, δ = {results['delta']:.4g}, "
-        f"verified: {ver.get('valid')}",
-        f"x0 = {results['x0']}, x̂0 = {np.round(results['x0_hat'], 6).tolist()}, q̄0 = {results['q0_bar']}",
-        f"{kind}: {results['value']:.6f}  →  P_f ≥ {100 * results['guarantee']:.3f} %"
-        f"  (best related x̂0 {np.round(results['x0_hat_best'], 6).tolist()}: {100 * results['guarantee_best']:.3f} %)",
+        f"relation {rel['source']}: ε = {results['epsilon']:.6g}, δ = {results['delta']:.4g}, "
+        f"verified at zero tolerance: {ver.get('valid')}",
+    ]
+    if repair and repair.get("repaired"):
+        lines.append(f"  repaired (as printed it fails {', '.join(repair['printed_failed'])}): "
+                     f"M × {repair['M_scale']:.6g} + {repair['M_shift']:.3g}·I, "
+                     f"ε {repair['epsilon_printed']:.6g} → {repair['epsilon']:.6g}")
+    lines += [f"  note: {n}" for n in ver.get("notes") or []]
+    lines.append(f"x0 = {results['x0']}, x̂0 = {np.round(results['x0_hat'], 6).tolist()}, q̄0 = {results['q0_bar']}")
+    op = results.get("operator") or {}
+    if results.get("guarantee") is None:
+        lines.append(f"NO GUARANTEE: the relation does not verify; {kind} it would give: "
+                     f"{100 * results.get('value_unverified', float('nan')):.3f} % (value_unverified)")
+    else:
+        lines.append(
+            f"{kind}: {results['value']:.6f}  →  P_f ≥ {100 * results['guarantee']:.3f} %  "
+            f"[{op.get('guarantee', 'sound')}]  (best related x̂0 "
+            f"{np.round(results['x0_hat_best'], 6).tolist()}: {100 * results['guarantee_best']:.3f} %)")
+        if results.get("guarantee_paper_operator") is not None:
+            lines.append(f"paper's operator (5.9)/(5.17), valid under Assumption 5.2 only: "
+                         f"{100 * results['guarantee_paper_operator']:.3f} %  (policy from the "
+                         f"{op.get('synthesis')} operator)")
+    lines += [
         f"memory as the paper counts it: kernel {results['memory_gib']['dense_kernel']:.4g} GiB, "
         f"policy {results['memory_gib']['policy']:.4g} GiB; peak RSS {results['memory_gib']['peak_rss']:.3f} GiB",
         "timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in results["timings_s"].items()),
@@ -492,5 +662,6 @@ def summary_lines(results: Mapping) -> list[str]:
     if "empirical" in results:
         e = results["empirical"]
         lines.append(f"Monte Carlo ({e['n_runs']} runs, adversary {e['adversary']}): P_e = {100 * e['p']:.3f} % "
-                     f"[{100 * e['ci_low']:.3f}, {100 * e['ci_high']:.3f}] (99 % CI)")
+                     f"[{100 * e['ci_low']:.3f}, {100 * e['ci_high']:.3f}] (99 % CI)"
+                     + ("  CONTRADICTS THE GUARANTEE" if e.get("contradicts_guarantee") else ""))
     return lines

@@ -43,6 +43,7 @@ this ε does not exceed the input-feasible bound.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 import warnings
 from dataclasses import dataclass, field, replace
@@ -175,7 +176,10 @@ def chi2_radius(delta: float, d: int, reading: str = "sqrt") -> float:
     """Radius c of the noise ball in γ2.
 
     ``"sqrt"``: c = √χ⁻¹_d(1−δ), so that P{‖ς‖ ≤ c} = 1−δ (correct);
-    ``"literal"``: c = χ⁻¹_d(1−δ) as printed in (4.14).  δ = 0 gives ∞.
+    ``"literal"``: c = χ⁻¹_d(1−δ) as printed in (4.14).  It exists to reproduce the
+    paper's ε = 0.1509 for the running example; it is conservative only while
+    χ⁻¹_d(1−δ) ≥ √χ⁻¹_d(1−δ), i.e. χ⁻¹_d(1−δ) ≥ 1 (δ ≤ 0.317 for d = 1, δ ≤ 0.607 for
+    d = 2), and is refused beyond.  δ = 0 gives ∞.
     """
     if reading not in CHI2_READINGS:
         raise ConfigError(f"unknown chi-square reading {reading!r}", key="relation.chi2_radius",
@@ -185,6 +189,11 @@ def chi2_radius(delta: float, d: int, reading: str = "sqrt") -> float:
     if delta == 0.0:
         return float("inf")
     q = float(chi2.ppf(1.0 - delta, d))
+    if reading == "literal" and q < 1.0:
+        raise ConfigError(
+            f"the literal chi-square reading c = χ⁻¹_{d}(1−δ) = {q:.4g} is below the correct radius "
+            f"√χ⁻¹_{d}(1−δ) = {np.sqrt(q):.4g} for δ = {delta}: it would under-state γ2",
+            key="relation.chi2_radius", fix="use relation.chi2_radius=sqrt (the correct radius)")
     return float(np.sqrt(q)) if reading == "sqrt" else q
 
 
@@ -192,6 +201,61 @@ def cell_vertices(eta) -> np.ndarray:
     """Vertices of the cell box Δ = [−η/2, η/2] (one row per vertex)."""
     eta = np.atleast_1d(np.asarray(eta, float))
     return np.array(list(itertools.product(*[(-e / 2, e / 2) for e in eta])), float)
+
+
+_chi2_radius = chi2_radius  # the verifier's argument `chi2_radius` shadows the function
+
+
+def covering_radius(W: Box, w_hat: np.ndarray, M_tilde=1.0) -> float:
+    """max over w ∈ W of ‖w − Π_w(w)‖_M̃, with Π_w the Euclidean nearest point of Ŵ.
+
+    This is the smallest ε̃ for which (w, Π_w(w)) ∈ R_w holds for every w ∈ W
+    (Definition 4.1, eq. (4.10)).  Ŵ must be a product grid (what
+    :func:`repro.abstraction.input_points` makes) or a single point.  Then the
+    nearest point is the nearest centre per axis, W splits into boxes on which
+    Π_w is constant (cut at W's corners and the midpoints between centres), and
+    the convex norm attains its maximum over each box at a vertex.
+
+    Returns 0 when W is a single point of Ŵ or when Ŵ = W.
+    """
+    w_hat = np.atleast_2d(np.asarray(w_hat, float))
+    p = W.dim
+    if w_hat.shape[1] != p:
+        raise DimensionError(f"Ŵ has dimension {w_hat.shape[1]}, W has {p}", key="abstraction.w")
+    Mt = _tilde_matrix(M_tilde, p)
+    axes = [np.unique(w_hat[:, k]) for k in range(p)]
+    if int(np.prod([a.size for a in axes])) != w_hat.shape[0]:
+        raise RelationError("Ŵ is not a product grid, so the covering radius of R_w is not computed",
+                            key="abstraction.w", fix="give Ŵ as a uniform grid of a box")
+    cuts, nearest = [], []
+    for k, c in enumerate(axes):
+        lo, hi = W.lo[k], W.hi[k]
+        mids = 0.5 * (c[1:] + c[:-1])
+        pts = np.unique(np.concatenate([[lo, hi], mids[(mids > lo) & (mids < hi)]]))
+        if pts.size == 1:                     # a degenerate axis of W
+            cuts.append([(pts[0], pts[0])])
+        else:
+            cuts.append(list(zip(pts[:-1], pts[1:])))
+        nearest.append(c)
+    worst = 0.0
+    for box in itertools.product(*cuts):
+        mid = np.array([0.5 * (a + b) for a, b in box])
+        centre = np.array([nearest[k][np.argmin(np.abs(nearest[k] - mid[k]))] for k in range(p)])
+        for v in itertools.product(*box):
+            e = np.asarray(v, float) - centre
+            worst = max(worst, float(np.sqrt(max(0.0, e @ Mt @ e))))
+    return worst
+
+
+def effective_eps_tilde(eps_tilde: float | None, W: Box, w_hat: np.ndarray, M_tilde=1.0) -> float:
+    """ε̃ of the run: the given value, or the covering radius of Ŵ when ``None``."""
+    if eps_tilde is None:
+        return covering_radius(W, w_hat, M_tilde)
+    value = float(eps_tilde)
+    if not (math.isfinite(value) and value >= 0):
+        raise ConfigError(f"eps_tilde = {eps_tilde} is not a non-negative number", key="relation.eps_tilde",
+                          fix="give ε̃ ≥ 0, or null for the covering radius of Ŵ")
+    return value
 
 
 # ---------------------------------------------------------------------------
@@ -590,7 +654,7 @@ def _choose_R_r(reduction, M: np.ndarray, game: Game, rule) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x_hat_points,
-                  M_tilde=1.0, eps_tilde: float = 0.05, delta: float, eps_range: Sequence[float],
+                  M_tilde=1.0, eps_tilde: float | None = None, delta: float, eps_range: Sequence[float],
                   solver: str = "CLARABEL", chi2_radius: str = "sqrt",
                   kappa_grid: Sequence[float] | None = None, n_kappa: int = 20, n_refine: int = 10,
                   eps_tol: float = 1e-3, R_tilde: np.ndarray | None = None,
@@ -656,6 +720,7 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
     Rt = default_R_tilde(game.B, reduction.P, reduction.game_r.B) if R_tilde is None \
         else np.asarray(R_tilde, float).reshape(game.m, -1)
     alphas = input_constraint_alphas(game, reduction, Rt, x_hat_points, u_prime_points)
+    eps_tilde = effective_eps_tilde(eps_tilde, game.W, w_hat_points, M_tilde)
     gkw = dict(R_tilde=Rt, eta=eta, u_prime_points=u_prime_points, w_hat_points=w_hat_points,
                M_tilde=M_tilde, eps_tilde=eps_tilde, delta=delta, chi2_reading=chi2_radius)
     # γ2 = ∞ cannot be repaired by any M: refuse early
@@ -745,24 +810,28 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
 # ---------------------------------------------------------------------------
 
 def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_points, w_hat_points,
-                    x_hat_points, M_tilde=1.0, eps_tilde: float = 0.05,
+                    x_hat_points, M_tilde=1.0, eps_tilde: float | None = None,
                     chi2_radius: str = "sqrt") -> dict[str, Any]:
-    """Check every condition of Theorems 4.3 and 4.5 numerically.
+    """Check every condition of Theorems 4.3 and 4.5 and of R_w numerically, at zero tolerance.
 
     Computed by routes independent of the search: generalized eigenvalues for
     M ⪰ CᵀC, the contractions and γ0, explicit enumeration of every (x̂, û)
     pair, slope b ∈ {b_lo, b_hi, 0} and row of U with the support function
-    ε‖M^{-1/2}(K+bL)ᵀa‖ of the ellipsoid for the input constraints (Cd.3).
+    ε‖M^{-1/2}(K+bL)ᵀa‖ of the ellipsoid for the input constraints (Cd.3), and
+    the covering radius of Ŵ in W for R_w (every w ∈ W within ε̃ of Π_w(w)).
     R̂_r is the reduction's (set it with ``Reduction.with_R_r``), R̃ the
     relation's (default (BᵀB)⁻¹BᵀPB̂_r).  κ not given: the smallest κ that
-    satisfies the contraction conditions.
+    satisfies the contraction conditions; κ given below that smallest κ by at
+    most a factor 1 + 1e-6 (printing precision): the smallest κ, noted in ``notes``.
+    ``eps_tilde`` None: the covering radius (the smallest ε̃ for which R_w holds).
 
     Returns
     -------
     dict
         ``margins`` (name → margin, ≥ 0 means the condition holds), ``valid``,
-        ``failed`` (names with negative margin), ``kappa_used``, ``gamma`` and
-        ``epsilon_min`` (= γ̃/(1 − √κ_min), the smallest ε this M, K, L supports).
+        ``failed`` (names with negative margin), ``kappa_used``, ``gamma``,
+        ``epsilon_min`` (= γ̃/(1 − √κ_min), the smallest ε this M, K, L supports),
+        ``eps_tilde`` and ``notes``.
     """
     from .reduction import default_R_tilde
     M = np.asarray(relation.M, float)
@@ -771,15 +840,26 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     eps = float(relation.epsilon)
     P = reduction.P
     margins: dict[str, float] = {}
+    notes: list[str] = []
     lam_M = np.linalg.eigvalsh(_sym(M))
     margins["M_positive_definite"] = float(lam_M[0])
     margins["M_symmetric"] = 0.0 - float(np.max(np.abs(M - M.T))) + 0.0
     margins["M_succeq_CtC"] = float(np.linalg.eigvalsh(_sym(M) - game.C.T @ game.C)[0])
-    out: dict[str, Any] = {"margins": margins}
-    if lam_M[0] <= 0:
-        out.update(valid=False, failed=[k for k, v in margins.items() if v < 0],
-                   reason="M is not positive definite: the remaining conditions are undefined")
+    delta = float(relation.delta)
+    margins["epsilon_positive"] = eps if eps > 0 else -1.0
+    margins["delta_in_0_1"] = min(delta, 1.0 - delta) if 0.0 <= delta < 1.0 else -1.0
+    out: dict[str, Any] = {"margins": margins, "notes": notes}
+    if not lam_M[0] > 0 or margins["delta_in_0_1"] < 0 or not eps > 0:
+        failed = [k for k, v in margins.items() if v < 0 or (k == "M_positive_definite" and not v > 0)]
+        out.update(valid=False, failed=failed,
+                   reason="M is not positive definite, or ε ≤ 0, or δ ∉ [0, 1): the remaining "
+                          "conditions are undefined")
         return out
+    # R_w (4.10): every w ∈ W within ε̃ of its abstract input Π_w(w)
+    W1 = np.asarray(w_hat_points, float).reshape(-1, game.p)
+    radius = covering_radius(game.W, W1, M_tilde)
+    eps_t = radius if eps_tilde is None else float(eps_tilde)
+    margins["R_w_covering"] = eps_t - radius
     # contraction (4.11)
     b_lo, b_hi = game.slope_bounds
     slopes = sorted({float(b_lo), float(b_hi), 0.0}) if L is not None or is_nonlinear(game) else [0.0]
@@ -787,7 +867,12 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     for b in slopes:
         Ab = game.A + game.B @ K + b * ((game.B @ L if L is not None else 0.0) + game.E @ game.F)
         kap_b[b] = float(np.max(sla.eigh(_sym(Ab.T @ M @ Ab), _sym(M), eigvals_only=True)))
-    kappa = max(kap_b.values()) if relation.kappa is None else float(relation.kappa)
+    k_min = max(kap_b.values())
+    kappa = k_min if relation.kappa is None else float(relation.kappa)
+    if relation.kappa is not None and kappa < k_min <= kappa * (1.0 + 1e-6):
+        notes.append(f"κ = {kappa:.9g} is below the smallest admissible κ_min = {k_min:.9g} by a factor "
+                     f"{k_min / kappa:.9g} ≤ 1 + 1e-6 (printing precision): κ_min is used")
+        kappa = k_min
     for b, kb in kap_b.items():
         margins[f"contraction_b={b:g}"] = kappa - kb
     margins["kappa_nonneg"] = kappa
@@ -795,17 +880,16 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     Rt = default_R_tilde(game.B, P, reduction.game_r.B) if relation.R_tilde is None else \
         np.asarray(relation.R_tilde, float).reshape(game.m, -1)
     Mt = _tilde_matrix(M_tilde, game.p)
-    g0 = float(eps_tilde) * np.sqrt(max(0.0, float(sla.eigh(_sym(game.D.T @ M @ game.D), _sym(Mt),
+    g0 = eps_t * np.sqrt(max(0.0, float(sla.eigh(_sym(game.D.T @ M @ game.D), _sym(Mt),
                                                              eigvals_only=True)[-1])))
     U1 = np.asarray(u_prime_points, float).reshape(-1, reduction.game_r.B.shape[1])
     V1 = (game.B @ Rt - P @ reduction.game_r.B) @ U1.T
     g1 = float(np.sqrt(max(0.0, np.max(np.sum(V1 * (M @ V1), axis=0), initial=0.0))))
     Rres = game.R - P @ reduction.game_r.R
-    if relation.delta == 0:
+    c = _chi2_radius(relation.delta, game.d, chi2_radius)
+    if np.isinf(c):
         g2 = 0.0 if np.all(Rres == 0) else float("inf")
     else:
-        q = float(chi2.ppf(1.0 - relation.delta, game.d))
-        c = np.sqrt(q) if chi2_radius == "sqrt" else q
         g2 = float(c * np.sqrt(max(0.0, np.linalg.eigvalsh(_sym(Rres.T @ M @ Rres))[-1])))
     eta = np.atleast_1d(np.asarray(eta, float))
     cell = Box(-eta / 2, eta / 2).vertices() @ P.T
@@ -838,7 +922,8 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     failed = [k for k, v in margins.items() if not v >= 0]
     eps_min = gt / (1.0 - np.sqrt(max(kap_b.values()))) if max(kap_b.values()) < 1 else np.inf
     out.update(valid=not failed, failed=failed, kappa_used=kappa, kappa_min=max(kap_b.values()),
-               gamma=gam, epsilon_min=float(eps_min), chi2_radius=chi2_radius)
+               gamma=gam, epsilon_min=float(eps_min), chi2_radius=chi2_radius, eps_tilde=eps_t,
+               w_covering_radius=radius)
     return out
 
 
@@ -846,32 +931,151 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
 # configuration
 # ---------------------------------------------------------------------------
 
-def relation_from_config(cfg: Mapping) -> Relation:
+def check_relation_numbers(epsilon: float, delta: float, kappa: float | None, M: np.ndarray) -> None:
+    """Refuse, before any work, a relation whose numbers cannot be a relation at all.
+
+    δ ∈ [0, 1), ε > 0 and finite, κ ∈ [0, 1) when given, M finite and exactly symmetric.
+    (Positive definiteness is checked by the verifier, after the repair of a published
+    relation.)
+
+    Raises
+    ------
+    RelationError
+        Naming the key.
+    """
+    if not (math.isfinite(delta) and 0.0 <= delta < 1.0):
+        raise RelationError(f"δ = {delta} is not a probability in [0, 1)", key="relation.delta",
+                            fix="give 0 ≤ δ < 1")
+    if not (math.isfinite(epsilon) and epsilon > 0):
+        raise RelationError(f"ε = {epsilon} is not a positive number", key="relation.epsilon",
+                            fix="give ε > 0")
+    if kappa is not None and not (math.isfinite(kappa) and 0.0 <= kappa < 1.0):
+        raise RelationError(f"κ = {kappa} is not in [0, 1)", key="relation.kappa",
+                            fix="give 0 ≤ κ < 1, or null for the smallest admissible κ")
+    if not np.all(np.isfinite(M)):
+        raise RelationError("M has non-finite entries", key="relation.M")
+    if not np.array_equal(M, M.T):
+        raise RelationError(f"M is not symmetric (max |M − Mᵀ| = {np.max(np.abs(M - M.T)):.3g})",
+                            key="relation.M", fix="give a symmetric positive definite M")
+
+
+def relation_from_config(cfg: Mapping, game: Game | None = None, m_hat: int | None = None) -> Relation:
     """Build a published relation from a mapping.
 
     Keys: ``M`` (s×s), ``K`` (m×s), ``L`` (m×s or null), ``epsilon``, ``delta``,
     ``kappa`` (or null), ``R_tilde`` (m×m̂ or null), ``u_prime`` ``{lo, hi}``
-    (or null), ``source``; optional ``R_r``.
+    (or null), ``source``; optional ``R_r``.  With ``game`` (and ``m_hat``, the
+    reduced input dimension) every shape is checked against the model; nothing is
+    reshaped silently.  :func:`check_relation_numbers` refuses impossible numbers.
     """
-    try:
-        M = np.atleast_2d(np.asarray(cfg["M"], float))
-        eps = float(cfg["epsilon"])
-        delta = float(cfg.get("delta", 0.0))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"a relation needs M, epsilon and delta: {exc}", key="relation",
-                          fix="give M as a nested list and epsilon, delta as numbers") from exc
+    def matrix(name: str, rows: int | None, cols: int | None) -> np.ndarray:
+        try:
+            arr = np.asarray(cfg[name], float)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"relation.{name} is not a numeric matrix: {exc}", key=f"relation.{name}",
+                              fix="give it as a nested list of numbers") from None
+        arr = arr.reshape(1, 1) if arr.ndim == 0 else (arr.reshape(1, -1) if arr.ndim == 1 and rows == 1
+                                                       else arr)
+        if arr.ndim != 2 or (rows is not None and arr.shape[0] != rows) or \
+                (cols is not None and arr.shape[1] != cols):
+            want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
+            raise DimensionError(f"relation.{name} has shape {arr.shape}, expected {want}",
+                                 key=f"relation.{name}", fix="check the relation against the model's dimensions")
+        return arr
+
+    for name in ("M", "K", "epsilon"):
+        if cfg.get(name) is None:
+            raise ConfigError(f"a published relation needs {name}", key=f"relation.{name}",
+                              fix="give M, K, epsilon and delta (or use relation=sdp)")
+    s = game.s if game is not None else None
+    m = game.m if game is not None else None
+    M = matrix("M", s, s)
     s = M.shape[0]
     if M.shape != (s, s):
-        raise DimensionError(f"M has shape {M.shape}, expected square", key="relation.M")
-    K = np.asarray(cfg["K"], float).reshape(-1, s)
-    L = None if cfg.get("L") is None else np.asarray(cfg["L"], float).reshape(-1, s)
-    Rt = None if cfg.get("R_tilde") is None else np.asarray(cfg["R_tilde"], float).reshape(K.shape[0], -1)
+        raise DimensionError(f"relation.M has shape {M.shape}, expected square", key="relation.M")
+    K = matrix("K", m, s)
+    L = None if cfg.get("L") is None else matrix("L", K.shape[0], s)
+    Rt = None if cfg.get("R_tilde") is None else matrix("R_tilde", K.shape[0], m_hat)
+    try:
+        eps = float(cfg["epsilon"])
+        delta = float(cfg.get("delta", 0.0) if cfg.get("delta") is not None else 0.0)
+        kappa = None if cfg.get("kappa") is None else float(cfg["kappa"])
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"epsilon, delta and kappa must be numbers: {exc}", key="relation") from None
+    check_relation_numbers(eps, delta, kappa, M)
     up = cfg.get("u_prime")
-    R_r = None if cfg.get("R_r") is None else np.atleast_2d(np.asarray(cfg["R_r"], float))
-    return Relation(M=M, K=K, L=L, epsilon=eps, delta=delta,
-                    kappa=None if cfg.get("kappa") is None else float(cfg["kappa"]),
+    R_r = None if cfg.get("R_r") is None else matrix("R_r", None, None)
+    return Relation(M=M, K=K, L=L, epsilon=eps, delta=delta, kappa=kappa,
                     R_tilde=Rt, u_prime=None if up is None else Box.from_config(up, "relation.u_prime"),
                     source=str(cfg.get("source", "config")), R_r=R_r)
+
+
+#: The repair scan of :func:`repair_relation` (sizes of change t, 100 per decade).
+REPAIR_GRID = np.concatenate([[0.0], np.geomspace(1e-8, 1e-1, 701)])
+#: Largest repairs, the size of printing precision: M·(1 + t) with t ≤ 1e-2, M + t·I with
+#: t ≤ 0.1·max|M_ij|, ε raised by at most 1 %.
+REPAIR_MAX_SCALE, REPAIR_MAX_SHIFT, REPAIR_MAX_EPS = 1e-2, 0.1, 1e-2
+
+
+def repair_relation(relation: Relation, verify, *, grid: np.ndarray = REPAIR_GRID
+                    ) -> tuple[Relation, dict[str, Any]]:
+    """The smallest change that makes a relation printed to a few digits verify at zero tolerance.
+
+    Candidates, in order of the size of the change t (scanned, not bisected: validity
+    is not monotone in t): M·(1 + t) when the printed M is positive definite, M + t·I
+    when it is not (t > −λ_min(M)); for each, the printed ε, else the smallest ε the
+    candidate supports (``epsilon_min`` of the verifier, times 1 + 1e-9) when that is
+    larger.  ε is never lowered.  Only changes of the size of printing precision are
+    tried (:data:`REPAIR_MAX_SCALE`, :data:`REPAIR_MAX_SHIFT` relative to max|M_ij|,
+    :data:`REPAIR_MAX_EPS`): a relation that needs more is not a rounding of a valid one.
+
+    Parameters
+    ----------
+    relation
+        The printed relation.
+    verify
+        ``verify(relation) -> dict`` (:func:`verify_relation` with the run's arrays).
+
+    Returns
+    -------
+    (Relation, dict)
+        The repaired (or, if nothing verifies, the printed) relation with its
+        ``verification``, and the record ``{printed_valid, printed_failed, printed_margins,
+        epsilon_printed, epsilon, M_scale, M_shift, repaired}``.
+    """
+    M0 = np.asarray(relation.M, float)
+    eps0 = float(relation.epsilon)
+    printed = verify(relation)
+    record: dict[str, Any] = {"printed_valid": bool(printed["valid"]), "printed_failed": list(printed["failed"]),
+                              "printed_margins": {k: float(v) for k, v in printed["margins"].items()},
+                              "epsilon_printed": eps0, "epsilon": eps0, "M_scale": 1.0, "M_shift": 0.0,
+                              "repaired": False}
+    if printed["valid"]:
+        return replace(relation, verification=printed), record
+    lam = float(np.linalg.eigvalsh(_sym(M0))[0])
+    shift = not lam > 0
+    unit = float(np.max(np.abs(M0))) if shift else 1.0
+    limit = REPAIR_MAX_SHIFT if shift else REPAIR_MAX_SCALE
+    for t_rel in grid[grid <= limit]:
+        t = t_rel * unit
+        if shift and not t > -lam:
+            continue
+        M_t = M0 + t * np.eye(M0.shape[0]) if shift else M0 * (1.0 + t)
+        cand = replace(relation, M=M_t)
+        ver = verify(cand)
+        if not ver["valid"]:
+            need = ver.get("epsilon_min")
+            if need is None or not np.isfinite(need) or need * (1 + 1e-9) <= eps0 \
+                    or need * (1 + 1e-9) > eps0 * (1 + REPAIR_MAX_EPS):
+                continue
+            cand = replace(cand, epsilon=float(need * (1 + 1e-9)))
+            ver = verify(cand)
+            if not ver["valid"]:
+                continue
+        record.update(epsilon=float(cand.epsilon), M_scale=1.0 if shift else float(1.0 + t),
+                      M_shift=float(t) if shift else 0.0, repaired=True)
+        return replace(cand, verification=ver), record
+    return replace(relation, verification=printed), record
 
 
 # ---------------------------------------------------------------------------

@@ -95,7 +95,8 @@ class RelationSchema:
     R_r: Any = None
     u_prime: Optional[BoxSchema] = None
     M_tilde: Any = 1.0
-    eps_tilde: float = 0.05
+    eps_tilde: Optional[float] = None   # null: the covering radius of Ŵ in W (the smallest valid ε̃)
+    allow_unverified: bool = False     # run on with an invalid relation: value_unverified, no guarantee
     eps_range: Optional[List[float]] = None
     eps_tol: float = 1e-3
     solver: Optional[str] = None
@@ -107,6 +108,7 @@ class RelationSchema:
 
 @dataclass
 class SynthesisSchema:
+    operator: str = "sound"           # sound | paper (eqs. (5.9)/(5.17), valid under Assumption 5.2)
     store_adversary: bool = True
     save_policy: bool = True
 

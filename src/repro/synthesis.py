@@ -1,21 +1,63 @@
-"""The Bellman operators of Section 5 on the product D̂ ⊗ A.
+"""The Bellman operators of Section 5 on the product D̂ ⊗ A, and a sound variant.
 
-Robust satisfaction (eqs. (5.9)–(5.11)), for q ∉ F::
+Two operators (``operator``), both over the live DFA states q ∉ F from which F
+can still be reached; V_n(·, q) = 1 for q ∈ F and V_0 = 1_F.
 
-    V_{n+1}(x̂, q) = max_{û ∈ Û′} min_{ŵ ∈ Ŵ} (1 − δ) Σ_x̂' V_n(x̂', q̲(x̂', q)) T̂(x̂' | x̂, û, ŵ),
-    q̲(x̂', q)     = argmin_{q' ∈ Q'_ε(x̂', q)} V_n(x̂', q'),
+``"sound"`` (the default)::
 
-worst-case violation (eqs. (5.17)–(5.19)), for q ∉ F::
+    robust satisfaction   V_{n+1}(x̂, q) = max_û min_ŵ max(0, Σ_x̂' V_n(x̂', q̲(x̂', q)) T̂(x̂' | x̂, û, ŵ) − δ)
+    worst-case violation  V_{n+1}(x̂, q) = min_û max_ŵ min(1, Σ_x̂' V_n(x̂', q̄(x̂', q)) T̂(x̂' | x̂, û, ŵ) + δ)
 
-    V_{n+1}(x̂, q) = min_{û ∈ Û′} max_{ŵ ∈ Ŵ} [(1 − δ) Σ_x̂' V_n(x̂', q̄(x̂', q)) T̂(x̂' | x̂, û, ŵ) + δ],
-    q̄(x̂', q)     = argmax_{q' ∈ Q'_ε(x̂', q)} V_n(x̂', q'),
+``"paper"`` (eqs. (5.9)–(5.11) and (5.17)–(5.19), valid under Assumption 5.2)::
 
-and V_n(·, q) = 1 for q ∈ F, V_0 = 1_F.  The absorbing state φ moves to φ
-with probability one and carries the letter of the region's outside.
+    robust satisfaction   V_{n+1}(x̂, q) = max_û min_ŵ (1 − δ) Σ_x̂' V_n(x̂', q̲(x̂', q)) T̂(x̂' | x̂, û, ŵ)
+    worst-case violation  V_{n+1}(x̂, q) = min_û max_ŵ [(1 − δ) Σ_x̂' V_n(x̂', q̄(x̂', q)) T̂(x̂' | x̂, û, ŵ) + δ]
 
-States of the DFA from which F cannot be reached ("dead" states) have the
-closed form V_n = 0 (satisfaction) or V_n = 1 − (1 − δ)^n (violation) on every
-abstract state; they are not iterated.
+with q̲ = argmin and q̄ = argmax of V_n(x̂', ·) over Q'_ε(x̂', q).  The two coincide
+when δ = 0.  In both, leaving the region (the absorbing state φ) is failure,
+whatever letter φ carries: the mass T̂(φ | ·) counts 0 in satisfaction and 1 in
+violation, and the band mass the kernel drops (below its tolerance) counts as
+violation too.  DFA states from which F cannot be reached ("dead" states) have
+value 0 exactly; the paper operator's violation recursion gives them
+1 − (1 − δ)^n, which it keeps for reproduction.
+
+Why the sound operator is a bound (proof with the unconditional δ only)
+-----------------------------------------------------------------------
+Let the refined controller C̃_ρ (Definition 5.1) run on the concrete game with
+any strategy of Player II.  Its memory holds x̂ (coupled to x through the shared
+noise ς, Section 3) and the concrete DFA state q.  Let S_n be the probability of
+reaching F within n more steps from the current history.  Claim: if
+(x, x̂) ∈ R and x̂ ≠ φ then S_n ≥ V_n(x̂, q).  It holds for n = 0
+(V_0 = 1_F), for q ∈ F (S = 1) and for dead q (V = 0).  For live q, let
+û = ρ(x̂, q), u = ν(x, x̂, û), w the move of Player II and ŵ = Π_w(w), so
+(w, ŵ) ∈ R_w.  Conditioned on the history and w,
+
+1. S_{n+1} ≥ E[1_{R'} 1_{x̂'≠φ} V_n(x̂', q')] by the induction hypothesis, where R' is
+   the event (x', x̂') ∈ R and q' = τ(q, L(C x'));
+2. on R', ‖C x' − ĥ(x̂')‖ = ‖C(x' − P x̂')‖ ≤ ‖x' − P x̂'‖_M ≤ ε because M ⪰ CᵀC and
+   Ĉ_r = CP, so q' ∈ Q'_ε(x̂', q) and V_n(x̂', q') ≥ V_n(x̂', q̲(x̂', q));
+3. since 0 ≤ V_n ≤ 1, E[1_{R'} f] ≥ E[f] − P(not R') for f = 1_{x̂'≠φ} V_n(x̂', q̲);
+4. the abstract successor of the coupling has the marginal T̂(· | x̂, û, ŵ), so
+   E[f] ≥ Σ_x̂' V_n(x̂', q̲) T̂(x̂' | x̂, û, ŵ) (the φ mass and the dropped band mass count 0);
+5. Theorem 4.5 gives P(not R') ≤ δ over the fresh noise ς, for every (x, x̂) ∈ R and
+   (w, ŵ) ∈ R_w — the unconditional statement, not Assumption 5.2's conditional one.
+
+Hence S_{n+1} ≥ max(0, Σ V_n T̂ − δ) ≥ max(0, min_ŵ Σ V_n T̂ − δ) for the input the
+policy plays, which is the operator evaluated at ρ (``policy=``) and, maximised
+over û, the sound optimal value.  At time 0 the controller starts in
+q̄0 = τ(q0, L(h(x0))) with (x0, x̂0) ∈ R, so P(sat) ≥ V_H(x̂0, q̄0).  The violation
+case is symmetric: P(viol within n+1) ≤ E[1_{R'} V_n(x̂', q') + 1_{not R'}] ≤
+Σ V_n(x̂', q̄) T̂ + T̂(φ) + (dropped mass) + δ, capped at 1.
+
+The paper's operator instead needs Assumption 5.2, P{(x', x̂') ∈ R | x̂'} ≥ 1 − δ
+for every x̂'.  With shared noise and R̂_r invertible, x̂' determines ς, so that
+conditional probability is 0 or 1 and the assumption fails whenever δ > 0 (see the
+counterexample in ``tests/test_soundness.py``).  With δ = 0 the two operators are
+identical, so the paper's operator is then covered by the proof above.
+
+Ties: the truncation at 0 (at 1) can tie several inputs; the input is chosen by the
+untruncated value (the truncation is monotone, so that choice is also optimal), first
+index on exact ties, as ``numpy.argmax`` does.
 """
 
 from __future__ import annotations
@@ -33,6 +75,7 @@ from tqdm.auto import tqdm
 
 from .abstraction import Abstraction
 from .automata import Spec
+from .errors import ConfigError, DimensionError
 
 
 def progress_enabled() -> bool:
@@ -59,6 +102,10 @@ class SynthesisResult:
         λ*_k(x̂, q, û) as indices into Ŵ, shape ``(H, |Q|, n_cells, |Û′|)``, or None.
     epsilon, delta
         The relation's ε and δ used by the operator.
+    operator
+        ``"sound"`` or ``"paper"`` (see the module docstring).
+    evaluated
+        True when a given policy was evaluated instead of optimised.
     seconds
         Wall time of the value iteration.
     """
@@ -70,6 +117,8 @@ class SynthesisResult:
     adversary: np.ndarray | None
     epsilon: float
     delta: float
+    operator: str = "sound"
+    evaluated: bool = False
     seconds: float = 0.0
     meta: dict[str, Any] = field(default_factory=dict)
 
@@ -142,7 +191,29 @@ def _nearest_zero(points: np.ndarray) -> int:
     return int(np.argmin(np.linalg.norm(points, axis=1)))
 
 
+#: The Bellman operators (see the module docstring).
+OPERATORS = ("sound", "paper")
+
+
+def check_operator(operator: str) -> str:
+    """Return ``operator`` if known, else raise a :class:`~repro.errors.ConfigError`."""
+    if operator not in OPERATORS:
+        raise ConfigError(f"unknown Bellman operator {operator!r}", key="synthesis.operator",
+                          fix=f"use one of {list(OPERATORS)}")
+    return operator
+
+
+def _evaluate(E: np.ndarray, u_idx: np.ndarray, maximise: bool
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Player II's reply to a fixed input: (value of ρ's input (L, n_x), λ* for every û (L, n_x, n_u))."""
+    w_star = np.argmin(E, axis=3) if maximise else np.argmax(E, axis=3)
+    inner = np.take_along_axis(E, w_star[..., None], axis=3)[..., 0]         # (L, n_x, n_u)
+    value = np.take_along_axis(inner, u_idx[..., None].astype(np.int64), axis=2)[..., 0]
+    return value, w_star
+
+
 def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: float, *,
+               operator: str = "sound", policy: np.ndarray | None = None,
                store_adversary: bool = True, progress: bool | None = None) -> SynthesisResult:
     """Run the robust-satisfaction or worst-case-violation operator for H steps.
 
@@ -153,7 +224,13 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     spec
         The property (A, H) with its labelling and problem kind.
     epsilon, delta
-        ε of the relation (it sizes Q'_ε) and δ (it discounts each step).
+        ε of the relation (it sizes Q'_ε) and δ.
+    operator
+        ``"sound"`` (default; a bound under Theorem 4.5 alone) or ``"paper"``
+        (eqs. (5.9)/(5.17), valid under Assumption 5.2); see the module docstring.
+    policy
+        A Markov policy ρ, shape ``(H, |Q|, n_cells)`` (indices into Û′), to *evaluate*
+        against the worst-case Player II instead of optimising over û.
     store_adversary
         Keep the table λ*_k(x̂, q, û) (|Q|·n_cells·|Û′| entries per step).
     progress
@@ -162,60 +239,87 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     Returns
     -------
     SynthesisResult
+
     """
+    check_operator(operator)
+    if not 0.0 <= float(delta) < 1.0:
+        raise ConfigError(f"δ = {delta} is not in [0, 1)", key="relation.delta")
     t0 = time.perf_counter()
     dfa = spec.dfa
     nq, n_x, H = dfa.n_states, abstraction.grid.size, spec.horizon
     n_u, n_w = abstraction.u_hat.shape[0], abstraction.w_hat.shape[0]
     satisfaction = spec.problem == "satisfaction"
+    sound = operator == "sound"
+    if policy is not None:
+        policy = np.asarray(policy)
+        if policy.shape != (H, nq, n_x):
+            raise DimensionError(f"the policy to evaluate has shape {policy.shape}, expected "
+                                 f"{(H, nq, n_x)}", key="synthesis.policy")
+        if policy.size and (policy.min() < 0 or policy.max() >= n_u):
+            raise DimensionError(f"the policy to evaluate has input indices outside [0, {n_u})",
+                                 key="synthesis.policy")
 
     y_hat = abstraction.game.output(abstraction.centers)
     nbh = spec.neighbourhood(y_hat, epsilon)            # (n_x, q, q')
-    phi_next = dfa.delta[:, spec.phi_letter]             # τ(q, L(φ))
     accepting = dfa.accepting_mask()
     live = dfa.can_reach_accepting() & ~accepting
     dead = ~live & ~accepting
     live_idx = np.flatnonzero(live)
     nbh_live = nbh[:, live_idx, :]                       # (n_x, L, q')
 
+    # leaving the region is failure; the kernel's dropped tail mass is violation
+    fail = 0.0 if satisfaction else 1.0
+    tail = 0.0 if satisfaction else float(abstraction.dropped_mass_bound)
+    if sound:
+        scale, offset = 1.0, (-float(delta) if satisfaction else float(delta))
+    else:
+        scale, offset = 1.0 - float(delta), (0.0 if satisfaction else float(delta))
+
     V = np.repeat(accepting[:, None].astype(float), n_x, axis=1)
-    V_phi = accepting.astype(float)
+    V_phi = np.where(accepting, 1.0, np.where(live, fail, 0.0))
     u_dtype = np.int16 if n_u < 2**15 else np.int32
     w_dtype = np.int8 if n_w < 2**7 else np.int16
-    policy = np.full((H, nq, n_x), _nearest_zero(abstraction.u_hat), dtype=u_dtype)
+    out_policy = (policy.astype(u_dtype) if policy is not None else
+                  np.full((H, nq, n_x), _nearest_zero(abstraction.u_hat), dtype=u_dtype))
     adversary = np.zeros((H, nq, n_x, n_u), dtype=w_dtype) if store_adversary else None
     V_live = np.empty((live_idx.size, n_x))
     u_star = np.empty((live_idx.size, n_x), dtype=np.int64)
     w_star = np.empty((live_idx.size, n_x, n_u), dtype=np.int64)
     dead_value = 0.0
+    v_phi_live = np.full(live_idx.size, fail)
 
     show = progress_enabled() if progress is None else progress
     # BLAS threads spin after each call and starve the compiled kernels: one is enough here.
     with threadpool_limits(limits=1, user_api="blas"):
         for n in tqdm(range(H), desc=f"Bellman {spec.name}", disable=not show, leave=False):
             k = H - n - 1
-            dead_value = (1 - delta) * dead_value + (0.0 if satisfaction else delta)
+            if not sound and not satisfaction:   # the paper's recursion on dead states
+                dead_value = (1 - delta) * dead_value + delta
             if live_idx.size:
                 V_eff = neighbourhood_extreme(V, nbh_live, minimise=satisfaction)   # (L, n_x)
-                V_eff_phi = V_phi[phi_next[live_idx]]
-                E = abstraction.expect(V_eff, V_eff_phi)                   # (L, n_x, n_u, n_w)
-                offset = 0.0 if satisfaction else delta
-                _saddle(E, 1.0 - delta, offset, satisfaction, V_live, u_star, w_star)
-                V_phi_live = (1 - delta) * V_eff_phi + offset
-                policy[k, live_idx] = u_star
+                E = abstraction.expect(V_eff, v_phi_live)                          # (L, n_x, n_u, n_w)
+                if tail:
+                    E += tail
+                if policy is None:
+                    _saddle(E, 1.0, 0.0, satisfaction, V_live, u_star, w_star)
+                    out_policy[k, live_idx] = u_star
+                else:
+                    V_live[...], w_star[...] = _evaluate(E, policy[k, live_idx], satisfaction)
+                np.clip(scale * V_live + offset, 0.0, 1.0, out=V_live)
                 if adversary is not None:
                     adversary[k, live_idx] = w_star
             V_new = np.empty_like(V)
-            V_phi_new = np.empty_like(V_phi)
-            V_new[accepting], V_phi_new[accepting] = 1.0, 1.0
-            V_new[dead], V_phi_new[dead] = dead_value, dead_value
+            V_new[accepting] = 1.0
+            V_new[dead] = dead_value
             if live_idx.size:
                 V_new[live_idx] = V_live
-                V_phi_new[live_idx] = V_phi_live
-            V, V_phi = V_new, V_phi_new
+            V = V_new
+            V_phi[dead] = dead_value
 
-    return SynthesisResult(problem=spec.problem, V=V, V_phi=V_phi, policy=policy,
+    return SynthesisResult(problem=spec.problem, V=V, V_phi=V_phi, policy=out_policy,
                            adversary=adversary, epsilon=float(epsilon), delta=float(delta),
+                           operator=operator, evaluated=policy is not None,
                            seconds=time.perf_counter() - t0,
                            meta={"live_states": [dfa.states[i] for i in live_idx],
-                                 "dead_states": [dfa.states[i] for i in np.flatnonzero(dead)]})
+                                 "dead_states": [dfa.states[i] for i in np.flatnonzero(dead)],
+                                 "dropped_mass_bound": tail})

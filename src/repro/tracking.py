@@ -51,7 +51,8 @@ def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
 def metrics_of(results: Mapping) -> dict[str, float]:
     """The numbers of a results record that are worth plotting across runs."""
     keep = {}
-    for key in ("value", "guarantee", "guarantee_best", "guarantee_projection", "epsilon", "delta"):
+    for key in ("value", "guarantee", "guarantee_best", "guarantee_projection", "guarantee_paper_operator",
+                "epsilon", "delta"):
         if isinstance(results.get(key), (int, float)) and results.get(key) is not None:
             keep[key] = float(results[key])
     if "guarantee" in keep:

@@ -15,4 +15,5 @@ R_tilde: [[0.0369], [0.0172], [0.0340]]
 R_r: [[0.9939]]
 u_prime: {lo: [-3.0], hi: [3.0]}
 M_tilde: 1.0
-eps_tilde: 0.05
+eps_tilde: null        # null: the covering radius of Ŵ in W (R_w exact); the paper uses 0.05
+allow_unverified: false   # true: run on with a relation that does not verify (value_unverified, no guarantee)

@@ -9,4 +9,5 @@ kappa: null
 R_tilde: [[1.0]]
 u_prime: {lo: [-0.12], hi: [0.12]}
 M_tilde: 1.0
-eps_tilde: 0.05
+eps_tilde: null        # null: the covering radius of Ŵ in W (R_w exact); the paper uses 0.05
+allow_unverified: false   # true: run on with a relation that does not verify (value_unverified, no guarantee)

@@ -16,4 +16,5 @@ R_tilde: [[0.0422], [0.0213], [0.0562]]
 R_r: [[0.8256]]
 u_prime: {lo: [-1.5], hi: [1.5]}
 M_tilde: 1.0
-eps_tilde: 0.05
+eps_tilde: null        # null: the covering radius of Ŵ in W (R_w exact); the paper uses 0.05
+allow_unverified: false   # true: run on with a relation that does not verify (value_unverified, no guarantee)
