@@ -3,8 +3,8 @@
 In the MDP special case (Ŵ a single point, ε = 0, δ = 0) the robust
 satisfaction operator is Storm's ``Pmax=? [F<=H "accept"]`` and the
 worst-case violation operator ``Pmin=? [F<=H "accept"]`` on the explicit
-product MDP of :mod:`repro.storm_check` (built from the dense kernel, not the
-engine's factorised operator).  Storm's value at product state (x̂, q) counts
+product MDP of :mod:`repro.storm_check` (built sparsely by :mod:`repro.product`
+from the band rule, not from the engine's factorised operator nor the dense kernel).  Storm's value at product state (x̂, q) counts
 step 0, and the engine's V_H(x̂, q) is the value after q has read x̂'s label,
 so the two are compared state by state with no shift (see the module
 docstring of :mod:`repro.storm_check`).
@@ -23,7 +23,8 @@ from systems import quadrotor_game, reach_avoid_spec, sequence_spec
 from repro.abstraction import Abstraction, UniformGrid, input_points
 from repro.automata import Spec
 from repro.models import Box, Game
-from repro.storm_check import build_product, cell_letters
+from repro.product import cell_letters
+from repro.storm_check import build_product
 from repro.synthesis import synthesize
 
 stormpy = pytest.importorskip("stormpy")
@@ -103,18 +104,19 @@ def test_violation_reading_matches_storm():
 
 
 def test_product_rows_are_distributions():
-    """Every choice of the explicit product is a distribution (φ holds the tail)."""
+    """Every choice of the explicit product is a distribution (the sink holds exit and tail)."""
     abstraction, spec = CASES["quadrotor_psi1_cells0.1"]()
     product = build_product(abstraction, spec)
     sums = np.bincount(product.rows, weights=product.vals, minlength=product.n_rows)
-    assert np.all(product.vals >= 0)
+    assert np.all(product.vals > 0)
     assert np.abs(sums - 1).max() <= 1e-12
-    assert product.row_groups.size == product.n_states
+    assert product.row_groups.size == product.n_states + 1
+    assert np.all(np.diff(product.cols.astype(np.int64))[np.diff(product.rows) == 0] > 0)
     # the letters of the product agree with the engine's ε = 0 neighbourhood
     letters = cell_letters(abstraction, spec)
     y = abstraction.game.output(abstraction.centers)
     nbh = spec.neighbourhood(y, 0.0)
-    expected = spec.dfa.delta[:, letters[:-1]].T          # (n_x, q)
+    expected = spec.dfa.delta[:, letters].T                # (n_x, q)
     assert np.array_equal(nbh.sum(axis=2), np.ones_like(expected))
     assert np.array_equal(nbh.argmax(axis=2), expected)
 
@@ -128,7 +130,7 @@ def test_initial_state_convention():
     """
     abstraction, spec = CASES["quadrotor_psi2_cells0.1"]()
     letters = cell_letters(abstraction, spec)
-    q0_bar = spec.dfa.delta[spec.dfa.initial, letters[:-1]]
+    q0_bar = spec.dfa.delta[spec.dfa.initial, letters]
     ours = synthesize(abstraction, spec, 0.0, 0.0)
     V, _ = storm_bounded_reachability(abstraction, spec)
     cells = np.arange(abstraction.grid.size)
