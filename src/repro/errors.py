@@ -64,3 +64,7 @@ class RelationError(ReproError, ValueError):
 
 class ConfigError(ReproError, ValueError):
     """A configuration value of the wrong kind."""
+
+
+class MissingDependencyError(ReproError, ImportError):
+    """An optional dependency a task needs is not installed."""

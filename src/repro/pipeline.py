@@ -342,9 +342,10 @@ def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstr
         n_workers=int(ex.get("n_workers", 2)), latency_steps=int(val.get("latency_steps", 1000)))
 
 
-#: Experiments other than one synthesis run: ``task: <name>`` in the experiment config,
-#: implemented by ``repro.comparisons.run_<name>(cfg, out_dir) -> dict``.
-TASKS = ("compare_grid_bound", "compare_haesaert", "paper")
+#: Experiments other than one synthesis run: ``task: <name>`` in the experiment config (or
+#: ``task=<name>`` on the command line), implemented by ``repro.comparisons.run_<name>(cfg,
+#: out_dir) -> dict``; ``game_check`` by :func:`repro.check_tasks.run_game_check`.
+TASKS = ("compare_grid_bound", "compare_haesaert", "paper", "game_check")
 
 
 def run_task(task: str, cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
@@ -353,6 +354,9 @@ def run_task(task: str, cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
         raise ConfigError(f"unknown task {task!r}", key="task", fix=f"use one of {['synthesis', *TASKS]}")
     if task == "paper":
         return run_paper(cfg, out_dir)
+    if task == "game_check":
+        from .check_tasks import run_game_check
+        return run_game_check(cfg, out_dir)
     from . import comparisons
     return getattr(comparisons, f"run_{task}")(cfg, out_dir)
 

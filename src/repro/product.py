@@ -264,7 +264,7 @@ class ExplicitModel:
     n_cells, n_q
         Cells of the grid and DFA states; product state (x̂, q) is ``x̂ · n_q + q``.
     sink
-        Index of the failure sink (the last state).
+        Index of the failure sink (the last state of the products built here).
     steps_per_bellman
         Moves of the model per Bellman step (1 for the MDP, 3 for the game).
     """

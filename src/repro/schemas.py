@@ -150,6 +150,12 @@ class CacheSchema:
 
 
 @dataclass
+class CheckSchema:
+    drop_below: float = 0.0   # task=game_check: drop transition entries below this (counted as failure)
+    atol: float = 1e-9        # task=game_check: agreement required between paynt and the engine
+
+
+@dataclass
 class InitialSchema:
     x0: Any = None
     x0_hat: Any = None
@@ -159,7 +165,7 @@ GROUPS: dict[str, type] = {
     "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema,
     "abstraction": AbstractionSchema, "relation": RelationSchema, "synthesis": SynthesisSchema,
     "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema,
+    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "check": CheckSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
 TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report", "overrides", "unreduced"}

@@ -15,6 +15,10 @@ defaults:
   - override hydra/launcher: joblib   # sweeps (-m) run in parallel
 
 name: custom      # experiments set their own name
+task: synthesis   # or game_check (paynt cross-check, δ = 0); comparisons and paper set their own
+check:            # task=game_check
+  drop_below: 0.0 # drop transition entries below this; their mass counts as failure
+  atol: 1.0e-9    # agreement required between the game solver and the engine
 cache:
   enabled: true     # relation search and synthesis are cached by content
   dir: null         # null: $REPRO_CACHE_DIR or ./.cache/repro
