@@ -20,6 +20,7 @@ key                     meaning
 ``seconds_solver``      paynt's model checking
 ``seconds_product``     building the sparse game; ``seconds_storm_build``: handing it to stormpy
 ``agree``, ``atol``     whether max_abs_diff ≤ atol (``check.atol``, default 1e-9)
+``interior_states``     product states whose engine value lies strictly inside (0, 1)
 ======================  =====================================================================
 
 plus the experiment, spec, problem, ε, δ, the grid sizes and ``check.drop_below``.

@@ -189,7 +189,13 @@ class GameCheck:
                 "bellman_horizon": self.bellman_horizon, "max_abs_diff": self.max_abs_diff,
                 "seconds_ours": self.seconds_ours, "seconds_solver": self.seconds_solver,
                 "seconds_product": self.seconds_product, "seconds_storm_build": self.seconds_storm_build,
-                "drop_below": self.tolerance, "dropped_mass_max": self.dropped_max}
+                "drop_below": self.tolerance, "dropped_mass_max": self.dropped_max,
+                "interior_states": self.interior_states}
+
+    @property
+    def interior_states(self) -> int:
+        """Product states (x̂, q) whose engine value lies strictly inside (0, 1): the check's non-trivial part."""
+        return int(np.count_nonzero((self.ours.V > 1e-12) & (self.ours.V < 1 - 1e-12)))
 
 
 def max_abs_diff(a: ProductValues, b: ProductValues) -> float:
