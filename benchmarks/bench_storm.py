@@ -1,0 +1,127 @@
+"""Storm against our engine on the MDP special case at the paper's full size (ψ3).
+
+ψ3 on its paper grid (80 × 55 cells, Û′ = 13 inputs, H = 40) with Ŵ = {0}, ε = 0
+and δ = 0: the robust-satisfaction operator is then ``Pmax=? [F<=40 "goal"]`` on
+the product MDP, which :mod:`repro.product` builds sparsely from the band rule
+(entries below ``--drop-below``, 1e-13 by default, go to the losing sink with the
+band's tail and the exit to φ).  Storm (stormpy) solves it; our engine runs
+:func:`repro.synthesis.synthesize` on the same abstraction.
+
+    python benchmarks/bench_storm.py                      # drop below 1e-13
+    python benchmarks/bench_storm.py --drop-below 0       # the full band (more memory)
+
+Prints the sizes, both times, the peak RSS after each phase and the largest
+difference.  The memory the product will need is estimated first (before any
+entry is built) and the run refuses to start above ``--budget-gib`` (6 GiB by
+default; the machine is shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import resource
+import time
+
+import numpy as np
+
+GIB = 2.0 ** 30
+#: Bytes per product entry: our CSR (int32 column + float64 value), the band table it is
+#: made from (int32 cell + float64, shared by the DFA states), Storm's matrix (uint64 column +
+#: double) and Storm's submatrix of the maybe states during model checking (the same again).
+BYTES_OURS, BYTES_STORM = 12, 32
+
+
+def peak_rss_gib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / GIB
+
+
+def setup(drop_below: float):
+    """ψ3's full-size abstraction with Ŵ = {0}, the spec, and the paper's Û′."""
+    from repro.abstraction import Abstraction, abstraction_from_config
+    from repro.automata import Spec
+    from repro.models import Box, Game
+    from repro.pipeline import compose_experiment
+
+    cfg = compose_experiment("quadrotor_psi3")
+    game = Game.from_config(cfg["model"])
+    spec = Spec.from_config(cfg["spec"], output_dim=game.q)
+    full = abstraction_from_config(game, cfg["abstraction"], Box.from_config(cfg["relation"]["u_prime"]))
+    ab = Abstraction(game, full.grid, full.u_hat, np.zeros((1, game.p)), u_hat_all=full.u_hat_all)
+    return ab, spec
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--drop-below", type=float, default=1e-13,
+                        help="drop product entries below this (their mass counts as failure)")
+    parser.add_argument("--budget-gib", type=float, default=6.0,
+                        help="refuse to build a product whose estimated memory exceeds this")
+    parser.add_argument("--json", action="store_true", help="print one JSON record only")
+    args = parser.parse_args()
+
+    from repro.product import active_states, band_transitions, estimate_entries, product_mdp, read_values
+    from repro.storm_check import solve_mdp
+    from repro.synthesis import synthesize
+
+    ab, spec = setup(args.drop_below)
+    n_active = int(active_states(spec).sum())
+    bound = estimate_entries(ab, n_active)
+    estimate = bound * (BYTES_OURS + BYTES_STORM) / GIB
+    if not args.json:
+        print(f"ψ3 full size, Ŵ = {{0}}, ε = δ = 0: {ab.grid.size} cells × {spec.dfa.n_states} DFA states, "
+              f"|Û′| = {ab.u_hat.shape[0]}, H = {spec.horizon}")
+        print(f"estimate before building: ≤ {bound / 1e6:.1f} M entries ({n_active} active DFA states), "
+              f"≤ {estimate:.2f} GiB for our product and Storm's copies (budget {args.budget_gib} GiB)")
+    if estimate > args.budget_gib:
+        raise SystemExit(f"refused: the estimate {estimate:.2f} GiB exceeds --budget-gib {args.budget_gib}")
+
+    # our engine first, so that the peak RSS after it is its own
+    t0 = time.perf_counter()
+    _ = ab.kernel
+    t_kernel = time.perf_counter() - t0
+    from repro.automata import Spec
+    warm = Spec(spec.name, spec.dfa, spec.labelling, 1, spec.problem, spec.phi_letter)
+    synthesize(ab, warm, 0.0, 0.0, store_adversary=False, progress=False)   # compile the kernels
+    ours = synthesize(ab, spec, 0.0, 0.0, store_adversary=False, progress=False)
+    rss_engine = peak_rss_gib()
+
+    t0 = time.perf_counter()
+    T = band_transitions(ab, args.drop_below)
+    model = product_mdp(ab, spec, transitions=T)
+    t_product = time.perf_counter() - t0
+    dropped_max = float(T.dropped.max())
+    del T
+    gc.collect()
+    rss_product = peak_rss_gib()
+    sizes = {"states": model.n_states, "choices": model.n_rows, "transitions": model.nnz,
+             "product_gib": model.nbytes() / GIB}
+    flat, t_storm_build, t_storm = solve_mdp(model, spec, spec.horizon)
+    rss_storm = peak_rss_gib()
+    values = read_values(model, spec, flat)
+    diff = max(float(np.abs(values.V - ours.V).max()), float(np.abs(values.V_phi - ours.V_phi).max()))
+    record = {"case": "psi3_full_W0_eps0", "drop_below": args.drop_below, **sizes,
+              "entries_bound": bound, "estimate_gib": estimate, "dropped_mass_max": dropped_max,
+              "seconds_engine_kernel": t_kernel, "seconds_engine": ours.seconds,
+              "seconds_product": t_product, "seconds_storm_build": t_storm_build,
+              "seconds_storm": t_storm, "peak_rss_gib_after_engine": rss_engine,
+              "peak_rss_gib_after_product": rss_product, "peak_rss_gib_after_storm": rss_storm,
+              "max_abs_diff": diff, "interior_states": int(((ours.V > 1e-12) & (ours.V < 1 - 1e-12)).sum())}
+    if args.json:
+        print(json.dumps(record))
+        return
+    print(f"product MDP: {sizes['states']} states, {sizes['choices']} choices, "
+          f"{sizes['transitions'] / 1e6:.1f} M transitions ({sizes['product_gib']:.2f} GiB as CSR), "
+          f"largest failure mass inside the region per row {dropped_max:.1e}")
+    print(f"our engine:  kernel {t_kernel:.2f} s, synthesis {ours.seconds:.2f} s "
+          f"(peak RSS {rss_engine:.2f} GiB)")
+    print(f"Storm:       product {t_product:.2f} s (ours), hand-over to stormpy {t_storm_build:.2f} s, "
+          f"model checking {t_storm:.2f} s (peak RSS {rss_product:.2f} GiB after the product, "
+          f"{rss_storm:.2f} GiB after Storm)")
+    print(f"max |V_storm − V_engine| = {diff:.2e} over all {values.V.size + values.V_phi.size} values "
+          f"({record['interior_states']} strictly inside (0, 1))")
+
+
+if __name__ == "__main__":
+    main()
