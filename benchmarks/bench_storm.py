@@ -27,17 +27,18 @@ import time
 import numpy as np
 
 GIB = 2.0 ** 30
-#: Bytes per product entry: our CSR (int32 column + float64 value), the band table it is
-#: made from (int32 cell + float64, shared by the DFA states), Storm's matrix (uint64 column +
-#: double) and Storm's submatrix of the maybe states during model checking (the same again).
-BYTES_OURS, BYTES_STORM = 12, 32
+#: Bytes per product entry, measured with --drop-below 0 (71 M entries, 4.98 GiB peak with the
+#: product kept): our CSR (int32 column + float64 value) twice while its pieces are joined, and
+#: three copies in Storm (its matrix, the backward transitions and the maybe-state submatrix of
+#: model checking, 16 bytes per entry each).
+BYTES_OURS, BYTES_STORM = 24, 48
 
 
 def peak_rss_gib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / GIB
 
 
-def setup(drop_below: float):
+def setup():
     """ψ3's full-size abstraction with Ŵ = {0}, the spec, and the paper's Û′."""
     from repro.abstraction import Abstraction, abstraction_from_config
     from repro.automata import Spec
@@ -61,11 +62,12 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON record only")
     args = parser.parse_args()
 
-    from repro.product import active_states, band_transitions, estimate_entries, product_mdp, read_values
-    from repro.storm_check import solve_mdp
+    from repro.product import (active_states, band_transitions, estimate_entries, product_mdp, read_values,
+                               to_storm)
     from repro.synthesis import synthesize
 
-    ab, spec = setup(args.drop_below)
+    ab, spec = setup()
+    assert spec.problem == "satisfaction"
     n_active = int(active_states(spec).sum())
     bound = estimate_entries(ab, n_active)
     estimate = bound * (BYTES_OURS + BYTES_STORM) / GIB
@@ -97,9 +99,21 @@ def main() -> None:
     rss_product = peak_rss_gib()
     sizes = {"states": model.n_states, "choices": model.n_rows, "transitions": model.nnz,
              "product_gib": model.nbytes() / GIB}
-    flat, t_storm_build, t_storm = solve_mdp(model, spec, spec.horizon)
+    import stormpy
+
+    t0 = time.perf_counter()
+    mdp = to_storm(model)
+    t_storm_build = time.perf_counter() - t0
+    layout = model.layout
+    del model                        # Storm holds its own copy now
+    gc.collect()
+    t0 = time.perf_counter()
+    prop = stormpy.parse_properties(f'Pmax=? [F<={spec.horizon} "goal"]')[0]
+    result = stormpy.model_checking(mdp, prop, only_initial_states=False)
+    flat = np.asarray(result.get_value_vector(), dtype=float)
+    t_storm = time.perf_counter() - t0
     rss_storm = peak_rss_gib()
-    values = read_values(model, spec, flat)
+    values = read_values(layout, spec, flat)
     diff = max(float(np.abs(values.V - ours.V).max()), float(np.abs(values.V_phi - ours.V_phi).max()))
     record = {"case": "psi3_full_W0_eps0", "drop_below": args.drop_below, **sizes,
               "entries_bound": bound, "estimate_gib": estimate, "dropped_mass_max": dropped_max,

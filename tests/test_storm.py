@@ -27,7 +27,7 @@ from repro.product import cell_letters
 from repro.storm_check import build_product
 from repro.synthesis import synthesize
 
-stormpy = pytest.importorskip("stormpy")
+stormpy = pytest.importorskip("stormpy", reason="test extra missing: stormpy (install with pip install -e '.[test]')")
 from repro.storm_check import storm_bounded_reachability  # noqa: E402
 
 SPEC_DIR = Path(__file__).parents[1] / "src" / "repro" / "conf" / "spec"

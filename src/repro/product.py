@@ -304,10 +304,24 @@ class ExplicitModel:
         """Index of product state (x̂, q)."""
         return int(cell) * self.n_q + int(q)
 
+    @property
+    def layout(self) -> ProductLayout:
+        """The layout of the product states, without the matrix."""
+        return ProductLayout(self.n_cells, self.n_q, self.sink)
+
     def nbytes(self) -> int:
         """Memory of the arrays."""
         return int(sum(a.nbytes for a in (self.indptr, self.cols, self.vals, self.row_groups,
                                           self.player, self.goal)))
+
+
+@dataclass(frozen=True)
+class ProductLayout:
+    """Where the product states (x̂, q) and the sink are: enough to read values back."""
+
+    n_cells: int
+    n_q: int
+    sink: int
 
 
 @dataclass(frozen=True)
@@ -336,7 +350,7 @@ def active_states(spec: Spec) -> np.ndarray:
     return dfa.can_reach_accepting() & ~accepting
 
 
-def read_values(model: ExplicitModel, spec: Spec, flat: np.ndarray) -> ProductValues:
+def read_values(model: ExplicitModel | ProductLayout, spec: Spec, flat: np.ndarray) -> ProductValues:
     """Per-state values of a product → :class:`ProductValues` in the engine's layout."""
     flat = np.asarray(flat, dtype=float)
     nq, n_x = model.n_q, model.n_cells
