@@ -1,7 +1,8 @@
 """The cross-check task ``task=game_check`` (issue 16).
 
 ``python -m repro experiment=quadrotor_psi3 task=game_check 'abstraction.eta=[0.1,0.1]'``
-builds the run's setup (model, reduction, spec, verified relation, abstraction),
+builds the run's setup (model, reduction, spec, relation, abstraction; the relation's
+ε is used whether or not it verifies on the check's grid, ``relation_verified`` says which),
 then the turn-based stochastic game of :mod:`repro.game_check` sparsely from the
 band rule, asks paynt for its value at every state, runs our engine with the same
 ε and δ = 0, and writes ``game_check.json`` into the run directory:
@@ -54,12 +55,14 @@ def game_check_record(cfg: Mapping) -> dict[str, Any]:
     atol = float(check_cfg.get("atol", DEFAULT_ATOL))
     tolerance = float(check_cfg.get("drop_below", 0.0))
     timer = Timer()
-    setup = build_setup(cfg, timer=timer)
+    # the check compares two solvers of the same operator; it certifies nothing, so the
+    # relation's ε is used whether or not the relation verifies on this grid (recorded below)
+    setup = build_setup(cfg, timer=timer, require_verified=False)
     _refuse_delta(float(setup.relation.delta))
     check = check_game(setup.abstraction, setup.spec, setup.relation.epsilon, tolerance=tolerance)
     record = {"experiment": str(cfg.get("name") or "custom"), "spec": setup.spec.name,
               "problem": setup.spec.problem, "epsilon": float(setup.relation.epsilon),
-              "delta": float(setup.relation.delta), **check.summary(),
+              "delta": float(setup.relation.delta), "relation_verified": setup.verified, **check.summary(),
               "agree": check.agrees(atol), "atol": atol,
               "grid": {"cells": int(setup.abstraction.grid.size),
                        "shape": list(setup.abstraction.grid.shape),

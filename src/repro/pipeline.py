@@ -172,7 +172,8 @@ def is_published(relation: Relation) -> bool:
 
 
 def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
-                      relation: Relation) -> tuple[Relation, dict[str, Any] | None]:
+                      relation: Relation, require_verified: bool = True
+                      ) -> tuple[Relation, dict[str, Any] | None]:
     """Verify a relation at zero tolerance; repair a published one that fails as printed.
 
     Returns the relation to use (its ``verification`` is that relation's) and the repair
@@ -183,6 +184,8 @@ def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstractio
     RelationError
         When the relation does not verify (after repair for a published one) and
         ``relation.allow_unverified`` is not set: with the failed conditions and margins.
+        ``require_verified=False`` (tasks that check the engine and certify nothing, such as
+        ``game_check``) records the verdict and goes on without a warning.
     """
     from .relation import repair_relation, verify_relation
 
@@ -197,7 +200,7 @@ def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstractio
     elif relation.verification is None:
         relation = replace(relation, verification=verify(relation))
     ver = relation.verification or {}
-    if not ver.get("valid"):
+    if not ver.get("valid") and require_verified:
         margins = ver.get("margins", {})
         failed = ", ".join(f"{k} ({margins.get(k, float('nan')):.3g})" for k in ver.get("failed", []))
         msg = (f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
@@ -261,13 +264,14 @@ class Setup:
         return bool((self.relation.verification or {}).get("valid"))
 
 
-def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
+def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool = True) -> Setup:
     """The stages up to the abstraction: model, reduction, spec, relation, abstraction.
 
     The relation is the published one (verified at zero tolerance, repaired if it fails
     as printed) or Algorithm 1's (cached by content, verified); R̂_r follows the relation
     (eq. (4.17)) and the abstraction is built on the reduced game with it.  Stages are
-    timed under ``model``, ``relation`` and ``abstraction``.
+    timed under ``model``, ``relation`` and ``abstraction``.  ``require_verified=False``: see
+    :func:`verified_relation`.
     """
     from .cache import fingerprint
 
@@ -294,7 +298,7 @@ def build_setup(cfg: Mapping, timer: Timer | None = None) -> Setup:
                 dict(cfg.get("cache") or {}))
         if relation.R_r is not None:
             reduction = reduction.with_R_r(relation.R_r)
-        relation, repair = verified_relation(rel_cfg, game, reduction, candidate, relation)
+        relation, repair = verified_relation(rel_cfg, game, reduction, candidate, relation, require_verified)
     warn_label_gaps(spec, candidate)
     with timer.stage("abstraction"):
         # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it

@@ -342,12 +342,15 @@ class ProductValues:
 
 
 def active_states(spec: Spec) -> np.ndarray:
-    """DFA states played in the products: not in F, and able to reach F (violation: all not in F)."""
+    """DFA states played in the products: not in F and able to reach F.
+
+    A state that cannot reach F ("dead") is decided in both problems: nothing is
+    satisfied any more (satisfaction) and nothing can be violated any more
+    (violation), whatever the abstract state does, so it has value 0 exactly — as in
+    the engine (:mod:`repro.synthesis`).  It is a non-goal self-loop here.
+    """
     dfa = spec.dfa
-    accepting = dfa.accepting_mask()
-    if spec.problem == "violation":
-        return ~accepting
-    return dfa.can_reach_accepting() & ~accepting
+    return dfa.can_reach_accepting() & ~dfa.accepting_mask()
 
 
 def read_values(model: ExplicitModel | ProductLayout, spec: Spec, flat: np.ndarray) -> ProductValues:
