@@ -25,7 +25,9 @@ claims:
   - {id: S61.unreduced,  table: Section 6.1, what: "kernel memory without reduction (GB)", experiment: running_example_psi, path: memory_gib.dense_kernel_unreduced, paper: 4.65e9, check: rel, tolerance: 0.005}
   # ---- Table 4: formal guarantees and simulation -------------------------------------------
   - {id: T4.psi.Pf,  table: Table 4, what: "P_f for ψ (%)", experiment: running_example_psi, path: guarantee, paper: 0.9990, check: at_least, tolerance: 0.001,
-     note: "The paper prints 1 − δ. Its own worst-case-violation operator adds δ at each of the H = 20 steps, so with δ = 0.001 no controller can be certified below 1 − (1 − δ)^20 = 1.98 % violation; the operator gives exactly that bound (P_f ≥ 98.019 %). With Algorithm 1 and δ = 1e-9 the guarantee is 99.999998 % (README)."}
+     note: "The paper prints 1 − δ. Its own worst-case-violation operator adds δ at each of the H = 20 steps and gives P_f ≥ 98.019 % = (1 − δ)^20, but it needs Assumption 5.2, which fails for δ > 0 (experiment counterexample_assumption_5_2). The sound operator min(1, ΣVT̂ + δ) certifies P_f ≥ 98.000 % = 1 − 20δ. With Algorithm 1 and δ = 1e-9 the guarantee is 99.999998 % (README)."}
+  - {id: T4.psi.Pf_paper_operator, table: Table 4, what: "P_f for ψ, paper's operator (5.17) (%)", experiment: running_example_psi, path: guarantee_paper_operator, paper: 0.9990, check: at_least, tolerance: 0.001,
+     note: "Not a guarantee: the paper's (1 − δ) operator is valid only under Assumption 5.2. It gives (1 − δ)^20 = 98.019 %, not the printed 1 − δ."}
   - {id: T4.psi1.Pf, table: Table 4, what: "P_f for ψ1 (%)", experiment: quadrotor_psi1, path: guarantee, paper: 0.9926, check: approx, tolerance: 0.001}
   - {id: T4.psi2.Pf, table: Table 4, what: "P_f for ψ2 (%)", experiment: quadrotor_psi2, path: guarantee, paper: 0.9477, check: approx, tolerance: 0.001}
   - {id: T4.psi3.Pf, table: Table 4, what: "P_f for ψ3 (%)", experiment: quadrotor_psi3, path: guarantee, paper: 0.9875, check: approx, tolerance: 0.001}

@@ -26,6 +26,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 import yaml
+from scipy.stats import norm
 
 PACKAGE_CLAIMS = Path(__file__).parent / "data" / "claims.yaml"
 
@@ -144,6 +145,61 @@ def _heatmaps(run_dir: Path, name: str, out: Path) -> Path | None:
     return path
 
 
+def _relations_section(records: Mapping[str, Mapping]) -> list[str]:
+    """The relations used, and how each published one was repaired to verify at zero tolerance."""
+    rows = []
+    for exp, rec in records.items():
+        rel = (rec["results"].get("relation") or {})
+        rep = rel.get("repair")
+        ver = rel.get("verification") or {}
+        if not rel:
+            continue
+        rows.append({"experiment": exp, "source": rel.get("source"),
+                     "valid as printed": None if rep is None else rep["printed_valid"],
+                     "fails as printed": None if rep is None else ", ".join(rep["printed_failed"]) or "—",
+                     "M scale": None if rep is None else rep["M_scale"],
+                     "M shift": None if rep is None else rep["M_shift"],
+                     "ε printed": None if rep is None else rep["epsilon_printed"],
+                     "ε used": rel.get("epsilon"), "verified (zero tolerance)": ver.get("valid"),
+                     "min margin": min(ver.get("margins", {0: math.nan}).values())})
+    if not rows:
+        return []
+    return ["## Relations used", "",
+            "A published relation that fails the verifier as printed is repaired with the smallest change "
+            "of printing size that verifies at zero tolerance (M·(1 + t), or M + t·I when the printed M is "
+            "indefinite, and ε raised only if needed; scanned, since validity is not monotone in t).", "",
+            _md_table(pd.DataFrame(rows)), ""]
+
+
+def _soundness_section(records: Mapping[str, Mapping]) -> list[str]:
+    """The counterexample to Assumption 5.2, with the numbers of its run."""
+    rec = records.get("counterexample_assumption_5_2")
+    if rec is None:
+        return []
+    r = rec["results"]
+    emp = r.get("empirical") or {}
+    lines = ["## Soundness: the paper's (1 − δ) operators need Assumption 5.2", "",
+             "Theorem 4.5 proves P{(x′, x̂′) ∈ R} ≥ 1 − δ over the shared noise; the proofs of (5.9) and "
+             "(5.17) use the conditional P{(x′, x̂′) ∈ R | x̂′} ≥ 1 − δ (Assumption 5.2). With shared noise "
+             "and an invertible R̂_r, x̂′ determines ς, so that conditional probability is 0 or 1 and the "
+             "assumption fails whenever δ > 0. Every guarantee in this report comes from the sound operator "
+             "max(0, ΣVT̂ − δ) (violation: min(1, ΣVT̂ + δ)), whose proof needs Theorem 4.5 only; the paper's "
+             "operator is reported beside it as `guarantee_paper_operator`.", "",
+             f"Counterexample (`experiment=counterexample_assumption_5_2`): x⁺ = u + 0.01ς, R̂_r = 1, "
+             f"δ = {r['delta']:g}, ε = {r['epsilon']:.5g} (verified: "
+             f"{(r['relation'].get('verification') or {}).get('valid')}), reach [0.2, 5] within "
+             f"{r['sizes']['horizon']} steps from x0 = {r['x0']}:", "",
+             "| quantity | value |", "|---|---|",
+             f"| paper's operator (5.9) | {100 * (r.get('guarantee_paper_operator') or float('nan')):.3f} % |",
+             f"| sound operator at the same policy (`guarantee`) | {100 * r['guarantee']:.3g} % |",
+             f"| truth, at most H·Q(0.2/0.01) (union over the steps) | "
+             f"{100 * r['sizes']['horizon'] * float(norm.sf(20.0)):.2g} % |"]
+    if emp:
+        lines.append(f"| Monte Carlo, {emp['n_runs']} runs | {100 * emp['p']:.3f} % "
+                     f"[{100 * emp['ci_low']:.3f}, {100 * emp['ci_high']:.3f}] (99 % CI) |")
+    return lines + [""]
+
+
 def _copy(src: Path, dst: Path) -> Path | None:
     if not src.exists():
         return None
@@ -210,7 +266,10 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
         rows.append({"experiment": exp, "x0": r["x0"], "x̂0": np.round(r["x0_hat"], 6).tolist(),
                      "q̄0": r["q0_bar"],
                      "ε": r["epsilon"], "δ": r["delta"], "relation valid": ver.get("valid"),
-                     "P_f": r["guarantee"], "P_f best x̂0": r["guarantee_best"],
+                     "policy of": (r.get("operator") or {}).get("synthesis"),
+                     "P_f (sound)": r["guarantee"],
+                     "P_f paper operator (Assumption 5.2)": r.get("guarantee_paper_operator"),
+                     "P_f best x̂0": r["guarantee_best"],
                      "best x̂0": np.round(r.get("x0_hat_best") or [], 6).tolist(),
                      "P_e": emp.get("p"), "P_e 99% CI": None if not emp else
                      f"[{emp['ci_low']:.5f}, {emp['ci_high']:.5f}]",
@@ -218,6 +277,8 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
     if rows:
         md += [_md_table(pd.DataFrame(rows)), ""]
 
+    md += _relations_section(records)
+    md += _soundness_section(records)
     md += ["## Memory: the paper's dense kernel against what we store", ""]
     mem = []
     for exp, rec in records.items():

@@ -4,7 +4,7 @@
 name: paper
 task: paper
 experiments: [quadrotor_psi1, quadrotor_psi2, quadrotor_psi3, running_example_psi,
-              compare_grid_bound, compare_haesaert]
+              compare_grid_bound, compare_haesaert, counterexample_assumption_5_2]
 overrides: []          # applied to every experiment, e.g. [validation.n_runs=1000]
 report:
   enabled: true
