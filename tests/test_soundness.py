@@ -425,3 +425,12 @@ def test_sound_guarantee_never_exceeds_a_monte_carlo_upper_bound(seed, adversary
     upper = 1.0 if k == n else float(beta.ppf(1 - 1e-6, k + 1, n - k))    # one-sided, α = 1e-6
     assert guarantee <= upper, (seed, adversary, guarantee, k / n)
     assert 0.05 < guarantee < 1.0                      # not vacuous
+
+
+def test_running_example_guarantee_is_one_minus_H_delta(compose_config):
+    """ψ at full size: the sound operator certifies 1 − 20δ = 98.000 %; the paper's gives (1 − δ)^20."""
+    res = run_experiment(compose_config(["experiment=running_example_psi", "validation.enabled=false",
+                                         "tracking=none"]))
+    assert res["guarantee"] == pytest.approx(1 - 20 * 1e-3, abs=1e-8) and res["guarantee"] <= 0.98
+    assert res["guarantee_paper_operator"] == pytest.approx((1 - 1e-3) ** 20, abs=1e-8)
+    assert res["operator"]["synthesis"] == "sound" and res["relation"]["repair"]["repaired"]
