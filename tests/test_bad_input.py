@@ -1,8 +1,8 @@
 """Every bad input through the command line: exit 2, a message naming the key, no traceback,
 the MLflow run FAILED with that message, and nothing tracked or cached lost."""
 
+import json
 import os
-import pickle  # noqa: F401 - used in the last test
 import subprocess
 import sys
 
@@ -51,7 +51,7 @@ def store(tmp_path_factory):
     good = subprocess.run([sys.executable, "-m", "repro", *PSI3, f"hydra.run.dir={root / 'good'}"],
                           cwd=root, env=env, capture_output=True, text=True, timeout=600)
     assert good.returncode == 0, good.stderr
-    cache = {p: p.read_bytes() for p in (root / "cache").rglob("*.pkl")}
+    cache = {p: p.read_bytes() for p in (root / "cache").rglob("*.npz")}
     assert cache
     return root, env, cache
 
@@ -84,12 +84,19 @@ def test_failures_tracked_and_nothing_lost(store):
 
 
 def test_corrupt_cache_entry_is_recomputed(store, tmp_path):
+    """Eight changed bytes in a cache entry: set aside, recomputed, the same guarantee as before."""
     root, env, cache = store
-    entry = next(iter(cache))
-    entry.write_bytes(b"not a pickle")
+    entry = next(p for p in cache if "synthesis" in str(p))
+    data = bytearray(entry.read_bytes())
+    data[len(data) // 2: len(data) // 2 + 8] = b"\xff" * 8
+    entry.write_bytes(bytes(data))
     proc = subprocess.run([sys.executable, "-m", "repro", *PSI3, "tracking=none",
                            f"hydra.run.dir={tmp_path / 'again'}"], cwd=root, env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert "corrupt" in proc.stderr
-    assert pickle.loads(entry.read_bytes()) is not None   # replaced by a valid entry
+    assert "set aside" in proc.stderr and "checksum" in proc.stderr
+    assert list(entry.parent.glob(entry.name + ".corrupt-*"))
+    assert entry.read_bytes() == cache[entry]                  # recomputed: the same bytes as the first run
+    good = json.loads((root / "good" / "results.json").read_text())
+    again = json.loads((tmp_path / "again" / "results.json").read_text())
+    assert again["guarantee"] == good["guarantee"]

@@ -90,8 +90,9 @@ def test_exact_one_step_violation():
 
 
 def _same(a, b):
-    np.testing.assert_array_equal(a.hit_time, b.hit_time)
-    np.testing.assert_array_equal(a.faults, b.faults)
+    assert a.outcome_digest == b.outcome_digest       # every realisation's outcome, bit for bit
+    np.testing.assert_array_equal(a.hit_histogram, b.hit_histogram)
+    assert a.faults_total == b.faults_total
     np.testing.assert_array_equal(a.breach_count, b.breach_count)
     np.testing.assert_array_equal(a.new_breach, b.new_breach)
     for k in a.samples:
@@ -119,7 +120,7 @@ def test_identical_across_chunks_and_jobs(sys_adv):
         _same(a, other)
     assert a.samples["y"].shape == (20, 7, 1)
     e = monte_carlo(g, ab, spec, rel, syn, None, [0.7], executor="serial", **dict(kw, seed=8))
-    assert not np.array_equal(a.hit_time, e.hit_time) or not np.array_equal(a.samples["y"], e.samples["y"])
+    assert a.outcome_digest != e.outcome_digest and not np.array_equal(a.samples["y"], e.samples["y"])
 
 
 def test_loky_and_dask_bit_identical(sys_adv):

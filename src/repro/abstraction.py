@@ -117,6 +117,28 @@ class UniformGrid:
         return np.where(inside, flat, -1)
 
 
+def grid_steps(eta, dim: int, key: str) -> np.ndarray:
+    """Cell sizes from a config value: one positive finite number, or one per axis (``dim`` entries).
+
+    Raises
+    ------
+    GridError
+        Naming ``key`` for a missing, non-numeric, non-positive or wrongly sized value.
+    """
+    if eta is None:
+        raise GridError("no cell size given", key=key, fix=f"give {key} (one number or {dim})")
+    try:
+        arr = np.atleast_1d(np.asarray(eta, dtype=float))
+    except (TypeError, ValueError):
+        raise GridError(f"cell sizes {eta!r} are not numbers", key=key) from None
+    if arr.ndim != 1 or arr.size not in (1, dim):
+        raise GridError(f"{arr.size} cell sizes given for {dim} axes", key=key,
+                        fix=f"give one number or {dim} numbers")
+    if not np.all(np.isfinite(arr) & (arr > 0)):
+        raise GridError(f"cell sizes must be positive and finite, got {arr.tolist()}", key=key)
+    return np.broadcast_to(arr, (dim,)).copy()
+
+
 def input_points(box: Box, eta: Sequence[float] | float | None, key: str) -> np.ndarray:
     """Centres of a uniform grid of an input box, shape ``(n, dim)``.
 
@@ -613,16 +635,34 @@ def abstraction_from_config(game: Game, cfg: Mapping, u_prime: Box | None = None
     Keys: ``region {lo, hi}``, ``eta``, ``u {lo, hi, eta}``, ``w {lo, hi, eta}``.
     ``u`` and ``w`` default to the game's boxes.  ``u_prime`` restricts Û to Û′.
     """
-    region = Box.from_config(cfg["region"], "abstraction.region")
-    grid = UniformGrid(region, np.asarray(cfg["eta"], dtype=float), key="abstraction")
+    grid, u_hat, w_hat, u_all = abstraction_inputs(game, cfg, u_prime)
+    return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all)
+
+
+def band_widths(game: Game, grid: UniformGrid) -> tuple[int, ...]:
+    """Cells per band along each axis (the kernel's truncation rule), without building the kernel."""
+    sigma = independent_noise_sigma(game.R)
+    return tuple(min(2 * _band_half_width(sg, e) + 1, n) for sg, e, n in zip(sigma, grid.eta, grid.shape))
+
+
+def abstraction_inputs(game: Game, cfg: Mapping, u_prime: Box | None = None
+                       ) -> tuple[UniformGrid, np.ndarray, np.ndarray, np.ndarray]:
+    """The grid, Û′, Ŵ and Û of an ``abstraction`` block: cheap, nothing of size |X̂| is allocated."""
+    if cfg.get("region") is None or cfg.get("eta") is None:
+        raise GridError("the abstraction needs a region {lo, hi} and cell sizes eta", key="abstraction",
+                        fix="give abstraction.region and abstraction.eta")
+    region = Box.from_config(cfg["region"], "abstraction.region", dim=game.s)
+    grid = UniformGrid(region, grid_steps(cfg["eta"], game.s, "abstraction.eta"), key="abstraction")
     u_cfg = cfg.get("u") or {}
-    u_box = Box.from_config(u_cfg, "abstraction.u") if "lo" in u_cfg else game.U
-    u_all = input_points(u_box, u_cfg.get("eta"), "abstraction.u")
+    u_box = Box.from_config(u_cfg, "abstraction.u", dim=game.m) if "lo" in u_cfg else game.U
+    u_all = input_points(u_box, None if u_box.is_point else grid_steps(u_cfg.get("eta"), game.m, "abstraction.u.eta"),
+                         "abstraction.u")
     w_cfg = cfg.get("w") or {}
-    w_box = Box.from_config(w_cfg, "abstraction.w") if "lo" in w_cfg else game.W
-    w_hat = input_points(w_box, w_cfg.get("eta"), "abstraction.w")
+    w_box = Box.from_config(w_cfg, "abstraction.w", dim=game.p) if "lo" in w_cfg else game.W
+    w_hat = input_points(w_box, None if w_box.is_point else grid_steps(w_cfg.get("eta"), game.p, "abstraction.w.eta"),
+                         "abstraction.w")
     u_hat = u_all if u_prime is None else u_all[u_prime.contains(u_all, tol=1e-12)]
     if u_hat.shape[0] == 0:
         raise GridError("the restriction Û′ of the relation keeps none of the inputs Û",
                         key="relation.u_prime", fix="widen relation.u_prime or refine abstraction.u.eta")
-    return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all)
+    return grid, u_hat, w_hat, u_all

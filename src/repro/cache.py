@@ -1,10 +1,13 @@
 """A content-addressed cache for expensive stages (relation search, synthesis).
 
-An entry's key is the SHA-256 of the canonical JSON of everything the stage
-depends on (the config blocks it reads and the package version).  Entries are
-pickles written atomically (temporary file + rename) under a per-entry file
-lock, so parallel sweep jobs compute a stage once and never see a torn file.
-A corrupt entry is reported, recomputed and replaced; nothing else is touched.
+An entry's key is the SHA-256 of the canonical JSON of the content of everything the
+stage reads (:func:`fingerprint` of its inputs, and the package version).  Entries are
+data only — arrays in an ``.npz`` read with ``allow_pickle=False`` and JSON metadata with
+the type and the checksum of the arrays (:mod:`repro.io`) — written atomically under a
+per-entry file lock, so parallel sweep jobs compute a stage once and never see a torn
+file.  An entry that fails its checksum, does not decode or holds another type is set
+aside (renamed ``*.corrupt-<time>``), reported and recomputed; a cache directory that
+cannot be written means a warning and a run without caching.
 The directory is ``cache.dir``, else ``$REPRO_CACHE_DIR``, else ``./.cache/repro``.
 """
 
@@ -15,11 +18,12 @@ import fcntl
 import hashlib
 import json
 import os
-import pickle
-import tempfile
+import time
 import warnings
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, TypeVar
+
+from .io import EntryError, entry_files, load_entry, save_entry
 
 T = TypeVar("T")
 VERSION = "2"  # bump when a cached stage changes its meaning
@@ -89,31 +93,29 @@ def file_lock(path: Path) -> Iterator[None]:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _load(path: Path) -> tuple[bool, Any]:
+def _set_aside(stem: Path, reason: str) -> None:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for f in entry_files(stem):
+        with contextlib.suppress(OSError):
+            os.replace(f, f.with_name(f"{f.name}.corrupt-{stamp}"))
+    warnings.warn(f"cache entry {stem} {reason}; set aside and recomputed", RuntimeWarning, stacklevel=4)
+
+
+def _load(stem: Path, kind: str) -> tuple[bool, Any]:
     try:
-        with open(path, "rb") as fh:
-            return True, pickle.load(fh)
+        return True, load_entry(stem, kind)
     except FileNotFoundError:
         return False, None
-    except Exception as exc:  # noqa: BLE001 - any unreadable entry is recomputed
-        warnings.warn(f"cache entry {path} is corrupt ({type(exc).__name__}); recomputing it",
-                      RuntimeWarning, stacklevel=3)
+    except EntryError as exc:
+        _set_aside(stem, f"is not a valid {kind} ({exc})")
+        return False, None
+    except OSError as exc:
+        warnings.warn(f"cache entry {stem} cannot be read ({exc}); recomputing", RuntimeWarning, stacklevel=3)
         return False, None
 
 
-def _store(path: Path, value: Any) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            pickle.dump(value, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None = None) -> tuple[T, bool]:
+def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None = None, *,
+           kind: str) -> tuple[T, bool]:
     """Return ``(value, hit)`` for a stage, computing and storing it on a miss.
 
     Parameters
@@ -126,17 +128,32 @@ def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None =
         Called once on a miss.
     cfg
         The ``cache`` config block (``enabled``, ``dir``); disabled → always compute.
+    kind
+        The type the entry must hold (a name of :data:`repro.io.CODECS`).
     """
     if cfg is not None and not cfg.get("enabled", True):
         return compute(), False
-    path = cache_dir(cfg) / stage / f"{key}.pkl"
-    hit, value = _load(path)
+    stem = cache_dir(cfg) / stage / key
+    hit, value = _load(stem, kind)
     if hit:
         return value, True
-    with file_lock(path.with_suffix(".lock")):
-        hit, value = _load(path)  # another job may have written it meanwhile
+    try:
+        lock = file_lock(stem.with_suffix(".lock"))
+        lock.__enter__()
+    except OSError as exc:
+        warnings.warn(f"the cache directory {stem.parent} is not writable ({exc.strerror or exc}); "
+                      "running without caching", RuntimeWarning, stacklevel=2)
+        return compute(), False
+    try:
+        hit, value = _load(stem, kind)  # another job may have written it meanwhile
         if hit:
             return value, True
         value = compute()
-        _store(path, value)
+        try:
+            save_entry(stem, value)
+        except OSError as exc:
+            warnings.warn(f"cannot store the cache entry {stem} ({exc}); the run goes on without it",
+                          RuntimeWarning, stacklevel=2)
+    finally:
+        lock.__exit__(None, None, None)
     return value, False

@@ -29,13 +29,13 @@ plus the experiment, spec, problem, ε, δ, the grid sizes and ``check.drop_belo
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ConfigError
 from .game_check import DEFAULT_ATOL, check_game, require_paynt
-from .pipeline import Timer, _json_default, _plain, build_setup, peak_rss_gib
+from .io import RunOutput, json_bytes
+from .pipeline import Timer, _plain, build_setup, peak_rss_gib
 
 
 def _refuse_delta(delta: float) -> None:
@@ -90,11 +90,8 @@ def run_game_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
     cfg = _plain(cfg)
     record = game_check_record(cfg)
     if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        tmp = out_dir / "game_check.json.tmp"
-        tmp.write_text(json.dumps(record, indent=2, default=_json_default))
-        tmp.replace(out_dir / "game_check.json")
+        with RunOutput(Path(out_dir)) as out:
+            out.write("game_check.json", json_bytes(record))
     metrics = {f"game_check.{k}": float(record[k]) for k in
                ("max_abs_diff", "seconds_ours", "seconds_solver", "states", "choices", "transitions")}
     return {**record, "summary": [record["verdict"]], "metrics": metrics}

@@ -34,6 +34,7 @@ Haesaert comparison) into ``out_dir`` and return a dict with ``summary`` lines.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from pathlib import Path
@@ -45,7 +46,8 @@ from .abstraction import independent_noise_sigma
 from .baselines.grid_bound import grid_bound
 from .baselines.haesaert import haesaert_operator
 from .errors import ConfigError, InitialStateError
-from .pipeline import (Setup, Timer, _json_default, _plain, build_setup, compose_experiment, initial_state,
+from .io import RunOutput, json_bytes
+from .pipeline import (Setup, Timer, _plain, build_setup, compose_experiment, initial_state,
                        monte_carlo_validation, peak_rss_gib)
 from .relation import Relation
 from .synthesis import synthesize
@@ -68,12 +70,13 @@ def experiment_groups(name: str) -> dict[str, Any]:
     return compose_experiment(name)
 
 
-def _write_csv(path: Path, columns, rows) -> None:
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: _csv_value(row.get(k)) for k in columns})
+def _csv_bytes(columns, rows) -> bytes:
+    fh = io.StringIO(newline="")
+    writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _csv_value(row.get(k)) for k in columns})
+    return fh.getvalue().encode()
 
 
 def _csv_value(v: Any) -> Any:
@@ -86,12 +89,6 @@ def _csv_value(v: Any) -> Any:
     if isinstance(v, (list, tuple)):
         return json.dumps(list(v))
     return v
-
-
-def _write_json(path: Path, record: Mapping) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=2, default=_json_default, allow_nan=True))
-    tmp.replace(path)
 
 
 def _verified(relation: Relation) -> Any:
@@ -206,11 +203,10 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
     }
     record["summary"] = _haesaert_summary(record)
     if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        _write_csv(out_dir / "comparison.csv", HAESAERT_COLUMNS, rows)
-        _plot_haesaert(rows, out_dir / "comparison.png", record)
-        _write_json(out_dir / "results.json", record)
+        with RunOutput(Path(out_dir)) as out:
+            out.write("comparison.csv", _csv_bytes(HAESAERT_COLUMNS, rows))
+            out.save_figure("comparison.png", lambda path: _plot_haesaert(rows, path, record))
+            out.write("results.json", json_bytes(record))
     return record
 
 
@@ -347,10 +343,9 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
     }
     record["summary"] = _grid_summary(record)
     if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        _write_csv(out_dir / "comparison.csv", GRID_BOUND_COLUMNS, rows)
-        _write_json(out_dir / "results.json", record)
+        with RunOutput(Path(out_dir)) as out:
+            out.write("comparison.csv", _csv_bytes(GRID_BOUND_COLUMNS, rows))
+            out.write("results.json", json_bytes(record))
     return record
 
 

@@ -15,7 +15,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .errors import DimensionError, ConfigError
+from .errors import ConfigError, DimensionError, ReproError
 
 #: The nonlinearities known by name, with their global slope bounds.
 NONLINEARITIES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float, float]] = {
@@ -44,6 +44,9 @@ class Box:
         if lo.shape != hi.shape or lo.ndim != 1:
             raise DimensionError(f"box corners have shapes {lo.shape} and {hi.shape}",
                                  fix="give lo and hi as vectors of the same length")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise ConfigError(f"box has a non-finite corner: lo={lo.tolist()}, hi={hi.tolist()}",
+                              fix="every box (inputs, region) must be compact: give finite corners")
         if np.any(lo > hi):
             raise ConfigError(f"box has lo > hi: lo={lo.tolist()}, hi={hi.tolist()}",
                               fix="swap the corners")
@@ -72,31 +75,65 @@ class Box:
         return np.stack([g.ravel() for g in grids], axis=-1)
 
     @classmethod
-    def from_config(cls, cfg: Mapping, key: str = "box") -> "Box":
-        """Build from a mapping with ``lo`` and ``hi``."""
+    def from_config(cls, cfg: Mapping, key: str = "box", dim: int | None = None) -> "Box":
+        """Build from a mapping with ``lo`` and ``hi`` (of ``dim`` entries each, when given)."""
         try:
-            return cls(np.asarray(cfg["lo"], dtype=float), np.asarray(cfg["hi"], dtype=float))
-        except (KeyError, TypeError) as exc:
-            raise ConfigError(f"a box needs 'lo' and 'hi' lists, got {cfg!r}", key=key,
+            lo, hi = np.asarray(cfg["lo"], dtype=float), np.asarray(cfg["hi"], dtype=float)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"a box needs 'lo' and 'hi' lists of numbers, got {cfg!r}", key=key,
                               fix="write e.g. {lo: [-1.0], hi: [1.0]}") from exc
+        if dim is not None and (np.atleast_1d(lo).shape != (dim,) or np.atleast_1d(hi).shape != (dim,)):
+            raise DimensionError(f"the box has corners of {np.atleast_1d(lo).size} and {np.atleast_1d(hi).size} "
+                                 f"entries, expected {dim}", key=key, fix=f"give lo and hi with {dim} entries each")
+        try:
+            return cls(lo, hi)
+        except ReproError as err:
+            raise type(err)(err.message, key=key, fix=err.fix) from None
+
+
+def config_matrix(value, name: str, rows: int | None = None, cols: int | None = None,
+                  key: str | None = None) -> np.ndarray:
+    """A matrix from a config value, never reshaped silently.
+
+    Accepted: a nested list (2-D) of the expected shape; a scalar for a 1 × 1 matrix; a flat
+    list only where its orientation is forced — a column of ``rows`` entries when the
+    column count may be 1, or a row of ``cols`` entries when the row count may be 1.
+    ``rows``/``cols`` None mean "any".
+
+    Raises
+    ------
+    ConfigError
+        For a non-numeric or non-finite entry.
+    DimensionError
+        For any other shape, naming the key and the expected shape.
+    """
+    key = key or f"model.{name}"
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} is not a numeric matrix: {value!r}", key=key,
+                          fix="give it as a nested list of numbers, e.g. [[1.0, 0.0], [0.0, 1.0]]") from None
+    want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
+    if arr.ndim == 0 and rows in (None, 1) and cols in (None, 1):
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        if rows is not None and arr.size == rows and cols in (None, 1):
+            arr = arr.reshape(rows, 1)
+        elif cols is not None and arr.size == cols and rows in (None, 1):
+            arr = arr.reshape(1, cols)
+        else:
+            raise DimensionError(f"{name} is a flat list of {arr.size} numbers; expected shape {want}",
+                                 key=key, fix="write the matrix as a nested list of rows")
+    if arr.ndim != 2 or (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
+        raise DimensionError(f"{name} has shape {arr.shape}, expected {want}", key=key,
+                             fix="check the dimensions of the model matrices")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name} has non-finite entries", key=key)
+    return arr
 
 
 def _matrix(value, name: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = arr.reshape(1, 1)
-    elif arr.ndim == 1:
-        arr = arr.reshape(1, -1) if rows == 1 else arr.reshape(-1, 1)
-    if arr.ndim != 2:
-        raise DimensionError(f"{name} must be a matrix, got an array of shape {arr.shape}",
-                             key=f"model.{name}")
-    if (rows is not None and arr.shape[0] != rows) or (cols is not None and arr.shape[1] != cols):
-        want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
-        raise DimensionError(f"{name} has shape {arr.shape}, expected {want}", key=f"model.{name}",
-                             fix="check the dimensions of the model matrices")
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{name} has non-finite entries", key=f"model.{name}")
-    return arr
+    return config_matrix(value, name, rows, cols)
 
 
 @dataclass(frozen=True)
@@ -137,10 +174,7 @@ class Game:
         if A.shape != (s, s):
             raise DimensionError(f"A must be square, got shape {A.shape}", key="model.A")
         B = _matrix(self.B, "B", rows=s)
-        C = np.asarray(self.C, dtype=float)
-        if C.ndim < 2:
-            C = C.reshape(-1, s) if C.size % s == 0 else C.reshape(1, -1)
-        C = _matrix(C, "C", cols=s)
+        C = _matrix(self.C, "C", cols=s)
         D = _matrix(self.D, "D", rows=s)
         E = _matrix(self.E, "E", rows=s, cols=1)
         F = _matrix(self.F, "F", rows=1, cols=s)
@@ -223,22 +257,28 @@ class Game:
 
     @classmethod
     def from_config(cls, cfg: Mapping) -> "Game":
-        """Build a game from a ``model`` config mapping (matrices as nested lists)."""
-        try:
-            A = np.atleast_2d(np.asarray(cfg["A"], dtype=float))
-        except KeyError as exc:
-            raise ConfigError("the model has no matrix A", key="model.A") from exc
+        """Build a game from a ``model`` config mapping (matrices as nested lists, checked strictly)."""
+        if cfg.get("A") is None:
+            raise ConfigError("the model has no matrix A", key="model.A")
+        for name in ("B", "C", "R", "U"):
+            if cfg.get(name) is None:
+                raise ConfigError(f"the model has no {name}", key=f"model.{name}")
+        A = config_matrix(cfg["A"], "A")
         s = A.shape[0]
-        B = np.asarray(cfg["B"], dtype=float).reshape(s, -1)
-        D = np.asarray(cfg.get("D", np.zeros((s, 1))), dtype=float).reshape(s, -1)
-        E = np.asarray(cfg.get("E") if cfg.get("E") is not None else np.zeros(s), dtype=float).reshape(s, 1)
-        F = np.asarray(cfg.get("F") if cfg.get("F") is not None else np.zeros(s), dtype=float).reshape(1, s)
-        R = np.asarray(cfg["R"], dtype=float).reshape(s, -1)
-        C = np.asarray(cfg["C"], dtype=float).reshape(-1, s)
+        if A.shape != (s, s):
+            raise DimensionError(f"A must be square, got shape {A.shape}", key="model.A")
+        B = config_matrix(cfg["B"], "B", rows=s)
+        D = config_matrix(cfg["D"], "D", rows=s) if cfg.get("D") is not None else np.zeros((s, 1))
+        E = config_matrix(cfg["E"], "E", rows=s, cols=1) if cfg.get("E") is not None else np.zeros((s, 1))
+        F = config_matrix(cfg["F"], "F", rows=1, cols=s) if cfg.get("F") is not None else np.zeros((1, s))
+        R = config_matrix(cfg["R"], "R", rows=s)
+        C = config_matrix(cfg["C"], "C", cols=s)
         U = Box.from_config(cfg["U"], "model.U")
         W_cfg = cfg.get("W")
         W = Box.from_config(W_cfg, "model.W") if W_cfg is not None else Box(np.zeros(D.shape[1]), np.zeros(D.shape[1]))
         bounds = cfg.get("slope_bounds")
+        if bounds is not None and len(bounds) != 2:
+            raise ConfigError(f"slope_bounds {list(bounds)} is not a pair [b_lo, b_hi]", key="model.slope_bounds")
         return cls(A=A, B=B, C=C, D=D, E=E, F=F, R=R, U=U, W=W,
                    nonlinearity=str(cfg.get("nonlinearity", "zero")),
                    slope_bounds=None if bounds is None else tuple(bounds),

@@ -10,7 +10,6 @@ keys are documented in the README and are a public contract).
 
 from __future__ import annotations
 
-import json
 import resource
 import time
 import warnings
@@ -21,7 +20,7 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from .abstraction import Abstraction, abstraction_from_config
+from .abstraction import Abstraction, abstraction_from_config, abstraction_inputs, band_widths
 from .automata import Spec
 from .errors import ConfigError, InitialStateError, RelationError
 from .models import Box, Game
@@ -29,6 +28,7 @@ from .reduction import Reduction, reduction_from_config
 from .relation import Relation, relation_from_config
 from .synthesis import SynthesisResult, synthesize
 from .cache import cached, content_key
+from .io import RunOutput, json_bytes, json_default, npz_bytes
 
 GIB = 2.0 ** 30
 BYTES_PER_ENTRY = 4  # the paper stores single-precision floats
@@ -77,34 +77,69 @@ class InitialState:
     related_cells: int
 
 
+def initial_points(init_cfg: Mapping) -> tuple[np.ndarray, np.ndarray | None]:
+    """``initial.x0`` and ``initial.x0_hat`` as arrays (numbers only, each blamed on its own key)."""
+    if init_cfg.get("x0") is None:
+        raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
+    out = []
+    for key in ("x0", "x0_hat"):
+        value = init_cfg.get(key)
+        if value is None:
+            out.append(None)
+            continue
+        try:
+            out.append(np.atleast_1d(np.asarray(value, dtype=float)))
+        except (TypeError, ValueError):
+            raise InitialStateError(f"initial.{key} = {value!r} is not a list of numbers",
+                                    key=f"initial.{key}") from None
+    return out[0], out[1]
+
+
 def project_initial(x0: np.ndarray, reduction: Reduction, relation: Relation) -> np.ndarray:
     """(PᵀMP)⁻¹PᵀM x0: the x̂ minimising ‖x0 − P x̂‖_M (Remark 4.2)."""
     P, M = reduction.P, relation.M
     return np.linalg.solve(P.T @ M @ P, P.T @ M @ x0)
 
 
-def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
-                  reduction: Reduction, relation: Relation, spec: Spec,
-                  result: SynthesisResult) -> InitialState:
-    """Choose x̂0, compute q̄0 = τ(q0, L(h(x0))) and the guarantees.
+@dataclass(frozen=True)
+class InitialCells:
+    """Where a run starts, before any value is known: x̂0's cell, q̄0 and the related cells."""
 
-    x̂0 is the cell of Π_x((PᵀMP)⁻¹PᵀM x0), or the cell of ``x0_hat`` when it
-    is pinned.  The best guarantee is taken over every cell whose centre x̂
-    satisfies ‖x0 − P x̂‖_M ≤ ε: all of them are sound starts.
+    x0: np.ndarray
+    cell: int
+    q0_bar: int
+    projection_cell: int
+    related: np.ndarray
+
+
+def initial_cells(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
+                  reduction: Reduction, relation: Relation, spec: Spec) -> InitialCells:
+    """Check the initial state and locate x̂0 (cheap: call it before the synthesis).
+
+    x̂0 is the cell of Π_x((PᵀMP)⁻¹PᵀM x0), or the cell of ``x0_hat`` when it is pinned;
+    q̄0 = τ(q0, L(h(x0))); every cell whose centre x̂ satisfies ‖x0 − P x̂‖_M ≤ ε is related.
 
     Raises
     ------
     InitialStateError
-        If x0 has the wrong dimension, or the chosen x̂0 is outside the region or
-        not related to x0 (‖x0 − P x̂0‖_M > ε).
+        If x0 or x0_hat has the wrong dimension or a non-finite coordinate, or the chosen
+        x̂0 is outside the region or not related to x0 (‖x0 − P x̂0‖_M > ε).
     """
     if x0.shape != (game.s,):
         raise InitialStateError(f"x0 has {x0.size} coordinates, the model has {game.s} states",
                                 key="initial.x0")
+    if not np.all(np.isfinite(x0)):
+        raise InitialStateError(f"x0 = {x0.tolist()} has a non-finite coordinate", key="initial.x0")
+    if x0_hat is not None:
+        x0_hat = np.asarray(x0_hat, float)
+        if x0_hat.shape != (abstraction.grid.dim,) or not np.all(np.isfinite(x0_hat)):
+            raise InitialStateError(f"x0_hat = {x0_hat.tolist()} is not a point of the abstract state space "
+                                    f"(dimension {abstraction.grid.dim})", key="initial.x0_hat",
+                                    fix=f"give {abstraction.grid.dim} finite coordinates, or null for Π_x")
     grid, centers = abstraction.grid, abstraction.centers
     proj = project_initial(x0, reduction, relation)
     proj_cell = int(grid.locate(proj)[0])
-    chosen = proj if x0_hat is None else np.asarray(x0_hat, float)
+    chosen = proj if x0_hat is None else x0_hat
     key = "initial.x0" if x0_hat is None else "initial.x0_hat"
     cell = int(grid.locate(chosen)[0])
     if cell < 0:
@@ -121,15 +156,27 @@ def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
     letter = spec.labelling.label(game.output(x0)[None, :] if spec.labelling.q > 1
                                   else game.output(x0))[0]
     q0_bar = int(spec.dfa.delta[spec.dfa.initial, letter])
-    values = result.V[q0_bar]
-    candidates = np.flatnonzero(related)
+    return InitialCells(x0, cell, q0_bar, proj_cell, related)
+
+
+def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
+                  reduction: Reduction, relation: Relation, spec: Spec,
+                  result: SynthesisResult) -> InitialState:
+    """Choose x̂0, compute q̄0 = τ(q0, L(h(x0))) and the guarantees (see :func:`initial_cells`).
+
+    The best guarantee is taken over every related cell: all of them are sound starts.
+    """
+    at = initial_cells(x0, x0_hat, game, abstraction, reduction, relation, spec)
+    values = result.V[at.q0_bar]
+    candidates = np.flatnonzero(at.related)
     pick = np.argmax if result.problem == "satisfaction" else np.argmin
     best = int(candidates[pick(values[candidates])])
+    proj = at.projection_cell
     return InitialState(
-        x0=x0, cell=cell, x0_hat=centers[cell], q0_bar=q0_bar, value=float(values[cell]),
-        projection_cell=proj_cell,
-        projection_value=float(values[proj_cell]) if proj_cell >= 0 and related[proj_cell] else None,
-        best_cell=best, best_value=float(values[best]), related_cells=int(related.sum()))
+        x0=x0, cell=at.cell, x0_hat=abstraction.centers[at.cell], q0_bar=at.q0_bar,
+        value=float(values[at.cell]), projection_cell=proj,
+        projection_value=float(values[proj]) if proj >= 0 and at.related[proj] else None,
+        best_cell=best, best_value=float(values[best]), related_cells=int(at.related.sum()))
 
 
 def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, Any]:
@@ -281,7 +328,9 @@ def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool
         reduction = reduction_from_config(game, cfg.get("reduction"))
         spec = Spec.from_config(cfg["spec"], output_dim=game.q)
     rel_cfg = cfg["relation"]
-    u_prime = None if rel_cfg.get("u_prime") is None else Box.from_config(rel_cfg["u_prime"], "relation.u_prime")
+    u_prime = None if rel_cfg.get("u_prime") is None else \
+        Box.from_config(rel_cfg["u_prime"], "relation.u_prime", dim=reduction.game_r.m)
+    check_before_work(cfg, game, reduction, spec, u_prime)
     hits: dict[str, bool] = {}
     with timer.stage("relation"):
         candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
@@ -295,7 +344,7 @@ def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool
             solver = (cfg.get("solver") or {}).get("name")
             relation, hits["relation"] = cached(
                 "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver),
-                dict(cfg.get("cache") or {}))
+                dict(cfg.get("cache") or {}), kind="Relation")
         if relation.R_r is not None:
             reduction = reduction.with_R_r(relation.R_r)
         relation, repair = verified_relation(rel_cfg, game, reduction, candidate, relation, require_verified)
@@ -306,6 +355,37 @@ def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool
             abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
         _ = abstraction.kernel
     return Setup(game, reduction, spec, relation, abstraction, hits, repair)
+
+
+def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec, u_prime: Box | None) -> None:
+    """Every check that needs no heavy work: Monte Carlo settings, memory and work budgets.
+
+    Raises
+    ------
+    ReproError
+        Naming the key (``validation.*``, ``executor.*``, ``resources.*``, the sizes' keys).
+    """
+    from .resources import Budget, Sizes, check_memory, check_monte_carlo
+    from .validation import check_settings
+
+    syn_cfg = cfg.get("synthesis") or {}
+    val_cfg = cfg.get("validation") or {}
+    mc = bool(val_cfg.get("enabled", False)) and str(cfg.get("task") or "synthesis") != "game_check"
+    store = bool(syn_cfg.get("store_adversary", True))
+    if mc:
+        check_settings(val_cfg, cfg.get("executor") or {}, game, spec, store_adversary=store)
+    budget = Budget.from_config(cfg.get("resources"))
+    grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)
+    dfa = spec.dfa
+    sizes = Sizes(cells=grid.size, inputs=u_hat.shape[0], adversary_inputs=w_hat.shape[0],
+                  state_dim=grid.dim, dfa_states=dfa.n_states,
+                  live_states=int((dfa.can_reach_accepting() & ~dfa.accepting_mask()).sum()),
+                  horizon=spec.horizon, band_widths=band_widths(reduction.game_r, grid),
+                  noise_dim=game.d, adversary_dim=game.p)
+    check_memory(sizes, budget, store_adversary=store, block_size=int(val_cfg.get("block_size", 1000)),
+                 with_monte_carlo=mc)
+    if mc:
+        check_monte_carlo(int(val_cfg.get("n_runs", 100_000)), spec.horizon, budget)
 
 
 def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
@@ -356,17 +436,13 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
         setup.game, setup.reduction, setup.spec, setup.relation, setup.abstraction)
     hits = dict(setup.cache_hits)
     syn_cfg = cfg.get("synthesis") or {}
+    x0, x0_hat = initial_points(cfg.get("initial") or {})
+    initial_cells(x0, x0_hat, game, abstraction, reduction, relation, spec)    # refuse before the work
     with timer.stage("synthesis"):
         cert = synthesis_stage(setup, syn_cfg, cache_cfg, hits)
     result = cert.result
-    init_cfg = cfg.get("initial") or {}
-    if init_cfg.get("x0") is None:
-        raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
     with timer.stage("initial"):
-        x0 = np.asarray(init_cfg["x0"], dtype=float)
-        x0_hat = init_cfg.get("x0_hat")
-        init = initial_state(x0, None if x0_hat is None else np.asarray(x0_hat, float), game,
-                             abstraction, reduction, relation, spec, cert.sound)
+        init = initial_state(x0, x0_hat, game, abstraction, reduction, relation, spec, cert.sound)
     val_cfg = cfg.get("validation") or {}
     mc = None
     if val_cfg.get("enabled", False):
@@ -382,11 +458,7 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
     if out_dir is not None:
         write_outputs(Path(out_dir), results, abstraction, spec, result,
                       save_policy=bool(syn_cfg.get("save_policy", True)),
-                      V_sound=None if cert.sound is result else cert.sound)
-        if mc is not None:
-            from .plots import plot_trajectories
-            plot_trajectories(mc, spec, Path(out_dir) / "trajectories.png",
-                              title=f"{results['experiment']}: {spec.name}")
+                      V_sound=None if cert.sound is result else cert.sound, mc=mc)
     return results
 
 
@@ -429,7 +501,7 @@ def synthesis_stage(setup: Setup, syn_cfg: Mapping, cache_cfg: Mapping,
         key = content_key("synthesis", *base, op, keep, policy)
         res, hit = cached("synthesis", key,
                           lambda: synthesize(ab, spec, rel.epsilon, rel.delta, operator=op, policy=policy,
-                                             store_adversary=keep), dict(cache_cfg))
+                                             store_adversary=keep), dict(cache_cfg), kind="SynthesisResult")
         hits[tag] = hit
         return res
 
@@ -593,13 +665,15 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
 
 def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spec: Spec,
                   result: SynthesisResult, save_policy: bool = True,
-                  V_sound: SynthesisResult | None = None) -> None:
-    """Write results.json, values.npz and (optionally) policy.npz into ``out_dir``.
+                  V_sound: SynthesisResult | None = None, mc=None) -> None:
+    """Write results.json, values.npz, policy.npz (optional) and the trajectory figure as one set.
 
-    ``V_sound``: the sound certificate when it differs from ``result`` (stored as
-    ``V_sound`` and ``V_sound_phi`` in values.npz).
+    Each file is written atomically and ``manifest.json`` (their checksums) last
+    (:class:`repro.io.RunOutput`): an interrupted or failed write leaves no set that
+    looks complete.  ``V_sound``: the sound certificate when it differs from ``result``
+    (stored as ``V_sound`` and ``V_sound_phi`` in values.npz); ``mc``: the Monte Carlo,
+    whose sample trajectories are drawn to ``trajectories.png``.
     """
-    out_dir.mkdir(parents=True, exist_ok=True)
     grid = abstraction.grid
     arrays = {"V": result.V.reshape(spec.dfa.n_states, *grid.shape), "V_phi": result.V_phi,
               "Q": np.array(spec.dfa.states)}
@@ -608,26 +682,21 @@ def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spe
         arrays["V_sound_phi"] = V_sound.V_phi
     for k in range(grid.dim):
         arrays[f"centers_{k}"] = grid.centers_along(k)
-    np.savez(out_dir / "values.npz", **arrays)
-    if save_policy:
-        extra = {} if result.adversary is None else {"adversary": result.adversary}
-        np.savez_compressed(out_dir / "policy.npz", policy=result.policy, u_hat=abstraction.u_hat,
-                            w_hat=abstraction.w_hat, **extra)
-    tmp = out_dir / "results.json.tmp"
-    tmp.write_text(json.dumps(results, indent=2, default=_json_default))
-    tmp.replace(out_dir / "results.json")
-
-
-def _jsonable(a: Any) -> Any:
-    return None if a is None else np.asarray(a, float).tolist()
+    with RunOutput(Path(out_dir)) as out:
+        out.write("values.npz", npz_bytes(arrays))
+        if save_policy:
+            extra = {} if result.adversary is None else {"adversary": result.adversary}
+            out.write("policy.npz", npz_bytes(dict(policy=result.policy, u_hat=abstraction.u_hat,
+                                                   w_hat=abstraction.w_hat, **extra), compressed=True))
+        if mc is not None:
+            from .plots import plot_trajectories
+            out.save_figure("trajectories.png", lambda path: plot_trajectories(
+                mc, spec, path, title=f"{results['experiment']}: {spec.name}"))
+        out.write("results.json", json_bytes(results))
 
 
 def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    raise TypeError(f"not JSON serialisable: {type(obj)}")
+    return json_default(obj)
 
 
 def summary_lines(results: Mapping) -> list[str]:

@@ -20,7 +20,7 @@ from typing import Mapping
 import numpy as np
 
 from .errors import ConfigError, DimensionError, RelationError
-from .models import Box, Game
+from .models import Box, Game, config_matrix
 
 #: Relative residual above which an equation of (4.6)-(4.8) counts as unsolvable.
 IMAGE_TOL = 1e-9
@@ -234,11 +234,14 @@ def reduction_from_config(game: Game, cfg: Mapping | None) -> Reduction:
     P = cfg.get("P")
     if P is None:
         return identity_reduction(game)
-    P = np.asarray(P, float).reshape(game.s, -1)
+    P = config_matrix(P, "P", rows=game.s, key="reduction.P")
+    s_hat = P.shape[1]
+    shapes = {"A_r": (s_hat, s_hat), "B_r": (s_hat, None), "E_r": (s_hat, 1), "D_r": (s_hat, None),
+              "R_r": (s_hat, game.d)}
     kwargs = {}
-    for key in ("A_r", "B_r", "E_r", "D_r", "R_r"):
+    for key, (rows, cols) in shapes.items():
         if cfg.get(key) is not None:
-            kwargs[key] = np.asarray(cfg[key], float).reshape(P.shape[1], -1)
+            kwargs[key] = config_matrix(cfg[key], key, rows, cols, key=f"reduction.{key}")
     for key in ("U_r", "W_r"):
         if cfg.get(key) is not None:
             kwargs[key] = Box.from_config(cfg[key], f"reduction.{key}")

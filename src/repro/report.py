@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import math
 import shutil
 import subprocess
@@ -27,6 +26,8 @@ import numpy as np
 import pandas as pd
 import yaml
 from scipy.stats import norm
+
+from .io import read_run
 
 PACKAGE_CLAIMS = Path(__file__).parent / "data" / "claims.yaml"
 
@@ -370,9 +371,9 @@ def records_from_mlflow(experiments: list[str], tracking: Mapping | None = None)
         if not (run_dir / "results.json").exists():
             run_dir = Path(tempfile.mkdtemp(prefix=f"repro-{name}-"))
             client.download_artifacts(run.info.run_id, "", str(run_dir))
-        if (run_dir / "results.json").exists():
-            records[name] = {"results": json.loads((run_dir / "results.json").read_text()),
-                             "run_dir": str(run_dir), "run_id": run.info.run_id}
+        results = read_run(run_dir)          # a set without a valid manifest is ignored
+        if results is not None:
+            records[name] = {"results": results, "run_dir": str(run_dir), "run_id": run.info.run_id}
     return records
 
 

@@ -158,6 +158,12 @@ class CheckSchema:
 
 
 @dataclass
+class ResourcesSchema:
+    max_memory_gib: Optional[float] = None   # null: 70 % of the RAM available when the run starts
+    max_mc_steps: float = 1e10               # Monte Carlo budget: n_runs × H realisation-steps
+
+
+@dataclass
 class InitialSchema:
     x0: Any = None
     x0_hat: Any = None
@@ -167,7 +173,7 @@ GROUPS: dict[str, type] = {
     "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema,
     "abstraction": AbstractionSchema, "relation": RelationSchema, "synthesis": SynthesisSchema,
     "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "check": CheckSchema,
+    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "resources": ResourcesSchema, "check": CheckSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
 TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report", "overrides", "unreduced"}

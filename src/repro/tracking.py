@@ -156,6 +156,10 @@ class Tracker:
         import mlflow
 
         mlflow.log_metrics(metrics_of(results))
+        from .io import MANIFEST, manifest_ok
+        if (self.run_dir / MANIFEST).exists() and not manifest_ok(self.run_dir):
+            mlflow.set_tag("repro.outputs", "incomplete: manifest.json does not match the files")
+            return
         for path in sorted(self.run_dir.rglob("*")):
             if path.is_file() and not path.name.endswith(".tmp") and path.name != ".mlflow_lock":
                 rel = path.relative_to(self.run_dir).parent

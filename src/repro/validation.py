@@ -35,16 +35,17 @@ A game without adversary (W = {0}) ignores the strategy.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from scipy.stats import beta
 
-from .controller import RefinedController, BlockSimulator
+from .controller import ADVERSARY_CODES, BlockSimulator, RefinedController
 from .errors import ConfigError, InitialStateError
 
 #: Default number of realisations per stream block.
@@ -56,6 +57,57 @@ N_SAMPLES = 100
 #: The keys of :meth:`MonteCarloResult.summary` (a public contract: results.json ``empirical``).
 SUMMARY_KEYS = ("p", "ci_low", "ci_high", "n_runs", "adversary", "breaches_per_step",
                 "input_faults", "step_latency_ms")
+
+
+#: The Monte Carlo executors.
+EXECUTORS = ("loky", "threads", "serial", "dask")
+
+
+def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adversary: bool = True) -> None:
+    """The ``validation`` and ``executor`` settings, checked before any synthesis.
+
+    Raises
+    ------
+    ConfigError
+        Naming the key: counts that are not positive integers, an unknown adversary or
+        executor, ``worst_case`` without the λ* table, ``greedy`` on a vector output.
+    """
+    def integer(key: str, value, least: int) -> int:
+        try:
+            number = int(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} = {value!r} is not an integer", key=key) from None
+        if number != float(value) or number < least:
+            raise ConfigError(f"{key} = {value!r} must be an integer ≥ {least}", key=key)
+        return number
+
+    integer("validation.n_runs", val_cfg.get("n_runs", 100_000), 1)
+    integer("validation.block_size", val_cfg.get("block_size", BLOCK_SIZE), 1)
+    integer("validation.n_samples", val_cfg.get("n_samples", N_SAMPLES), 0)
+    integer("validation.latency_steps", val_cfg.get("latency_steps", 1000), 0)
+    integer("validation.seed", val_cfg.get("seed", 0), 0)
+    if val_cfg.get("chunk_size") is not None:
+        integer("validation.chunk_size", val_cfg["chunk_size"], 1)
+    adversary = str(val_cfg.get("adversary", "uniform"))
+    if adversary not in ADVERSARY_CODES:
+        raise ConfigError(f"unknown adversary {adversary!r}", key="validation.adversary",
+                          fix=f"use one of {sorted(set(ADVERSARY_CODES) - {'none'})}")
+    if adversary == "worst_case" and not store_adversary:
+        raise ConfigError("the worst_case adversary plays the synthesis' λ* table, which is not stored",
+                          key="validation.adversary", fix="set synthesis.store_adversary=true or pick another adversary")
+    if adversary == "greedy" and (game.q != 1 or spec.labelling.q != 1):
+        raise ConfigError("the greedy adversary needs a scalar output", key="validation.adversary",
+                          fix="use uniform, extremes or worst_case")
+    backend = str(ex_cfg.get("backend", "loky")).lower()
+    if backend not in EXECUTORS:
+        raise ConfigError(f"unknown executor {backend!r}", key="executor.backend", fix=f"use one of {list(EXECUTORS)}")
+    if ex_cfg.get("n_jobs") is not None:
+        try:
+            int(ex_cfg["n_jobs"])
+        except (TypeError, ValueError):
+            raise ConfigError(f"executor.n_jobs = {ex_cfg['n_jobs']!r} is not an integer", key="executor.n_jobs") from None
+    if backend == "dask":
+        integer("executor.n_workers", ex_cfg.get("n_workers", 2), 1)
 
 
 def clopper_pearson(k: int, n: int, level: float = 0.99) -> tuple[float, float]:
@@ -73,14 +125,33 @@ def block_streams(seed: int, block: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(block),))))
 
 
+def _block_digest(r) -> str:
+    """SHA-256 of a block's per-realisation outcomes (first hit time, faults, first φ time)."""
+    h = hashlib.sha256()
+    for a in (r.hit_time, r.faults, r.phi_time):
+        h.update(np.ascontiguousarray(a, dtype=np.int64).tobytes())
+    return h.hexdigest()
+
+
 def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence[int], n_runs: int,
                block_size: int, horizon: int, seed: int, n_keep: int) -> dict[str, Any]:
-    """Run the stream blocks ``blocks`` and return their merged statistics."""
+    """Run the stream blocks ``blocks`` and return their merged statistics.
+
+    Only counts leave a block (histograms of the first hit and first φ time, faults, breach
+    counts) plus one digest per block, so a chunk's memory is bounded by one block whatever
+    ``n_runs`` is; the kept sample trajectories are the first ``n_keep`` realisations.
+    """
     s, m, p, d, qd = sim.dims
-    hit, faults, phi = [], [], []
+    hit_hist = np.zeros(horizon + 2, np.int64)       # first hit at k = 0..H, last bin: never
+    phi_hist = np.zeros(horizon + 2, np.int64)
+    hits_parity = np.zeros(2, np.int64)
+    runs_parity = np.zeros(2, np.int64)
+    faults_total = 0
+    faulty = 0
     breach = np.zeros(horizon + 1, np.int64)
     new = np.zeros(horizon, np.int64)
     rel = np.zeros(horizon, np.int64)
+    digests: list[tuple[int, str]] = []
     keep: dict[str, list] = {"y": [], "u": [], "cell": [], "q": []}
     t0 = time.perf_counter()
     for b in blocks:
@@ -90,38 +161,49 @@ def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence
         noise = rng.standard_normal((horizon, nb, d))
         w_unif = rng.random((horizon, nb, p)) if sim.mode == 1 else None
         r = sim.run(x0, cell0, noise, w_unif, first_index=first, n_keep=n_keep)
-        hit.append(r.hit_time.astype(np.int32))
-        faults.append(r.faults.astype(np.int32))
-        phi.append(r.phi_time.astype(np.int32))
+        hit_hist += np.bincount(np.where(r.hit_time >= 0, r.hit_time, horizon + 1), minlength=horizon + 2)
+        phi_hist += np.bincount(np.where(r.phi_time >= 0, r.phi_time, horizon + 1), minlength=horizon + 2)
+        parity = (first + np.arange(nb)) % 2
+        hits_parity += np.bincount(parity[r.hit_time >= 0], minlength=2)
+        runs_parity += np.bincount(parity, minlength=2)
+        faults_total += int(r.faults.sum(dtype=np.int64))
+        faulty += int(np.count_nonzero(r.faults))
         breach += r.breach_count
         new += r.new_breach
         rel += r.related_count
+        digests.append((int(b), _block_digest(r)))
         if r.keep_y.shape[0]:
             keep["y"].append(r.keep_y)
             keep["u"].append(r.keep_u)
             keep["cell"].append(r.keep_cell)
             keep["q"].append(r.keep_q)
-    return dict(blocks=list(blocks), hit=np.concatenate(hit), faults=np.concatenate(faults),
-                phi=np.concatenate(phi), breach=breach, new=new, rel=rel, keep=keep,
-                seconds=time.perf_counter() - t0)
+    return dict(blocks=list(blocks), hit_hist=hit_hist, phi_hist=phi_hist, hits_parity=hits_parity,
+                runs_parity=runs_parity, faults_total=faults_total, faulty=faulty, breach=breach, new=new,
+                rel=rel, digests=digests, keep=keep, seconds=time.perf_counter() - t0)
 
 
 @dataclass
 class MonteCarloResult:
-    """Outcome of :func:`monte_carlo`.
+    """Outcome of :func:`monte_carlo`: counts, never one entry per realisation.
 
     Attributes
     ----------
-    hit_time
-        Per realisation, the first k ≤ H with q(k) ∈ F, or −1 (shape (N,)).
-    faults
-        Per realisation, the number of steps with u ∉ U.
-    phi_time
-        Per realisation, the first k with x̂(k) = φ, or −1.
+    hit_histogram
+        ``[k]`` for k ≤ H: realisations whose DFA run first reached F at step k; ``[H + 1]``:
+        realisations that never did (shape (H + 2,)).
+    phi_histogram
+        The same for the first time x̂ left the region (φ).
+    hits_by_parity, runs_by_parity
+        Hits and realisations with even / odd global index (the two halves of ``extremes``).
+    faults_total, realisations_with_faults
+        Control steps with u ∉ U, and realisations with at least one.
     breach_count
         Per time k, realisations with (x(k), x̂(k)) ∉ R (shape (H+1,)).
     new_breach, related_count
         Per transition k → k+1, realisations that start related and end unrelated / start related.
+    outcome_digest
+        SHA-256 over the per-block digests of every realisation's outcome, in block order: equal
+        digests mean bit-identical outcomes (whatever the chunking, workers or backend).
     samples
         The first ``N_SAMPLES`` trajectories: ``y`` (n, H+1, q), ``u`` (n, H, m), ``cell`` and ``q`` (n, H+1).
     """
@@ -134,12 +216,16 @@ class MonteCarloResult:
     block_size: int
     epsilon: float
     delta: float
-    hit_time: np.ndarray
-    faults: np.ndarray
-    phi_time: np.ndarray
+    hit_histogram: np.ndarray
+    phi_histogram: np.ndarray
+    hits_by_parity: np.ndarray
+    runs_by_parity: np.ndarray
+    faults_total: int
+    realisations_with_faults: int
     breach_count: np.ndarray
     new_breach: np.ndarray
     related_count: np.ndarray
+    outcome_digest: str
     samples: dict[str, np.ndarray]
     step_latency_ms: float | None = None
     wall_seconds: float = 0.0
@@ -150,7 +236,7 @@ class MonteCarloResult:
     @property
     def hits(self) -> int:
         """Realisations whose DFA run reached F within H steps."""
-        return int(np.count_nonzero(self.hit_time >= 0))
+        return int(self.hit_histogram[:-1].sum())
 
     @property
     def successes(self) -> int:
@@ -185,7 +271,7 @@ class MonteCarloResult:
     @property
     def input_faults(self) -> int:
         """Control steps (over all realisations) whose input left U."""
-        return int(self.faults.sum(dtype=np.int64))
+        return int(self.faults_total)
 
     def summary(self) -> dict[str, Any]:
         """``{p, ci_low, ci_high, n_runs, adversary, breaches_per_step, input_faults, step_latency_ms}``."""
@@ -199,16 +285,15 @@ class MonteCarloResult:
         """More than the contract: δ, breach fraction, φ entries, realisations with faults, timing."""
         out = {"delta": self.delta, "epsilon": self.epsilon, "breach_fraction": self.breach_fraction,
                "related_at_start": bool(self.breach_count[0] == 0),
-               "realisations_with_faults": int(np.count_nonzero(self.faults)),
-               "realisations_reaching_phi": int(np.count_nonzero(self.phi_time >= 0)),
+               "realisations_with_faults": int(self.realisations_with_faults),
+               "realisations_reaching_phi": int(self.phi_histogram[:-1].sum()),
                "seed": self.seed, "block_size": self.block_size, "horizon": self.horizon,
                "wall_seconds": self.wall_seconds, "executor": self.executor, "n_jobs": self.n_jobs,
-               **self.meta}
+               "outcome_digest": self.outcome_digest, **self.meta}
         if self.adversary == "extremes":
-            idx = np.arange(self.n_runs)
-            for name, sel in (("lo", idx % 2 == 0), ("hi", idx % 2 == 1)):
-                n = int(sel.sum())
-                h = int(np.count_nonzero(self.hit_time[sel] >= 0))
+            for name, i in (("lo", 0), ("hi", 1)):
+                n = int(self.runs_by_parity[i])
+                h = int(self.hits_by_parity[i])
                 k = h if self.problem == "satisfaction" else n - h
                 out[f"p_{name}"] = k / n if n else None
         return out
@@ -336,14 +421,16 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
 
     keep = {k: [a for part in parts for a in part["keep"][k]] for k in ("y", "u", "cell", "q")}
     samples = {k: (np.concatenate(v) if v else np.zeros((0,))) for k, v in keep.items()}
+    digest = hashlib.sha256("".join(d for part in parts for _, d in sorted(part["digests"])).encode()).hexdigest()
     res = MonteCarloResult(
         problem=spec.problem, adversary=adversary, n_runs=n_runs, horizon=H, seed=int(seed),
         block_size=block_size, epsilon=float(relation.epsilon), delta=float(relation.delta),
-        hit_time=np.concatenate([p["hit"] for p in parts]),
-        faults=np.concatenate([p["faults"] for p in parts]),
-        phi_time=np.concatenate([p["phi"] for p in parts]),
+        hit_histogram=sum(p["hit_hist"] for p in parts), phi_histogram=sum(p["phi_hist"] for p in parts),
+        hits_by_parity=sum(p["hits_parity"] for p in parts), runs_by_parity=sum(p["runs_parity"] for p in parts),
+        faults_total=int(sum(p["faults_total"] for p in parts)),
+        realisations_with_faults=int(sum(p["faulty"] for p in parts)),
         breach_count=sum(p["breach"] for p in parts), new_breach=sum(p["new"] for p in parts),
-        related_count=sum(p["rel"] for p in parts), samples=samples,
+        related_count=sum(p["rel"] for p in parts), outcome_digest=digest, samples=samples,
         executor=backend, n_jobs=workers,
         meta={"x0": x0.tolist(), "x0_hat_cell": cell0, "n_chunks": len(chunks),
               "simulation_seconds": float(sum(p["seconds"] for p in parts))})

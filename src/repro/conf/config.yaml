@@ -22,6 +22,9 @@ check:            # task=game_check
 cache:
   enabled: true     # relation search and synthesis are cached by content
   dir: null         # null: $REPRO_CACHE_DIR or ./.cache/repro
+resources:
+  max_memory_gib: null   # a run whose estimated memory exceeds this is refused before it allocates; null: 70 % of available RAM
+  max_mc_steps: 1.0e10   # Monte Carlo budget in realisation-steps (validation.n_runs × H); about 40 min per 1e10 on 2 cores
 initial:
   x0: [-0.48, 0.45]
   x0_hat: null      # pin the abstract initial state (a point in its cell); null = Π_x((PᵀMP)⁻¹PᵀM x0)

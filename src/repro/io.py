@@ -1,0 +1,297 @@
+"""Files that are either complete or absent: atomic writes, run-output sets with a manifest,
+and cache entries that carry data only (arrays plus JSON, never pickles).
+
+Run outputs
+-----------
+A run writes its files (``results.json``, ``values.npz``, ``policy.npz``, figures, CSVs)
+through :class:`RunOutput`: each file goes to a temporary name in the run directory and is
+renamed into place, and ``manifest.json`` — the SHA-256 of every file of the set — is
+written last, after any old manifest was removed first.  A reader (:func:`read_run`, the
+report, the tracker) trusts a set only when its manifest exists and every checksum matches,
+so a failure between two writes (a full disk, a kill) leaves a set that is recognisably
+incomplete, never one that looks complete but mixes two runs.
+
+Cache entries
+-------------
+An entry is ``<key>.npz`` (arrays, read with ``allow_pickle=False``) and ``<key>.json``
+(the type, the scalars and the SHA-256 of the ``.npz``), written in that order.  Only the
+types registered in :data:`CODECS` can be stored; decoding builds them from plain data,
+so nothing in a cache can run code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import hashlib
+import io as _io
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+import numpy as np
+
+from .errors import ReproError
+
+MANIFEST = "manifest.json"
+
+
+class OutputError(ReproError, OSError):
+    """A run's outputs could not be written (full disk, no permission)."""
+
+
+def json_default(obj: Any) -> Any:
+    """JSON for numpy scalars and arrays."""
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj)}")
+
+
+def sha256_file(path: Path) -> str:
+    """SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory and a rename.
+
+    Raises
+    ------
+    OutputError
+        When the disk is full or the directory is not writable; the temporary file is removed.
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise _output_error(path, exc) from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise _output_error(path, exc) from None
+
+
+def _output_error(path: Path, exc: OSError) -> OutputError:
+    what = "the disk is full" if exc.errno == errno.ENOSPC else f"{exc.strerror or exc}"
+    return OutputError(f"cannot write {path}: {what}; nothing was half-written (files of this run "
+                       "without a valid manifest.json are ignored by every reader)", key="hydra.run.dir",
+                       fix="free disk space or choose a writable hydra.run.dir")
+
+
+def npz_bytes(arrays: Mapping[str, np.ndarray], compressed: bool = False) -> bytes:
+    """The bytes of an ``.npz`` file of plain (non-object) arrays."""
+    for name, a in arrays.items():
+        if np.asarray(a).dtype.kind == "O":
+            raise TypeError(f"array {name!r} has dtype object; only plain arrays are stored")
+    buf = _io.BytesIO()
+    (np.savez_compressed if compressed else np.savez)(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    return buf.getvalue()
+
+
+def json_bytes(record: Any) -> bytes:
+    """Indented JSON (numpy scalars and arrays converted)."""
+    return json.dumps(record, indent=2, default=json_default).encode()
+
+
+# ----------------------------------------------------------------------------- run outputs
+@dataclass
+class RunOutput:
+    """The files of one run, committed together by a manifest (a context manager).
+
+    ``with RunOutput(out_dir) as out: out.write("results.json", data) ...`` removes an old
+    manifest on entry and writes the new one on a clean exit only.
+    """
+
+    directory: Path
+    files: dict[str, str] = field(default_factory=dict)
+
+    def __enter__(self) -> "RunOutput":
+        self.directory = Path(self.directory)
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            with contextlib.suppress(FileNotFoundError):
+                (self.directory / MANIFEST).unlink()
+        except OSError as exc:
+            raise _output_error(self.directory / MANIFEST, exc) from None
+        return self
+
+    def write(self, name: str, data: bytes) -> Path:
+        """Write one file of the set atomically and record its checksum."""
+        path = self.directory / name
+        write_atomic(path, data)
+        self.files[name] = hashlib.sha256(data).hexdigest()
+        return path
+
+    def add(self, name: str) -> None:
+        """Record a file another writer (e.g. matplotlib) put into the directory."""
+        self.files[name] = sha256_file(self.directory / name)
+
+    def save_figure(self, name: str, draw: Callable[[Path], None]) -> None:
+        """Draw a figure to a temporary name, then move it into place and record it."""
+        final = self.directory / name
+        tmp = self.directory / f".{name}.tmp{final.suffix}"
+        try:
+            draw(tmp)
+            os.replace(tmp, final)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise _output_error(final, exc) from None
+        self.add(name)
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            write_atomic(self.directory / MANIFEST, json_bytes({"files": self.files}))
+
+
+def manifest_ok(directory: Path) -> bool:
+    """True when ``directory`` holds a manifest whose every checksum matches."""
+    path = Path(directory) / MANIFEST
+    try:
+        files = json.loads(path.read_text())["files"]
+        return all(sha256_file(Path(directory) / name) == digest for name, digest in files.items())
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+def read_run(directory: Path) -> dict[str, Any] | None:
+    """``results.json`` of a complete run set, else None."""
+    if not manifest_ok(directory):
+        return None
+    try:
+        return json.loads((Path(directory) / "results.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+# ----------------------------------------------------------------------------- cache entries
+def _relation_codec():
+    from .models import Box
+    from .relation import Relation
+
+    def encode(rel: Relation) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        arrays = {"M": np.asarray(rel.M, float), "K": np.asarray(rel.K, float)}
+        for name in ("L", "R_tilde", "R_r"):
+            if getattr(rel, name) is not None:
+                arrays[name] = np.asarray(getattr(rel, name), float)
+        meta = {"epsilon": float(rel.epsilon), "delta": float(rel.delta),
+                "kappa": None if rel.kappa is None else float(rel.kappa), "source": str(rel.source),
+                "u_prime": None if rel.u_prime is None else {"lo": rel.u_prime.lo.tolist(),
+                                                             "hi": rel.u_prime.hi.tolist()},
+                "verification": _plain(rel.verification), "search": _plain(rel.search)}
+        return arrays, meta
+
+    def decode(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> Relation:
+        up = meta.get("u_prime")
+        return Relation(M=arrays["M"], K=arrays["K"], L=arrays.get("L"), epsilon=float(meta["epsilon"]),
+                        delta=float(meta["delta"]), kappa=meta.get("kappa"), R_tilde=arrays.get("R_tilde"),
+                        u_prime=None if up is None else Box(up["lo"], up["hi"]), source=str(meta["source"]),
+                        verification=meta.get("verification"), R_r=arrays.get("R_r"), search=meta.get("search"))
+
+    return Relation, encode, decode
+
+
+def _synthesis_codec():
+    from .synthesis import SynthesisResult
+
+    def encode(res: SynthesisResult) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        arrays = {"V": res.V, "V_phi": res.V_phi, "policy": res.policy}
+        if res.adversary is not None:
+            arrays["adversary"] = res.adversary
+        meta = {"problem": res.problem, "epsilon": float(res.epsilon), "delta": float(res.delta),
+                "operator": res.operator, "evaluated": bool(res.evaluated), "seconds": float(res.seconds),
+                "meta": _plain(res.meta)}
+        return arrays, meta
+
+    def decode(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> SynthesisResult:
+        return SynthesisResult(problem=str(meta["problem"]), V=arrays["V"], V_phi=arrays["V_phi"],
+                               policy=arrays["policy"], adversary=arrays.get("adversary"),
+                               epsilon=float(meta["epsilon"]), delta=float(meta["delta"]),
+                               operator=str(meta["operator"]), evaluated=bool(meta["evaluated"]),
+                               seconds=float(meta["seconds"]), meta=dict(meta.get("meta") or {}))
+
+    return SynthesisResult, encode, decode
+
+
+#: The types a cache entry may hold: name → factory of (type, encode, decode).
+CODECS: dict[str, Callable[[], tuple[type, Callable, Callable]]] = {
+    "Relation": _relation_codec, "SynthesisResult": _synthesis_codec}
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-compatible copy of nested containers (numpy scalars/arrays converted, inf kept)."""
+    if obj is None:
+        return None
+    return json.loads(json.dumps(obj, default=json_default))
+
+
+class EntryError(ValueError):
+    """A cache entry that is unreadable, fails its checksum or holds the wrong type."""
+
+
+def save_entry(stem: Path, value: Any) -> None:
+    """Write ``value`` (a type of :data:`CODECS`) as ``<stem>.npz`` then ``<stem>.json``."""
+    name = type(value).__name__
+    if name not in CODECS:
+        raise TypeError(f"no cache codec for {name}")
+    _, encode, _ = CODECS[name]()
+    arrays, meta = encode(value)
+    data = npz_bytes(arrays)
+    write_atomic(stem.with_suffix(".npz"), data)
+    record = {"type": name, "npz_sha256": hashlib.sha256(data).hexdigest(), "meta": meta}
+    write_atomic(stem.with_suffix(".json"), json.dumps(record, default=json_default).encode())
+
+
+def load_entry(stem: Path, expected: str) -> Any:
+    """Read an entry written by :func:`save_entry`; ``FileNotFoundError`` when absent.
+
+    Raises
+    ------
+    EntryError
+        When the JSON is unreadable, the type is not ``expected``, the ``.npz`` does not match
+        its checksum, or the arrays do not decode (no pickle is ever loaded).
+    """
+    try:
+        record = json.loads(stem.with_suffix(".json").read_text())
+    except (FileNotFoundError, NotADirectoryError):
+        raise FileNotFoundError(stem) from None
+    except ValueError as exc:
+        raise EntryError(f"unreadable metadata ({exc})") from None
+    if not isinstance(record, dict) or record.get("type") != expected or expected not in CODECS:
+        raise EntryError(f"holds {record.get('type') if isinstance(record, dict) else record!r}, "
+                         f"expected {expected}")
+    path = stem.with_suffix(".npz")
+    data = path.read_bytes()
+    if hashlib.sha256(data).hexdigest() != record.get("npz_sha256"):
+        raise EntryError("the arrays do not match their checksum")
+    try:
+        with np.load(_io.BytesIO(data), allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        _, _, decode = CODECS[expected]()
+        return decode(arrays, record.get("meta") or {})
+    except Exception as exc:  # noqa: BLE001 - any undecodable entry is rejected, never trusted
+        raise EntryError(f"undecodable ({type(exc).__name__}: {exc})") from None
+
+
+def entry_files(stem: Path) -> Iterator[Path]:
+    """The files of an entry that exist."""
+    for suffix in (".npz", ".json"):
+        p = stem.with_suffix(suffix)
+        if p.exists():
+            yield p
