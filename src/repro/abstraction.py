@@ -515,6 +515,8 @@ def _mean_parts(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
                 xs = xs + game.A[i, j] * x[:, j]
         if game.E[i, 0] != 0:
             xs = xs + game.E[i, 0] * phi
+        if game.c[i] != 0:
+            xs = xs + game.c[i]
         us = np.zeros(u.shape[0])
         for j in np.flatnonzero(game.B[i]):
             us = us + game.B[i, j] * u[:, j]

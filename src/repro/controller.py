@@ -6,19 +6,19 @@ Memory ``(x, x̂, q, w, ŵ)``.  At every control step k the controller
    (eq. (3.4)): the noise realisation of the concrete step is recovered from
    the measured transition,
 
-       R ς = x(k) − (A x + B u + E φ(F x) + D w)      (x, u, w at time k − 1),
+       R ς = x(k) − (A x + B u + E φ(F x) + D w + c)  (x, u, w at time k − 1),
        ς   = R⁺ R ς                                  (least squares; R must have full column rank),
 
    and the abstract successor under the *same* ς is
 
-       x̂(k) = Π_x(Â_r x̂ + B̂_r û + Ê_r φ(F̂_r x̂) + D̂_r ŵ + R̂_r ς),   ŵ = Π_w(w),
+       x̂(k) = Π_x(Â_r x̂ + B̂_r û + Ê_r φ(F̂_r x̂) + D̂_r ŵ + ĉ_r + R̂_r ς),   ŵ = Π_w(w),
 
    mapped to its cell centre, or to φ when it leaves the region (φ is absorbing);
 2. updates the DFA state with the concrete output, q(k) = τ(q(k−1), L(C x(k)))
    (q̄0 = τ(q0, L(C x0)));
 3. outputs u(k) = ν(x(k), x̂(k), ρ_k(x̂(k), q(k))) with the interface (4.15)
 
-       ν(x, x̂, û) = (K + b(x, x̂) L)(x − P x̂) + Q x̂ + R̃ û + G φ(F P x̂),
+       ν(x, x̂, û) = (K + b(x, x̂) L)(x − P x̂) + Q x̂ + R̃ û + G φ(F P x̂) + g_c,
        b(x, x̂)    = (φ(F x) − φ(F P x̂)) / (F (x − P x̂))   (0 when the denominator is 0).
 
 An input outside U is a fault of the relation (Theorem 4.5, Cd.3): it is
@@ -31,7 +31,10 @@ cover these steps; they are counted as relation breaches.
 
 Two paths share the same compiled arithmetic (so they agree bit for bit):
 :meth:`RefinedController.step` for a single trajectory, with its latency
-measured per call, and :func:`simulate_block` for many realisations at once.
+measured per call, and :func:`simulate_block` for many realisations at once.  The
+arrays reach the compiled code as typed tables (:class:`Dynamics`, :class:`Interface`,
+:class:`Tables`), never as positional tuples.  Player II's strategies are in
+:mod:`repro.adversaries`.
 """
 
 from __future__ import annotations
@@ -39,20 +42,71 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
 
-from .errors import DimensionError, NoiseError, ConfigError
+from .adversaries import ADVERSARY_CODES, GreedyTables, empty_greedy_tables, greedy_choice, greedy_tables
+from .errors import ConfigError, DimensionError, NoiseError
 from .reduction import default_R_tilde
 
 #: Nonlinearity codes of the compiled kernels.
 _PHI_CODES = {"zero": 0, "sin": 1, "tanh": 2}
 
-#: Player II strategies of the compiled kernel.
-ADVERSARY_CODES = {"none": 0, "uniform": 1, "lo": 2, "hi": 3, "extremes": 4,
-                   "worst_case": 5, "greedy": 6}
+
+class Dynamics(NamedTuple):
+    """One game's noise-free successor A x + B u + E φ(F x) + D w + c, and its noise map R."""
+
+    A: np.ndarray
+    B: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    D: np.ndarray
+    c: np.ndarray
+    R: np.ndarray
+    phicode: int
+
+
+class Interface(NamedTuple):
+    """The relation and interface ν of (4.15): P, M, ε, K, L, Q, R̃, G, g_c and x̄ = Pfit x."""
+
+    P: np.ndarray
+    M: np.ndarray
+    Pfit: np.ndarray
+    K: np.ndarray
+    L: np.ndarray
+    Q: np.ndarray
+    Rt: np.ndarray
+    G: np.ndarray
+    g_c: np.ndarray
+    eps: float
+
+
+class Tables(NamedTuple):
+    """Everything else the closed loop reads: C, R⁺, the boxes U and W, Û′, Ŵ, the grid, the labels."""
+
+    C: np.ndarray
+    Rpinv: np.ndarray
+    u_lo: np.ndarray
+    u_hi: np.ndarray
+    w_lo: np.ndarray
+    w_hi: np.ndarray
+    u_hat: np.ndarray
+    w_hat: np.ndarray
+    centers: np.ndarray
+    u0_idx: int
+    w0_idx: int
+    g_lo: np.ndarray
+    g_hi: np.ndarray
+    g_eta: np.ndarray
+    g_shape: np.ndarray
+    b_lo: np.ndarray
+    b_hi: np.ndarray
+    b_lo_closed: np.ndarray
+    b_hi_closed: np.ndarray
+    b_letter: np.ndarray
+    phi_letter: int
 
 #: Tolerance of the input-constraint check u ∈ U (absolute, per coordinate).
 INPUT_TOL = 1e-9
@@ -71,8 +125,9 @@ def _phi(code, z):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _interface(x, xh, uh, K, L, P, Q, Rt, G, F, phicode, out):  # pragma: no cover - compiled
-    """out = ν(x, x̂, û) of (4.15)."""
+def _interface(x, xh, uh, itf, F, phicode, out):  # pragma: no cover - compiled
+    """out = ν(x, x̂, û) of (4.15), with the offset g_c of an affine term."""
+    P, K, L, Q, Rt, G = itf.P, itf.K, itf.L, itf.Q, itf.Rt, itf.G
     s = x.shape[0]
     sh = xh.shape[0]
     m = out.shape[0]
@@ -102,17 +157,19 @@ def _interface(x, xh, uh, K, L, P, Q, Rt, G, F, phicode, out):  # pragma: no cov
         for j in range(uh.shape[0]):
             acc += Rt[r, j] * uh[j]
         acc += G[r, 0] * phi_px
+        acc += itf.g_c[r]
         out[r] = acc
 
 
 @numba.njit(cache=True, inline="always")
-def _drift(x, u, w, A, B, E, F, D, phicode, out):  # pragma: no cover - compiled
-    """out = A x + B u + E φ(F x) + D w."""
+def _drift(x, u, w, dyn, out):  # pragma: no cover - compiled
+    """out = A x + B u + E φ(F x) + D w + c."""
+    A, B, E, F, D = dyn.A, dyn.B, dyn.E, dyn.F, dyn.D
     n = A.shape[0]
     fx = 0.0
     for j in range(x.shape[0]):
         fx += F[0, j] * x[j]
-    ph = _phi(phicode, fx)
+    ph = _phi(dyn.phicode, fx)
     for i in range(n):
         acc = 0.0
         for j in range(x.shape[0]):
@@ -122,6 +179,7 @@ def _drift(x, u, w, A, B, E, F, D, phicode, out):  # pragma: no cover - compiled
         acc += E[i, 0] * ph
         for j in range(w.shape[0]):
             acc += D[i, j] * w[j]
+        acc += dyn.c[i]
         out[i] = acc
 
 
@@ -202,57 +260,6 @@ def _mdist(x, xh, P, M):  # pragma: no cover - compiled
     return math.sqrt(max(tot, 0.0))
 
 
-@numba.njit(cache=True, inline="always")
-def _gauss_interval(mu, sigma, lo, hi):  # pragma: no cover - compiled
-    """P{lo ≤ N(μ, σ²) ≤ hi}, accurate in both tails."""
-    r2 = math.sqrt(2.0) * sigma
-    a = (lo - mu) / r2
-    b = (hi - mu) / r2
-    if a > 0.0:
-        return 0.5 * (math.erfc(a) - math.erfc(b))
-    if b < 0.0:
-        return 0.5 * (math.erfc(-b) - math.erfc(-a))
-    return 1.0 - 0.5 * math.erfc(-a) - 0.5 * math.erfc(b)
-
-
-@numba.njit(cache=True)
-def _greedy_w(x, u, q, cands, bad_lo, bad_hi, bad_n, A, B, E, F, D, C, sig_y, phicode,
-              tmp):  # pragma: no cover - compiled
-    """The candidate w maximising the one-step risk (scalar output).
-
-    Risk = P{C x' ∈ bad set of q}, x' = A x + B u + E φ(F x) + D w + R ς; ties
-    (e.g. both risks underflow) go to the candidate whose predicted output is
-    nearest to the bad set.
-    """
-    best = 0
-    best_r = -1.0
-    best_d = np.inf
-    for c in range(cands.shape[0]):
-        _drift(x, u, cands[c], A, B, E, F, D, phicode, tmp)
-        mu = 0.0
-        for j in range(tmp.shape[0]):
-            mu += C[0, j] * tmp[j]
-        risk = 0.0
-        dist = np.inf
-        for t in range(bad_n[q]):
-            lo = bad_lo[q, t]
-            hi = bad_hi[q, t]
-            risk += _gauss_interval(mu, sig_y, lo, hi)
-            if mu < lo:
-                dd = lo - mu
-            elif mu > hi:
-                dd = mu - hi
-            else:
-                dd = 0.0
-            if dd < dist:
-                dist = dd
-        if risk > best_r or (risk == best_r and dist < best_d):
-            best = c
-            best_r = risk
-            best_d = dist
-    return best
-
-
 # ----------------------------------------------------------------------------
 # one control step and the compiled block kernel
 # ----------------------------------------------------------------------------
@@ -294,48 +301,62 @@ def _input_fault(u, u_lo, u_hi):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _track(cell, x, u, w, xn, uh, wh, xh, A, B, E, F, D, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh,
-           g_lo, g_hi, g_eta, g_shape, phicode, mean, vs, xhn):  # pragma: no cover - compiled
+def _track(cell, x, u, w, xn, uh, wh, xh, plant, abstract, tab, mean, vs, xhn):  # pragma: no cover - compiled
     """The coupling of Section 3: the abstract successor cell under the recovered ς."""
     if cell < 0:
         return -1
-    _drift(x, u, w, A, B, E, F, D, phicode, mean)
+    _drift(x, u, w, plant, mean)
     for r in range(vs.shape[0]):
         acc = 0.0
         for j in range(x.shape[0]):
-            acc += Rpinv[r, j] * (xn[j] - mean[j])
+            acc += tab.Rpinv[r, j] * (xn[j] - mean[j])
         vs[r] = acc
-    _drift(xh, uh, wh, Ah, Bh, Eh, Fh, Dh, phicode, xhn)
+    _drift(xh, uh, wh, abstract, xhn)
+    Rh = abstract.R
     for j in range(xhn.shape[0]):
         acc = xhn[j]
         for r in range(vs.shape[0]):
             acc += Rh[j, r] * vs[r]
         xhn[j] = acc
-    return _locate(xhn, g_lo, g_hi, g_eta, g_shape)
+    return _locate(xhn, tab.g_lo, tab.g_hi, tab.g_eta, tab.g_shape)
+
+
+@numba.njit(cache=True, inline="always")
+def _letter(y, tab):  # pragma: no cover - compiled
+    return _label(y, tab.b_lo, tab.b_hi, tab.b_lo_closed, tab.b_hi_closed, tab.b_letter, tab.phi_letter)
+
+
+@numba.njit(cache=True)
+def _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y):  # pragma: no cover - compiled
+    """Player II's greedy move: the predicted outputs of every candidate, then the riskiest one."""
+    C = tab.C
+    for c in range(greedy.cands.shape[0]):
+        _drift(x, u, greedy.cands[c], plant, tmp)
+        for r in range(C.shape[0]):
+            acc = 0.0
+            for j in range(tmp.shape[0]):
+                acc += C[r, j] * tmp[j]
+            mu_y[c, r] = acc
+    return greedy_choice(mu_y, q, greedy)
 
 
 @numba.njit(cache=True, nogil=True)
-def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats, grid,
-                           policy, adversary, tau, accepting, labels, greedy, n_keep,
+def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plant, abstract, itf, tab,
+                           policy, adversary, tau, accepting, greedy, n_keep,
                            hit_time, faults, phi_time, breach_count, new_breach, related_count,
                            keep_y, keep_u, keep_cell, keep_q):  # pragma: no cover - compiled
-    (A, B, E, F, D, R, C, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh, P, M, Pfit, K, L, Q, Rt, G,
-     u_lo, u_hi, w_lo, w_hi, u_hat, w_hat, centers, scal) = mats
-    eps = scal[0]
-    phicode = int(scal[1])
-    u0_idx = int(scal[2])
-    w0_idx = int(scal[3])
-    g_lo, g_hi, g_eta, g_shape = grid
-    blo, bhi, bloc, bhic, bletter, phi_letter = labels
-    cands, bad_lo, bad_hi, bad_n, sig_y = greedy
     H = noise.shape[0]
     Bn = noise.shape[1]
     d = noise.shape[2]
     s = x0.shape[0]
-    sh = centers.shape[1]
-    m = u_lo.shape[0]
-    p = w_lo.shape[0]
-    qdim = C.shape[0]
+    sh = tab.centers.shape[1]
+    m = tab.u_lo.shape[0]
+    p = tab.w_lo.shape[0]
+    qdim = tab.C.shape[0]
+    R = plant.R
+    P, M, Pfit, eps = itf.P, itf.M, itf.Pfit, itf.eps
+    centers, u_hat, w_hat = tab.centers, tab.u_hat, tab.w_hat
+    w_lo, w_hi = tab.w_lo, tab.w_hi
     x = np.empty(s)
     xn = np.empty(s)
     mean = np.empty(s)
@@ -345,20 +366,21 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
     w = np.empty(p)
     y = np.empty(qdim)
     tmp = np.empty(s)
-    vs = np.empty(Rpinv.shape[0])
+    mu_y = np.empty((greedy.cands.shape[0], qdim))
+    vs = np.empty(tab.Rpinv.shape[0])
     for i in range(Bn):
         gi = first_index + i
         keep = gi < n_keep
         for j in range(s):
             x[j] = x0[j]
         cell = cell0
-        _matvec(C, x, y)
-        q = tau[q0, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
+        _matvec(tab.C, x, y)
+        q = tau[q0, _letter(y, tab)]
         hit_time[i] = 0 if accepting[q] else -1
         faults[i] = 0
         phi_time[i] = 0 if cell < 0 else -1
         for j in range(p):
-            w[j] = w_hat[w0_idx, j]
+            w[j] = w_hat[tab.w0_idx, j]
         related = _related(cell, x, centers, Pfit, xh, P, M, eps)
         if not related:
             breach_count[0] += 1
@@ -371,9 +393,9 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
             undecided = hit_time[i] < 0  # the relation matters only until F is reached
             # Player I: u = ν(x, x̂, ρ_k(x̂, q))
             _abstract_point(cell, x, centers, Pfit, xh)
-            ui = policy[k, q, cell] if cell >= 0 else u0_idx
-            _interface(x, xh, u_hat[ui], K, L, P, Q, Rt, G, F, phicode, u)
-            if _input_fault(u, u_lo, u_hi):
+            ui = policy[k, q, cell] if cell >= 0 else tab.u0_idx
+            _interface(x, xh, u_hat[ui], itf, plant.F, plant.phicode, u)
+            if _input_fault(u, tab.u_lo, tab.u_hi):
                 faults[i] += 1
             # Player II
             if mode == 1:
@@ -394,29 +416,26 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
                     for j in range(p):
                         w[j] = w_hat[wi, j]
             elif mode == 6:
-                ci = _greedy_w(x, u, q, cands, bad_lo, bad_hi, bad_n, A, B, E, F, D, C,
-                               sig_y, phicode, tmp)
+                ci = _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y)
                 for j in range(p):
-                    w[j] = cands[ci, j]
+                    w[j] = greedy.cands[ci, j]
             else:
                 for j in range(p):
                     w[j] = 0.0
             wh_i = _nearest(w_hat, w)
-            # the concrete transition x' = A x + B u + E φ(F x) + D w + R ς
-            _drift(x, u, w, A, B, E, F, D, phicode, mean)
+            # the concrete transition x' = A x + B u + E φ(F x) + D w + c + R ς
+            _drift(x, u, w, plant, mean)
             for j in range(s):
                 acc = mean[j]
                 for r in range(d):
                     acc += R[j, r] * noise[k, i, r]
                 xn[j] = acc
             # the controller's update of x̂ (coupling), q and x
-            cell = _track(cell, x, u, w, xn, u_hat[ui], w_hat[wh_i], xh, A, B, E, F, D, Rpinv,
-                          Ah, Bh, Eh, Fh, Dh, Rh, g_lo, g_hi, g_eta, g_shape, phicode,
-                          mean, vs, xhn)
+            cell = _track(cell, x, u, w, xn, u_hat[ui], w_hat[wh_i], xh, plant, abstract, tab, mean, vs, xhn)
             for j in range(s):
                 x[j] = xn[j]
-            _matvec(C, x, y)
-            q = tau[q, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
+            _matvec(tab.C, x, y)
+            q = tau[q, _letter(y, tab)]
             if hit_time[i] < 0 and accepting[q]:
                 hit_time[i] = k + 1
             if cell < 0 and phi_time[i] < 0:
@@ -440,33 +459,26 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, mats
 
 
 @numba.njit(cache=True)
-def _step_kernel(k, first, cell, q, x_prev, u_prev, ui_prev, w_prev, x, mats, grid, labels,
+def _step_kernel(k, first, cell, q, x_prev, u_prev, ui_prev, w_prev, x, plant, abstract, itf, tab,
                  policy, tau, u_out):  # pragma: no cover - compiled
     """One call of C̃_ρ: memory update with (x(k), w(k−1)), then u(k).  Returns (cell, q, ui)."""
-    (A, B, E, F, D, R, C, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh, P, M, Pfit, K, L, Q, Rt, G,
-     u_lo, u_hi, w_lo, w_hi, u_hat, w_hat, centers, scal) = mats
-    phicode = int(scal[1])
-    u0_idx = int(scal[2])
-    g_lo, g_hi, g_eta, g_shape = grid
-    blo, bhi, bloc, bhic, bletter, phi_letter = labels
     s = x.shape[0]
-    sh = centers.shape[1]
+    sh = tab.centers.shape[1]
     xh = np.empty(sh)
-    y = np.empty(C.shape[0])
+    y = np.empty(tab.C.shape[0])
     if not first:
         mean = np.empty(s)
         xhn = np.empty(sh)
-        vs = np.empty(Rpinv.shape[0])
-        _abstract_point(cell, x_prev, centers, Pfit, xh)
-        wh_i = _nearest(w_hat, w_prev)
-        cell = _track(cell, x_prev, u_prev, w_prev, x, u_hat[ui_prev], w_hat[wh_i], xh,
-                      A, B, E, F, D, Rpinv, Ah, Bh, Eh, Fh, Dh, Rh, g_lo, g_hi, g_eta, g_shape,
-                      phicode, mean, vs, xhn)
-    _matvec(C, x, y)
-    q = tau[q, _label(y, blo, bhi, bloc, bhic, bletter, phi_letter)]
-    _abstract_point(cell, x, centers, Pfit, xh)
-    ui = policy[k, q, cell] if cell >= 0 else u0_idx
-    _interface(x, xh, u_hat[ui], K, L, P, Q, Rt, G, F, phicode, u_out)
+        vs = np.empty(tab.Rpinv.shape[0])
+        _abstract_point(cell, x_prev, tab.centers, itf.Pfit, xh)
+        wh_i = _nearest(tab.w_hat, w_prev)
+        cell = _track(cell, x_prev, u_prev, w_prev, x, tab.u_hat[ui_prev], tab.w_hat[wh_i], xh,
+                      plant, abstract, tab, mean, vs, xhn)
+    _matvec(tab.C, x, y)
+    q = tau[q, _letter(y, tab)]
+    _abstract_point(cell, x, tab.centers, itf.Pfit, xh)
+    ui = policy[k, q, cell] if cell >= 0 else tab.u0_idx
+    _interface(x, xh, tab.u_hat[ui], itf, plant.F, plant.phicode, u_out)
     return cell, q, ui
 
 
@@ -484,6 +496,14 @@ def _f2(a, rows: int | None = None, cols: int | None = None) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
+def _dynamics(game, phicode: int) -> Dynamics:
+    """The compiled kernels' view of a game's drift and noise."""
+    c = np.ascontiguousarray
+    offset = np.zeros(game.s) if getattr(game, "c", None) is None else np.ravel(game.c)
+    return Dynamics(A=c(game.A), B=c(game.B), E=c(game.E), F=c(game.F), D=c(game.D),
+                    c=c(offset, dtype=float), R=c(game.R), phicode=int(phicode))
+
+
 def labelling_boxes(labelling) -> tuple:
     """The labelling as flat box arrays ``(lo, hi, lo_closed, hi_closed, letter)`` for the kernels."""
     lo, hi, loc, hic, letter = [], [], [], [], []
@@ -498,40 +518,6 @@ def labelling_boxes(labelling) -> tuple:
     return (np.asarray(lo, float).reshape(-1, q), np.asarray(hi, float).reshape(-1, q),
             np.asarray(loc, bool).reshape(-1, q), np.asarray(hic, bool).reshape(-1, q),
             np.asarray(letter, np.int64))
-
-
-def bad_states(spec) -> np.ndarray:
-    """States Player II wants to reach: F for violation, the dead states (F unreachable) for satisfaction."""
-    dfa = spec.dfa
-    if spec.problem == "violation":
-        return dfa.accepting_mask()
-    return ~dfa.can_reach_accepting()
-
-
-def bad_intervals(spec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per DFA state q, the output intervals whose letter leads to a bad state (scalar outputs)."""
-    lab = spec.labelling
-    bad = bad_states(spec)
-    nq = spec.dfa.n_states
-    per_q: list[list[tuple[float, float]]] = []
-    for q in range(nq):
-        ivs = []
-        if not bad[q]:
-            for a, regions in enumerate(lab.regions):
-                if bad[spec.dfa.delta[q, a]]:
-                    for reg in regions:
-                        if lab.q == 1 and not reg.empty:
-                            ivs.append((reg.sides[0].lo, reg.sides[0].hi))
-        per_q.append(ivs)
-    width = max(1, max(len(v) for v in per_q))
-    lo = np.full((nq, width), np.inf)
-    hi = np.full((nq, width), -np.inf)
-    n = np.zeros(nq, np.int64)
-    for q, ivs in enumerate(per_q):
-        n[q] = len(ivs)
-        for t, (a, b) in enumerate(ivs):
-            lo[q, t], hi[q, t] = a, b
-    return lo, hi, n
 
 
 @dataclass
@@ -596,9 +582,10 @@ class RefinedController:
         s, m, p, d = game.s, game.m, game.p, game.d
         sh = gr.s
         if reduction is None:
-            P, G, Q = np.eye(s), np.zeros((m, 1)), np.zeros((m, sh))
+            P, G, Q, g_c = np.eye(s), np.zeros((m, 1)), np.zeros((m, sh)), np.zeros(m)
         else:
             P, G, Q = reduction.P, reduction.G, reduction.Q
+            g_c = np.zeros(m) if getattr(reduction, "g_c", None) is None else np.ravel(reduction.g_c)
         P = _f2(P, s, sh)
         G = _f2(G, m, 1)
         Q = _f2(Q, m, sh)
@@ -615,7 +602,6 @@ class RefinedController:
                              "cannot be recovered from the concrete transition (the coupling of "
                              "Section 3 needs it)", key="model.R",
                              fix="drop the dependent columns of R (an equivalent noise model)")
-        Rpinv = np.linalg.pinv(game.R)
         Rt = relation.R_tilde if R_tilde is None else R_tilde
         m_hat = abstraction.u_hat.shape[1]
         if Rt is None:
@@ -633,17 +619,20 @@ class RefinedController:
         w_hat = np.ascontiguousarray(abstraction.w_hat, float)
         self.u0_idx = int(np.argmin(np.linalg.norm(u_hat, axis=1)))
         self.w0_idx = int(np.argmin(np.linalg.norm(w_hat, axis=1)))
-        scal = np.array([float(relation.epsilon), float(_PHI_CODES[game.nonlinearity]),
-                         float(self.u0_idx), float(self.w0_idx)])
         c = np.ascontiguousarray
-        self._mats = (c(game.A), c(game.B), c(game.E), c(game.F), c(game.D), c(game.R), c(game.C),
-                      c(Rpinv), c(gr.A), c(gr.B), c(gr.E), c(gr.F), c(gr.D), c(gr.R), P, M, c(Pfit),
-                      K, L, Q, Rt, G, c(game.U.lo), c(game.U.hi), c(game.W.lo), c(game.W.hi),
-                      u_hat, w_hat, c(abstraction.centers, dtype=float), scal)
+        code = int(_PHI_CODES[game.nonlinearity])
+        self._plant = _dynamics(game, code)
+        self._abstract = _dynamics(gr, code)
+        self._itf = Interface(P=c(P), M=c(M), Pfit=c(Pfit), K=c(K), L=c(L), Q=c(Q), Rt=c(Rt), G=c(G),
+                              g_c=c(g_c, dtype=float), eps=float(relation.epsilon))
         grid = abstraction.grid
-        self._grid = (c(grid.box.lo), c(grid.box.hi), c(grid.eta), np.asarray(grid.shape, np.int64))
         blo, bhi, bloc, bhic, bletter = labelling_boxes(spec.labelling)
-        self._labels = (blo, bhi, bloc, bhic, bletter, int(spec.phi_letter))
+        self._tab = Tables(C=c(game.C), Rpinv=c(np.linalg.pinv(game.R)), u_lo=c(game.U.lo), u_hi=c(game.U.hi),
+                           w_lo=c(game.W.lo), w_hi=c(game.W.hi), u_hat=u_hat, w_hat=w_hat,
+                           centers=c(abstraction.centers, dtype=float), u0_idx=self.u0_idx, w0_idx=self.w0_idx,
+                           g_lo=c(grid.box.lo), g_hi=c(grid.box.hi), g_eta=c(grid.eta),
+                           g_shape=np.asarray(grid.shape, np.int64), b_lo=blo, b_hi=bhi, b_lo_closed=bloc,
+                           b_hi_closed=bhic, b_letter=bletter, phi_letter=int(spec.phi_letter))
         self._tau = np.ascontiguousarray(spec.dfa.delta, np.int64)
         self._accepting = spec.dfa.accepting_mask()
         self.policy = np.ascontiguousarray(synthesis.policy)
@@ -663,7 +652,7 @@ class RefinedController:
                                              or adv.min() < 0 or adv.max() >= w_hat.shape[0]):
             raise DimensionError("the adversary table λ* does not fit Ŵ and Û′ of this abstraction",
                                  key="synthesis")
-        self._greedy = None
+        self._greedy: GreedyTables | None = None
         self.reset_stats()
         self._state: dict[str, Any] | None = None
 
@@ -679,22 +668,19 @@ class RefinedController:
 
     def initial_cell(self, x0) -> int:
         """The cell of x̂0 = Π_x((PᵀMP)⁻¹PᵀM x0) (Remark 4.3), −1 for φ."""
-        xb = self._mats[16] @ np.asarray(x0, float)
+        xb = self._itf.Pfit @ np.asarray(x0, float)
         return int(self.abstraction.grid.locate(xb)[0])
 
     def interface(self, x, x_hat, u_hat) -> np.ndarray:
         """ν(x, x̂, û) of (4.15) for one point (x̂ and û as vectors)."""
         out = np.empty(self.game.m)
-        mats = self._mats
-        _interface(np.asarray(x, float), np.asarray(x_hat, float), np.asarray(u_hat, float),
-                   mats[17], mats[18], mats[14], mats[19], mats[20], mats[21], mats[3],
-                   int(mats[29][1]), out)
+        _interface(np.ascontiguousarray(x, float), np.ascontiguousarray(x_hat, float),
+                   np.ascontiguousarray(u_hat, float), self._itf, self._plant.F, self._plant.phicode, out)
         return out
 
     def label(self, y) -> int:
         """L(y) with the compiled labelling (same as ``spec.labelling.label``)."""
-        blo, bhi, bloc, bhic, bletter, phi = self._labels
-        return int(_label(np.atleast_1d(np.asarray(y, float)), blo, bhi, bloc, bhic, bletter, phi))
+        return int(_letter(np.atleast_1d(np.asarray(y, float)), self._tab))
 
     def related(self, x, cell: int) -> bool:
         """(x, x̂) ∈ R, i.e. ‖x − P x̂‖_M ≤ ε (False for φ)."""
@@ -741,8 +727,8 @@ class RefinedController:
             q_prev = st["q"]
         u = np.empty(self.game.m)
         cell, q, ui = _step_kernel(k, first, st["cell"], q_prev, st["x"], st["u"], st["ui"], w, x,
-                                   self._mats, self._grid, self._labels, self.policy, self._tau, u)
-        fault = bool(_input_fault(u, self._mats[22], self._mats[23]))
+                                   self._plant, self._abstract, self._itf, self._tab, self.policy, self._tau, u)
+        fault = bool(_input_fault(u, self._tab.u_lo, self._tab.u_hi))
         st.update(k=k + 1, x=x, cell=int(cell), q=int(q), ui=int(ui), u=u,
                   faults=st["faults"] + int(fault))
         self.latencies.append(time.perf_counter() - t0)
@@ -759,16 +745,10 @@ class RefinedController:
         return int((self._state or {}).get("faults", 0))
 
     # ------------------------------------------------------------ vectorised path
-    def greedy_tables(self) -> tuple:
-        """Candidates (Ŵ ∪ vertices of W), bad intervals per q and σ_y of the one-step risk."""
+    def greedy_tables(self) -> GreedyTables:
+        """Candidates (Ŵ ∪ vertices of W), bad output boxes per q and the output σ (see adversaries)."""
         if self._greedy is None:
-            if self.game.q != 1 or self.spec.labelling.q != 1:
-                raise ConfigError("the greedy adversary needs a scalar output", key="validation.adversary",
-                                  fix="use uniform, extremes or worst_case")
-            cands = np.unique(np.vstack([self.abstraction.w_hat, self.game.W.vertices()]), axis=0)
-            lo, hi, n = bad_intervals(self.spec)
-            cov = self.game.C @ self.game.R @ self.game.R.T @ self.game.C.T
-            self._greedy = (np.ascontiguousarray(cands), lo, hi, n, float(np.sqrt(cov[0, 0])))
+            self._greedy = greedy_tables(self.game, self.abstraction, self.spec)
         return self._greedy
 
     def simulator(self, adversary: str = "uniform") -> "BlockSimulator":
@@ -787,12 +767,12 @@ class RefinedController:
             adv = np.ascontiguousarray(self.synthesis.adversary)
         else:
             adv = np.zeros((1, 1, 1, 1), dtype=np.int8)
-        greedy = self.greedy_tables() if mode == 6 else (
-            np.zeros((1, p)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1, np.int64), 1.0)
+        greedy = self.greedy_tables() if mode == 6 else empty_greedy_tables(p, self.game.q)
         return BlockSimulator(mode=mode, adversary=adversary, q0=int(self.spec.dfa.initial),
                               dims=(self.game.s, self.game.m, p, self.game.d, self.game.q),
-                              mats=self._mats, grid=self._grid, labels=self._labels, tau=self._tau,
-                              accepting=self._accepting, policy=self.policy, adv=adv, greedy=greedy)
+                              plant=self._plant, abstract=self._abstract, itf=self._itf, tab=self._tab,
+                              tau=self._tau, accepting=self._accepting, policy=self.policy, adv=adv,
+                              greedy=greedy)
 
     def simulate_block(self, x0, cell0: int, noise: np.ndarray, w_unif: np.ndarray | None = None,
                        adversary: str = "uniform", first_index: int = 0,
@@ -813,14 +793,15 @@ class BlockSimulator:
     adversary: str
     q0: int
     dims: tuple
-    mats: tuple
-    grid: tuple
-    labels: tuple
+    plant: Dynamics
+    abstract: Dynamics
+    itf: Interface
+    tab: Tables
     tau: np.ndarray
     accepting: np.ndarray
     policy: np.ndarray
     adv: np.ndarray
-    greedy: tuple
+    greedy: GreedyTables
 
     def run(self, x0, cell0: int, noise: np.ndarray, w_unif: np.ndarray | None = None,
             first_index: int = 0, n_keep: int = 0) -> BlockResult:
@@ -857,8 +838,8 @@ class BlockSimulator:
                           keep_cell=np.zeros((nk, H + 1), np.int64), keep_q=np.zeros((nk, H + 1), np.int64))
         _simulate_block_kernel(np.ascontiguousarray(x0, float).reshape(s), int(cell0), self.q0,
                                int(first_index), noise, np.ascontiguousarray(w_unif, float), self.mode,
-                               self.mats, self.grid, self.policy, self.adv, self.tau, self.accepting,
-                               self.labels, self.greedy, int(first_index + nk),
+                               self.plant, self.abstract, self.itf, self.tab, self.policy, self.adv, self.tau,
+                               self.accepting, self.greedy, int(first_index + nk),
                                res.hit_time, res.faults, res.phi_time, res.breach_count,
                                res.new_breach, res.related_count, res.keep_y, res.keep_u,
                                res.keep_cell, res.keep_q)

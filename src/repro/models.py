@@ -1,6 +1,6 @@
-"""The game class of the paper (Section 4, eq. (4.1)).
+"""The game class of the paper (Section 4, eq. (4.1)), with an optional affine term c.
 
-    x(k+1) = A x(k) + B u(k) + E φ(F x(k)) + D w(k) + R ς(k),
+    x(k+1) = A x(k) + B u(k) + E φ(F x(k)) + D w(k) + R ς(k) + c,
     y(k)   = C x(k),
 
 with ς(k) i.i.d. standard normal in R^d, a scalar nonlinearity φ whose slopes
@@ -144,6 +144,8 @@ class Game:
     ----------
     A, B, C, D, E, F, R
         System matrices of shapes (s,s), (s,m), (q,s), (s,p), (s,1), (1,s), (s,d).
+    c
+        The constant term (s,) of affine dynamics; None is 0.
     U, W
         Input boxes of Player I (dimension m) and Player II (dimension p).
     nonlinearity
@@ -166,6 +168,7 @@ class Game:
     nonlinearity: str = "zero"
     slope_bounds: tuple[float, float] | None = None
     name: str = "game"
+    c: np.ndarray | None = None
     _phi: Callable = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -199,7 +202,8 @@ class Game:
                 f"slope bounds [{bounds[0]:g}, {bounds[1]:g}] do not hold for φ = {self.nonlinearity}, whose "
                 f"slopes (φ(c) − φ(d))/(c − d) range over [{b_lo:g}, {b_hi:g}] (eq. (4.3))",
                 key="model.slope_bounds", fix=f"use bounds containing [{b_lo:g}, {b_hi:g}], or null")
-        for name, value in dict(A=A, B=B, C=C, D=D, E=E, F=F, R=R).items():
+        offset = np.zeros(s) if self.c is None else _matrix(self.c, "c", rows=s, cols=1).ravel()
+        for name, value in dict(A=A, B=B, C=C, D=D, E=E, F=F, R=R, c=offset).items():
             object.__setattr__(self, name, value)
         object.__setattr__(self, "slope_bounds", bounds)
         object.__setattr__(self, "_phi", fn)
@@ -240,12 +244,17 @@ class Game:
         """The scalar nonlinearity φ, elementwise."""
         return self._phi(np.asarray(z, dtype=float))
 
+    @property
+    def is_affine(self) -> bool:
+        """True when the constant term c is not zero."""
+        return bool(np.any(self.c != 0))
+
     def mean(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Noise-free successor ``A x + B u + E φ(F x) + D w`` (batched on leading axes)."""
+        """Noise-free successor ``A x + B u + E φ(F x) + D w + c`` (batched on leading axes)."""
         x = np.asarray(x, dtype=float)
         fx = x @ self.F.T  # (..., 1)
         return x @ self.A.T + np.asarray(u, float) @ self.B.T + self.phi(fx) @ self.E.T \
-            + np.asarray(w, float) @ self.D.T
+            + np.asarray(w, float) @ self.D.T + self.c
 
     def step(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """One transition with the given standard-normal noise sample ς."""
@@ -276,10 +285,11 @@ class Game:
         U = Box.from_config(cfg["U"], "model.U")
         W_cfg = cfg.get("W")
         W = Box.from_config(W_cfg, "model.W") if W_cfg is not None else Box(np.zeros(D.shape[1]), np.zeros(D.shape[1]))
+        c = config_matrix(cfg["c"], "c", rows=s, cols=1).ravel() if cfg.get("c") is not None else None
         bounds = cfg.get("slope_bounds")
         if bounds is not None and len(bounds) != 2:
             raise ConfigError(f"slope_bounds {list(bounds)} is not a pair [b_lo, b_hi]", key="model.slope_bounds")
         return cls(A=A, B=B, C=C, D=D, E=E, F=F, R=R, U=U, W=W,
                    nonlinearity=str(cfg.get("nonlinearity", "zero")),
                    slope_bounds=None if bounds is None else tuple(bounds),
-                   name=str(cfg.get("name", "game")))
+                   name=str(cfg.get("name", "game")), c=c)

@@ -5,7 +5,7 @@ Given an abstraction matrix ``P`` (s × ŝ) with ``x = P x̂``, the reduced game
 satisfy
 
     Ĉ_r = C P,          F̂_r = F P,
-    E   = P Ê_r − B G,  A P = P Â_r − B Q,  D = P D̂_r − B S.
+    E   = P Ê_r − B G,  A P = P Â_r − B Q,  D = P D̂_r − B S,  c = P ĉ_r − B g_c.
 
 The last three are linear in the unknowns and solved by least squares in
 ``[P, −B]`` (or in ``−B`` alone when the reduced matrix is given); a non-zero
@@ -39,7 +39,10 @@ class Reduction:
     G, Q, S
         Solutions of (4.6), (4.7), (4.8); shapes (m, 1), (m, ŝ), (m, p̂).
     residuals
-        Max-abs residuals of (4.4)-(4.8), keyed ``"C"``, ``"F"``, ``"E"``, ``"A"``, ``"D"``.
+        Max-abs residuals of (4.4)-(4.8), keyed ``"C"``, ``"F"``, ``"E"``, ``"A"``, ``"D"``, ``"c"``.
+    g_c
+        The input offset of an affine term, c = P ĉ_r − B g_c (shape (m,)); the interface adds it,
+        so the error dynamics of Theorem 4.3 do not see c.  None: 0.
     """
 
     P: np.ndarray
@@ -48,6 +51,7 @@ class Reduction:
     Q: np.ndarray
     S: np.ndarray
     residuals: dict
+    g_c: np.ndarray | None = None
 
     @property
     def is_identity(self) -> bool:
@@ -83,8 +87,8 @@ def image_residual(X: np.ndarray, basis: np.ndarray) -> float:
 
 
 def check_image_conditions(A: np.ndarray, B: np.ndarray, D: np.ndarray, E: np.ndarray,
-                           P: np.ndarray, tol: float = IMAGE_TOL) -> dict[str, float]:
-    """Check Remark 4.1: im AP, im D, im E ⊆ im P + im B.
+                           P: np.ndarray, tol: float = IMAGE_TOL, c: np.ndarray | None = None) -> dict[str, float]:
+    """Check Remark 4.1: im AP, im D, im E ⊆ im P + im B (and c ∈ im P + im B for affine dynamics).
 
     Returns
     -------
@@ -99,6 +103,8 @@ def check_image_conditions(A: np.ndarray, B: np.ndarray, D: np.ndarray, E: np.nd
     PB = np.hstack([P, B])
     res = {"im AP": image_residual(A @ P, PB), "im D": image_residual(D, PB),
            "im E": image_residual(E, PB)}
+    if c is not None:
+        res["c"] = image_residual(np.reshape(c, (-1, 1)), PB)
     for name, r in res.items():
         if r > tol:
             raise RelationError(
@@ -144,7 +150,7 @@ def default_R_tilde(B: np.ndarray, P: np.ndarray, B_r: np.ndarray) -> np.ndarray
     return np.linalg.lstsq(B, np.asarray(P, float) @ np.asarray(B_r, float), rcond=None)[0]
 
 
-def reduce_game(game: Game, P, *, A_r=None, B_r=None, E_r=None, D_r=None, R_r=None,
+def reduce_game(game: Game, P, *, A_r=None, B_r=None, E_r=None, D_r=None, R_r=None, c_r=None,
                 U_r: Box | None = None, W_r: Box | None = None, name: str | None = None) -> Reduction:
     """Build the reduced-order game of Section 4.1 for the abstraction matrix ``P``.
 
@@ -160,6 +166,8 @@ def reduce_game(game: Game, P, *, A_r=None, B_r=None, E_r=None, D_r=None, R_r=No
     R_r
         Reduced noise matrix; defaults to (PᵀP)⁻¹PᵀR (eq. (4.17) with M = I).
         Replace it with :func:`reduced_noise` once M is known.
+    c_r
+        Reduced affine term; unset, it is solved with g_c from c = P ĉ_r − B g_c (c when P = I).
     U_r, W_r
         Input boxes of the reduced game; default to U and W when the dimensions agree.
 
@@ -185,13 +193,17 @@ def reduce_game(game: Game, P, *, A_r=None, B_r=None, E_r=None, D_r=None, R_r=No
         A_r = game.A if A_r is None else A_r
         E_r = game.E if E_r is None else E_r
         D_r = game.D if D_r is None else D_r
-    res_img = check_image_conditions(game.A, game.B, game.D, game.E, P)
+        c_r = game.c if c_r is None else c_r
+    res_img = check_image_conditions(game.A, game.B, game.D, game.E, P,
+                                     c=game.c if game.is_affine else None)
     A_r = None if A_r is None else _as2d(A_r, s_hat, "A_r")
     E_r = None if E_r is None else _as2d(E_r, s_hat, "E_r")
     D_r = None if D_r is None else _as2d(D_r, s_hat, "D_r")
     A_r, Q, rA = _solve_pair(P, game.B, game.A @ P, A_r, "A·P", "A_r")
     E_r, G, rE = _solve_pair(P, game.B, game.E, E_r, "E", "E_r")
     D_r, S, rD = _solve_pair(P, game.B, game.D, D_r, "D", "D_r")
+    c_given = None if c_r is None else _as2d(np.ravel(c_r), s_hat, "c_r")
+    c_r, g_c, rc = _solve_pair(P, game.B, game.c.reshape(-1, 1), c_given, "c", "c_r")
     if B_r is None:
         B_r = game.B if identity else np.eye(s_hat)
     B_r = _as2d(B_r, s_hat, "B_r")
@@ -212,11 +224,11 @@ def reduce_game(game: Game, P, *, A_r=None, B_r=None, E_r=None, D_r=None, R_r=No
         W_r = game.W
     game_r = Game(A=A_r, B=B_r, C=C_r, D=D_r, E=E_r, F=F_r, R=R_r, U=U_r, W=W_r,
                   nonlinearity=game.nonlinearity, slope_bounds=game.slope_bounds,
-                  name=name or f"{game.name}_reduced")
+                  name=name or f"{game.name}_reduced", c=np.ravel(c_r))
     residuals = {"C": float(np.max(np.abs(game_r.C - game.C @ P))),
                  "F": float(np.max(np.abs(game_r.F - game.F @ P))),
-                 "E": rE, "A": rA, "D": rD, **res_img}
-    return Reduction(P=P, game_r=game_r, G=G, Q=Q, S=S, residuals=residuals)
+                 "E": rE, "A": rA, "D": rD, "c": rc, **res_img}
+    return Reduction(P=P, game_r=game_r, G=G, Q=Q, S=S, residuals=residuals, g_c=np.ravel(g_c))
 
 
 def identity_reduction(game: Game) -> Reduction:
@@ -237,7 +249,7 @@ def reduction_from_config(game: Game, cfg: Mapping | None) -> Reduction:
     P = config_matrix(P, "P", rows=game.s, key="reduction.P")
     s_hat = P.shape[1]
     shapes = {"A_r": (s_hat, s_hat), "B_r": (s_hat, None), "E_r": (s_hat, 1), "D_r": (s_hat, None),
-              "R_r": (s_hat, game.d)}
+              "R_r": (s_hat, game.d), "c_r": (s_hat, 1)}
     kwargs = {}
     for key, (rows, cols) in shapes.items():
         if cfg.get(key) is not None:

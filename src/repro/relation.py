@@ -329,13 +329,19 @@ def box_halfspaces(box: Box) -> tuple[np.ndarray, np.ndarray]:
 
 def interface_offsets(game: Game, reduction, R_tilde: np.ndarray, x_hat_points,
                       u_prime_points) -> tuple[np.ndarray, np.ndarray]:
-    """The two parts of Qx̂ + R̃û + Gφ(FPx̂): rows per x̂ (n_x, m) and per û (n_u, m)."""
+    """The two parts of Qx̂ + R̃û + Gφ(FPx̂) + g_c: rows per x̂ (n_x, m) and per û (n_u, m)."""
     X = _points(x_hat_points, reduction.P.shape[1], "x_hat_points")
     Uh = _points(u_prime_points, R_tilde.shape[1], "u_prime_points")
     fx = X @ (game.F @ reduction.P).T
-    part_x = X @ reduction.Q.T + game.phi(fx) @ reduction.G.T
+    part_x = X @ reduction.Q.T + game.phi(fx) @ reduction.G.T + _offset(reduction, game.m)
     part_u = Uh @ R_tilde.T
     return part_x, part_u
+
+
+def _offset(reduction, m: int) -> np.ndarray:
+    """g_c of an affine term (c = P ĉ_r − B g_c): the interface adds it (0 without c)."""
+    g_c = getattr(reduction, "g_c", None)
+    return np.zeros(m) if g_c is None else np.ravel(g_c)
 
 
 def constraint_polytope(game: Game, reduction, R_tilde: np.ndarray, x_hat_points,
@@ -906,7 +912,7 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     # Theorem 4.5 / (Cd.3): ν(x, x̂, û) ∈ U for all ‖x − Px̂‖_M ≤ ε, by enumeration of pairs
     X = np.asarray(x_hat_points, float).reshape(-1, P.shape[1])
     fx = X @ (game.F @ P).T
-    base_x = X @ reduction.Q.T + game.phi(fx) @ reduction.G.T            # (n_x, m)
+    base_x = X @ reduction.Q.T + game.phi(fx) @ reduction.G.T + _offset(reduction, game.m)   # (n_x, m)
     base_u = U1 @ Rt.T                                                    # (n_u, m)
     Minv = np.linalg.inv(M)
     lo, hi = game.U.lo, game.U.hi

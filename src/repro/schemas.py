@@ -41,6 +41,7 @@ class ModelSchema:
     E: Any = None
     F: Any = None
     R: Any = None
+    c: Any = None          # affine term of x⁺ = Ax + Bu + Eφ(Fx) + Dw + Rς + c (null: 0)
     nonlinearity: str = "zero"
     slope_bounds: Optional[List[float]] = None
     U: BoxSchema = field(default_factory=BoxSchema)
@@ -55,6 +56,7 @@ class ReductionSchema:
     E_r: Any = None
     D_r: Any = None
     R_r: Any = None
+    c_r: Any = None
     U_r: Optional[BoxSchema] = None
     W_r: Optional[BoxSchema] = None
 

@@ -17,20 +17,8 @@ task (chunk) is a run of whole blocks, so the results are bit-identical
 whatever the chunk size, the number of workers or the backend (loky, dask);
 they change only with ``seed``, ``n_runs`` and ``block_size``.
 
-Player II strategies (``adversary``)
-------------------------------------
-``uniform``     w(k) i.i.d. uniform in W (the paper's setting);
-``lo``, ``hi``  constant w = W.lo, resp. W.hi;
-``extremes``    constant extremes, alternating by realisation: even realisations
-                play W.lo, odd ones W.hi (the summary also reports each half);
-``worst_case``  the abstract λ* table: w(k) = Ŵ[λ*_k(x̂, q, û)] (held while x̂ = φ);
-``greedy``      one-step risk maximisation (scalar outputs): among Ŵ and the
-                vertices of W, the w maximising P{L(C x(k+1)) leads to a bad DFA
-                state | x(k), u(k)} under the Gaussian noise (bad = F for
-                violation, states from which F is unreachable for satisfaction);
-                ties, e.g. when every risk underflows, go to the w whose predicted
-                output is nearest to the bad set.
-A game without adversary (W = {0}) ignores the strategy.
+Player II's strategies (``adversary``: uniform, lo, hi, extremes, worst_case, greedy) are
+described in :mod:`repro.adversaries`.
 """
 
 from __future__ import annotations
@@ -70,7 +58,7 @@ def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adver
     ------
     ConfigError
         Naming the key: counts that are not positive integers, an unknown adversary or
-        executor, ``worst_case`` without the λ* table, ``greedy`` on a vector output.
+        executor, ``worst_case`` without the λ* table.
     """
     def integer(key: str, value, least: int) -> int:
         try:
@@ -95,9 +83,6 @@ def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adver
     if adversary == "worst_case" and not store_adversary:
         raise ConfigError("the worst_case adversary plays the synthesis' λ* table, which is not stored",
                           key="validation.adversary", fix="set synthesis.store_adversary=true or pick another adversary")
-    if adversary == "greedy" and (game.q != 1 or spec.labelling.q != 1):
-        raise ConfigError("the greedy adversary needs a scalar output", key="validation.adversary",
-                          fix="use uniform, extremes or worst_case")
     backend = str(ex_cfg.get("backend", "loky")).lower()
     if backend not in EXECUTORS:
         raise ConfigError(f"unknown executor {backend!r}", key="executor.backend", fix=f"use one of {list(EXECUTORS)}")
