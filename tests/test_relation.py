@@ -13,9 +13,10 @@ from scipy.stats import chi2
 from repro.errors import RelationError
 from repro.models import Box, Game
 from repro.reduction import identity_reduction, reduce_game, reduced_noise
+from repro.testing import paper_case
 from repro.relation import (CHI2_READINGS, SDP_STATUSES, RelationSDP, chi2_radius,
                             check_stabilisable, constraint_polytope, find_relation, gamma_terms,
-                            input_constraint_alphas, paper_case, relation_from_config, remove_redundant,
+                            input_constraint_alphas, relation_from_config, remove_redundant,
                             verify_relation)
 
 CONF = Path(__file__).resolve().parents[1] / "src" / "repro" / "conf"

@@ -28,21 +28,14 @@ from .reduction import Reduction, reduction_from_config
 from .relation import Relation, relation_from_config
 from .synthesis import SynthesisResult, synthesize
 from .cache import cached, content_key
+from .config import compose_experiment, plain_config
 from .io import RunOutput, json_bytes, json_default, npz_bytes
 
 GIB = 2.0 ** 30
 BYTES_PER_ENTRY = 4  # the paper stores single-precision floats
 
 
-def _plain(cfg: Any) -> Any:
-    """A DictConfig (or anything mapping-like) as plain Python containers."""
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-        if isinstance(cfg, (DictConfig, ListConfig)):
-            return OmegaConf.to_container(cfg, resolve=True)
-    except ImportError:  # pragma: no cover
-        pass
-    return cfg
+_plain = plain_config
 
 
 @dataclass
@@ -562,23 +555,6 @@ def run_task(task: str, cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
         return run_game_check(cfg, out_dir)
     from . import comparisons
     return getattr(comparisons, f"run_{task}")(cfg, out_dir)
-
-
-def compose_experiment(name: str, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
-    """The composed config of ``experiment=<name>`` as a plain dict (inside or outside Hydra)."""
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-    from omegaconf import OmegaConf
-
-    args = [f"experiment={name}", *overrides]
-    if GlobalHydra.instance().is_initialized():
-        cfg = compose("config", overrides=args)
-    else:
-        with initialize_config_module("repro.conf", version_base="1.3"):
-            cfg = compose("config", overrides=args)
-    from .schemas import validate
-    validate(cfg)
-    return OmegaConf.to_container(cfg, resolve=True)
 
 
 def run_paper(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:

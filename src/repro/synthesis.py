@@ -62,8 +62,6 @@ index on exact ties, as ``numpy.argmax`` does.
 
 from __future__ import annotations
 
-import os
-import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -76,11 +74,7 @@ from tqdm.auto import tqdm
 from .abstraction import Abstraction
 from .automata import Spec
 from .errors import ConfigError, DimensionError
-
-
-def progress_enabled() -> bool:
-    """Progress bars are on for interactive terminals and off in CI."""
-    return sys.stderr.isatty() and not os.environ.get("CI")
+from .progress import progress_enabled
 
 
 @dataclass

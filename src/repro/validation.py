@@ -388,7 +388,7 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
 
     from tqdm.auto import tqdm
 
-    from .synthesis import progress_enabled
+    from .progress import progress_enabled
     bar = dict(total=len(chunks), desc=f"Monte Carlo {n_runs} runs", disable=not progress_enabled(), leave=False)
     if backend in ("serial",) or (backend in ("loky", "threads") and workers == 1):
         parts = [_run_chunk(sim, *args, c, **kw) for c in tqdm(chunks, **bar)]

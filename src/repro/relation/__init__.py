@@ -1,0 +1,60 @@
+"""The (ε,δ)-approximate probabilistic relation of Section 4 (eq. (4.9)).
+
+    R = {(x, x̂) : (x − P x̂)ᵀ M (x − P x̂) ≤ ε²}
+
+A :class:`Relation` carries everything the synthesis and the controller need:
+M, the interface gains K and L, ε, δ, κ, R̃ and the restricted input set Û′.
+
+The package establishes and checks relations:
+
+* :func:`gamma_terms` — γ0…γ4 of Definition 4.2, exactly (closed forms and
+  maxima over finite sets / box vertices);
+* :func:`input_constraint_alphas` — the polytope (4.19)-(4.21) of Theorem 4.5;
+* :class:`RelationSDP` — the log-det SDP of Corollary 4.6 (cvxpy, Clarabel or SCS);
+* :func:`find_relation` — Algorithm 1 with a κ grid and a bisection on ε,
+  returning a strictly valid, verified relation;
+* :func:`verify_relation` — an independent numerical check of Theorems 4.3 and 4.5;
+* :func:`check_stabilisable` — Corollary 4.4 (PBH test);
+* :func:`relation_from_config` — published relations.
+
+Why the search is a bisection on ε for each κ
+---------------------------------------------
+For fixed κ the LMIs M ⪰ CᵀC (written C M̄ Cᵀ ⪯ I) and the three contraction
+LMIs do not involve ε; only the input-constraint LMIs α_i(K̄+bL̄)M̄⁻¹(…)ᵀ ≤ 1/ε²
+do.  They never make the SDP infeasible on their own: the contraction LMIs are
+homogeneous in (M̄, K̄, L̄), C M̄ Cᵀ ⪯ I survives scaling M̄ down, and scaling
+(M̄, K̄, L̄) by t < 1 multiplies the left side of the input LMI by t.  Hence SDP
+feasibility is the same for every ε (it is decided by κ alone, cf.
+Corollary 4.4), while the *optimal* M̄ of the log-det objective moves with ε
+(the input LMIs shrink the feasible set as ε grows).  The test of (4.22),
+γ̃(M_ε) ≤ ε(1 − √κ), therefore compares an increasing right side with a left
+side that is constant while the input LMIs are inactive and grows once they
+bind: it switches from false to true at most once in practice, which is what
+the bisection uses.  The bisection is a heuristic for the *search*; every
+relation it returns is certified by :func:`certify` and :func:`verify_relation`.
+
+Every SDP solution is turned into the smallest ε it supports: γ̃ and the
+largest input-feasible ε both scale with ‖M‖^{1/2}, so M is scaled down until
+M ⪰ CᵀC is tight, κ is replaced by the smallest κ satisfying the contraction
+conditions, and ε = γ̃/(1 − √κ) (times 1 + 1e-8); the relation is valid when
+this ε does not exceed the input-feasible bound.
+"""
+
+from __future__ import annotations
+
+from .constraints import (box_halfspaces, constraint_polytope, input_constraint_alphas, input_feasible_epsilon,
+                          interface_offsets, remove_redundant)
+from .gamma import cell_vertices, closed_loop, gamma_terms, is_nonlinear, slope_values
+from .noise import CHI2_READINGS, chi2_radius, covering_radius, effective_eps_tilde
+from .record import Relation, check_relation_numbers, relation_from_config
+from .repair import REPAIR_GRID, repair_relation
+from .sdp import SDP_STATUSES, RelationSDP, SDPResult, check_stabilisable, is_stabilisable
+from .search import SAFETY, certify, contraction_kappas, find_relation
+from .verify import verify_relation
+
+__all__ = ["CHI2_READINGS", "REPAIR_GRID", "SAFETY", "SDP_STATUSES", "Relation", "RelationSDP", "SDPResult",
+           "box_halfspaces", "cell_vertices", "certify", "check_relation_numbers", "check_stabilisable",
+           "chi2_radius", "closed_loop", "constraint_polytope", "contraction_kappas", "covering_radius",
+           "effective_eps_tilde", "find_relation", "gamma_terms", "input_constraint_alphas",
+           "input_feasible_epsilon", "interface_offsets", "is_nonlinear", "is_stabilisable", "relation_from_config",
+           "remove_redundant", "repair_relation", "slope_values", "verify_relation"]

@@ -1,0 +1,94 @@
+"""The two radii a relation is defined with: the chi-square radius of γ2 and the covering
+radius of Ŵ in W (the smallest ε̃ for which R_w holds)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy.stats import chi2
+
+from ..errors import ConfigError, DimensionError, RelationError
+from ..models import Box
+from .linalg import _tilde_matrix
+
+#: Readings of the chi-square radius of γ2.
+CHI2_READINGS = ("sqrt", "literal")
+
+
+def chi2_radius(delta: float, d: int, reading: str = "sqrt") -> float:
+    """Radius c of the noise ball in γ2.
+
+    ``"sqrt"``: c = √χ⁻¹_d(1−δ), so that P{‖ς‖ ≤ c} = 1−δ (correct);
+    ``"literal"``: c = χ⁻¹_d(1−δ) as printed in (4.14).  It exists to reproduce the
+    paper's ε = 0.1509 for the running example; it is conservative only while
+    χ⁻¹_d(1−δ) ≥ √χ⁻¹_d(1−δ), i.e. χ⁻¹_d(1−δ) ≥ 1 (δ ≤ 0.317 for d = 1, δ ≤ 0.607 for
+    d = 2), and is refused beyond.  δ = 0 gives ∞.
+    """
+    if reading not in CHI2_READINGS:
+        raise ConfigError(f"unknown chi-square reading {reading!r}", key="relation.chi2_radius",
+                          fix=f"use one of {CHI2_READINGS}")
+    if not 0.0 <= delta < 1.0:
+        raise ConfigError(f"δ = {delta} is not in [0, 1)", key="relation.delta")
+    if delta == 0.0:
+        return float("inf")
+    q = float(chi2.ppf(1.0 - delta, d))
+    if reading == "literal" and q < 1.0:
+        raise ConfigError(
+            f"the literal chi-square reading c = χ⁻¹_{d}(1−δ) = {q:.4g} is below the correct radius "
+            f"√χ⁻¹_{d}(1−δ) = {np.sqrt(q):.4g} for δ = {delta}: it would under-state γ2",
+            key="relation.chi2_radius", fix="use relation.chi2_radius=sqrt (the correct radius)")
+    return float(np.sqrt(q)) if reading == "sqrt" else q
+
+
+def covering_radius(W: Box, w_hat: np.ndarray, M_tilde=1.0) -> float:
+    """max over w ∈ W of ‖w − Π_w(w)‖_M̃, with Π_w the Euclidean nearest point of Ŵ.
+
+    This is the smallest ε̃ for which (w, Π_w(w)) ∈ R_w holds for every w ∈ W
+    (Definition 4.1, eq. (4.10)).  Ŵ must be a product grid (what
+    :func:`repro.abstraction.input_points` makes) or a single point.  Then the
+    nearest point is the nearest centre per axis, W splits into boxes on which
+    Π_w is constant (cut at W's corners and the midpoints between centres), and
+    the convex norm attains its maximum over each box at a vertex.
+
+    Returns 0 when W is a single point of Ŵ or when Ŵ = W.
+    """
+    w_hat = np.atleast_2d(np.asarray(w_hat, float))
+    p = W.dim
+    if w_hat.shape[1] != p:
+        raise DimensionError(f"Ŵ has dimension {w_hat.shape[1]}, W has {p}", key="abstraction.w")
+    Mt = _tilde_matrix(M_tilde, p)
+    axes = [np.unique(w_hat[:, k]) for k in range(p)]
+    if int(np.prod([a.size for a in axes])) != w_hat.shape[0]:
+        raise RelationError("Ŵ is not a product grid, so the covering radius of R_w is not computed",
+                            key="abstraction.w", fix="give Ŵ as a uniform grid of a box")
+    cuts, nearest = [], []
+    for k, c in enumerate(axes):
+        lo, hi = W.lo[k], W.hi[k]
+        mids = 0.5 * (c[1:] + c[:-1])
+        pts = np.unique(np.concatenate([[lo, hi], mids[(mids > lo) & (mids < hi)]]))
+        if pts.size == 1:                     # a degenerate axis of W
+            cuts.append([(pts[0], pts[0])])
+        else:
+            cuts.append(list(zip(pts[:-1], pts[1:])))
+        nearest.append(c)
+    worst = 0.0
+    for box in itertools.product(*cuts):
+        mid = np.array([0.5 * (a + b) for a, b in box])
+        centre = np.array([nearest[k][np.argmin(np.abs(nearest[k] - mid[k]))] for k in range(p)])
+        for v in itertools.product(*box):
+            e = np.asarray(v, float) - centre
+            worst = max(worst, float(np.sqrt(max(0.0, e @ Mt @ e))))
+    return worst
+
+
+def effective_eps_tilde(eps_tilde: float | None, W: Box, w_hat: np.ndarray, M_tilde=1.0) -> float:
+    """ε̃ of the run: the given value, or the covering radius of Ŵ when ``None``."""
+    if eps_tilde is None:
+        return covering_radius(W, w_hat, M_tilde)
+    value = float(eps_tilde)
+    if not (math.isfinite(value) and value >= 0):
+        raise ConfigError(f"eps_tilde = {eps_tilde} is not a non-negative number", key="relation.eps_tilde",
+                          fix="give ε̃ ≥ 0, or null for the covering radius of Ŵ")
+    return value

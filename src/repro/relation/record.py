@@ -1,0 +1,157 @@
+"""The (ε,δ)-approximate probabilistic relation of Section 4 (eq. (4.9)), as a record.
+
+    R = {(x, x̂) : (x − P x̂)ᵀ M (x − P x̂) ≤ ε²}
+
+A :class:`Relation` carries everything the synthesis and the controller need:
+M, the interface gains K and L, ε, δ, κ, R̃ and the restricted input set Û′.
+:func:`relation_from_config` reads a published one (every shape checked) and
+:func:`check_relation_numbers` refuses numbers that cannot be a relation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import ConfigError, DimensionError, RelationError
+from ..models import Box, Game
+
+
+@dataclass(frozen=True)
+class Relation:
+    """An (ε,δ)-approximate probabilistic relation and its interface.
+
+    Parameters
+    ----------
+    M
+        Weight matrix of the relation, shape (s, s), positive definite.
+    K, L
+        Interface gains of (4.15), shape (m, s); ``L`` is None for linear games.
+    epsilon, delta
+        The relation's ε and δ.
+    kappa
+        The contraction factor κ of Definition 4.2, None when not known.
+    R_tilde
+        Input map R̃ of the interface, shape (m, m̂); None means the default.
+    u_prime
+        The box Û′ that restricts the abstract inputs Û the controller may use.
+    source
+        Where the relation comes from (``"paper_quadrotor"``, ``"sdp"``, ...).
+    verification
+        Margins of every condition of Theorems 4.3 and 4.5 and ``valid``, if checked.
+    R_r
+        The reduced noise matrix R̂_r the relation was established with (eq. (4.17)),
+        None when not recorded (then the reduction's R̂_r is meant).
+    search
+        Statistics of Algorithm 1 (SDPs solved, wall time, κ grid), if searched.
+    """
+
+    M: np.ndarray
+    K: np.ndarray
+    L: np.ndarray | None
+    epsilon: float
+    delta: float
+    kappa: float | None = None
+    R_tilde: np.ndarray | None = None
+    u_prime: Box | None = None
+    source: str = "config"
+    verification: dict[str, Any] | None = field(default=None, compare=False)
+    R_r: np.ndarray | None = field(default=None, compare=False)
+    search: dict[str, Any] | None = field(default=None, compare=False)
+
+    def distance(self, x: np.ndarray, Px_hat: np.ndarray) -> np.ndarray:
+        """‖x − P x̂‖_M for batched points (last axis = coordinates)."""
+        e = np.asarray(x, float) - np.asarray(Px_hat, float)
+        return np.sqrt(np.einsum("...i,ij,...j->...", e, self.M, e))
+
+    def summary(self) -> dict[str, Any]:
+        """The ``relation`` block of results.json."""
+        def arr(a):
+            return None if a is None else np.asarray(a, float).tolist()
+        return {"M": arr(self.M), "K": arr(self.K), "L": arr(self.L),
+                "epsilon": float(self.epsilon), "delta": float(self.delta),
+                "kappa": None if self.kappa is None else float(self.kappa),
+                "R_tilde": arr(self.R_tilde), "source": self.source,
+                "verification": self.verification}
+
+
+def check_relation_numbers(epsilon: float, delta: float, kappa: float | None, M: np.ndarray) -> None:
+    """Refuse, before any work, a relation whose numbers cannot be a relation at all.
+
+    δ ∈ [0, 1), ε > 0 and finite, κ ∈ [0, 1) when given, M finite and exactly symmetric.
+    (Positive definiteness is checked by the verifier, after the repair of a published
+    relation.)
+
+    Raises
+    ------
+    RelationError
+        Naming the key.
+    """
+    if not (math.isfinite(delta) and 0.0 <= delta < 1.0):
+        raise RelationError(f"δ = {delta} is not a probability in [0, 1)", key="relation.delta",
+                            fix="give 0 ≤ δ < 1")
+    if not (math.isfinite(epsilon) and epsilon > 0):
+        raise RelationError(f"ε = {epsilon} is not a positive number", key="relation.epsilon",
+                            fix="give ε > 0")
+    if kappa is not None and not (math.isfinite(kappa) and 0.0 <= kappa < 1.0):
+        raise RelationError(f"κ = {kappa} is not in [0, 1)", key="relation.kappa",
+                            fix="give 0 ≤ κ < 1, or null for the smallest admissible κ")
+    if not np.all(np.isfinite(M)):
+        raise RelationError("M has non-finite entries", key="relation.M")
+    if not np.array_equal(M, M.T):
+        raise RelationError(f"M is not symmetric (max |M − Mᵀ| = {np.max(np.abs(M - M.T)):.3g})",
+                            key="relation.M", fix="give a symmetric positive definite M")
+
+
+def relation_from_config(cfg: Mapping, game: Game | None = None, m_hat: int | None = None) -> Relation:
+    """Build a published relation from a mapping.
+
+    Keys: ``M`` (s×s), ``K`` (m×s), ``L`` (m×s or null), ``epsilon``, ``delta``,
+    ``kappa`` (or null), ``R_tilde`` (m×m̂ or null), ``u_prime`` ``{lo, hi}``
+    (or null), ``source``; optional ``R_r``.  With ``game`` (and ``m_hat``, the
+    reduced input dimension) every shape is checked against the model; nothing is
+    reshaped silently.  :func:`check_relation_numbers` refuses impossible numbers.
+    """
+    def matrix(name: str, rows: int | None, cols: int | None) -> np.ndarray:
+        try:
+            arr = np.asarray(cfg[name], float)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"relation.{name} is not a numeric matrix: {exc}", key=f"relation.{name}",
+                              fix="give it as a nested list of numbers") from None
+        arr = arr.reshape(1, 1) if arr.ndim == 0 else (arr.reshape(1, -1) if arr.ndim == 1 and rows == 1
+                                                       else arr)
+        if arr.ndim != 2 or (rows is not None and arr.shape[0] != rows) or \
+                (cols is not None and arr.shape[1] != cols):
+            want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
+            raise DimensionError(f"relation.{name} has shape {arr.shape}, expected {want}",
+                                 key=f"relation.{name}", fix="check the relation against the model's dimensions")
+        return arr
+
+    for name in ("M", "K", "epsilon"):
+        if cfg.get(name) is None:
+            raise ConfigError(f"a published relation needs {name}", key=f"relation.{name}",
+                              fix="give M, K, epsilon and delta (or use relation=sdp)")
+    s = game.s if game is not None else None
+    m = game.m if game is not None else None
+    M = matrix("M", s, s)
+    s = M.shape[0]
+    if M.shape != (s, s):
+        raise DimensionError(f"relation.M has shape {M.shape}, expected square", key="relation.M")
+    K = matrix("K", m, s)
+    L = None if cfg.get("L") is None else matrix("L", K.shape[0], s)
+    Rt = None if cfg.get("R_tilde") is None else matrix("R_tilde", K.shape[0], m_hat)
+    try:
+        eps = float(cfg["epsilon"])
+        delta = float(cfg.get("delta", 0.0) if cfg.get("delta") is not None else 0.0)
+        kappa = None if cfg.get("kappa") is None else float(cfg["kappa"])
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"epsilon, delta and kappa must be numbers: {exc}", key="relation") from None
+    check_relation_numbers(eps, delta, kappa, M)
+    up = cfg.get("u_prime")
+    R_r = None if cfg.get("R_r") is None else matrix("R_r", None, None)
+    return Relation(M=M, K=K, L=L, epsilon=eps, delta=delta, kappa=kappa,
+                    R_tilde=Rt, u_prime=None if up is None else Box.from_config(up, "relation.u_prime"),
+                    source=str(cfg.get("source", "config")), R_r=R_r)
