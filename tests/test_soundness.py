@@ -213,16 +213,28 @@ def test_repair_scans_because_validity_is_not_monotone():
     assert rec["repaired"] and 6e-4 < rec["M_shift"] < 7e-4
 
 
+HALF_M = "relation.M=[[0.885,0.2747],[0.2747,0.196]]"      # the published M halved: M ⪰ CᵀC fails by 0.275
+
+
+def test_a_too_small_epsilon_is_raised_to_the_smallest_valid_one():
+    """ε = 0.02 (margin −0.916 as given) is not a guarantee of 100 %: ε is raised and recorded."""
+    st = build_setup(compose_experiment("quadrotor_psi3", ["relation.epsilon=0.02", "tracking=none"]))
+    rep = st.repair
+    assert rep["printed_margins"]["sqrt_kappa_le_1_minus_gamma_over_eps"] == pytest.approx(-0.916, abs=1e-3)
+    assert rep["repaired"] and rep["epsilon_printed"] == 0.02 and 0.2911 < rep["epsilon"] < 0.2913
+    assert st.verified and st.relation.epsilon == rep["epsilon"]
+
+
 def test_unrepairable_relation_is_refused_with_margins():
-    cfg = compose_experiment("quadrotor_psi3", ["relation.epsilon=0.02", "tracking=none"])
+    cfg = compose_experiment("quadrotor_psi3", [HALF_M, "tracking=none"])
     with pytest.raises(RelationError) as err:
         build_setup(cfg)
     msg = err.value.describe()
-    assert "sqrt_kappa_le_1_minus_gamma_over_eps (-0.916)" in msg and "allow_unverified" in msg
+    assert "M_succeq_CtC (-0.275)" in msg and "no repair of printing size verifies" in msg and "allow_unverified" in msg
 
 
 def test_allow_unverified_reports_no_guarantee(compose_config, tmp_path):
-    cfg = compose_config(["experiment=quadrotor_psi3", "relation.epsilon=0.02", "relation.allow_unverified=true",
+    cfg = compose_config(["experiment=quadrotor_psi3", HALF_M, "relation.allow_unverified=true",
                           "abstraction.eta=[0.1,0.1]", "initial.x0=[-0.45,0.5]", "initial.x0_hat=null",
                           "spec.horizon=5",
                           "validation.n_runs=200", "validation.latency_steps=0", "tracking=none"])

@@ -243,8 +243,13 @@ def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstractio
     if not ver.get("valid") and require_verified:
         margins = ver.get("margins", {})
         failed = ", ".join(f"{k} ({margins.get(k, float('nan')):.3g})" for k in ver.get("failed", []))
-        msg = (f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
-               + (" even after the repair scan of M and ε" if repair is not None else ""))
+        msg = f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
+        closest = (repair or {}).get("closest_attempt")
+        if repair is not None:
+            msg += " as printed, and no repair of printing size verifies"
+            if closest:
+                msg += (f" (closest: M changed by {closest['t']:.3g} with ε raised to {closest['epsilon']:.4g} "
+                        "still fails " + ", ".join(f"{k} ({v:.3g})" for k, v in closest["margins"].items()) + ")")
         if not bool(cfg.get("allow_unverified", False)):
             raise RelationError(msg + "; no guarantee can be given", key="relation",
                                 fix="fix the relation (or use relation=sdp); relation.allow_unverified=true "
@@ -358,7 +363,7 @@ def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec
     ReproError
         Naming the key (``validation.*``, ``executor.*``, ``resources.*``, the sizes' keys).
     """
-    from .resources import Budget, Sizes, check_memory, check_monte_carlo
+    from .resources import Budget, check_memory, check_monte_carlo
     from .validation import check_settings
 
     syn_cfg = cfg.get("synthesis") or {}
@@ -369,16 +374,35 @@ def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec
         check_settings(val_cfg, cfg.get("executor") or {}, game, spec, store_adversary=store)
     budget = Budget.from_config(cfg.get("resources"))
     grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)
-    dfa = spec.dfa
-    sizes = Sizes(cells=grid.size, inputs=u_hat.shape[0], adversary_inputs=w_hat.shape[0],
-                  state_dim=grid.dim, dfa_states=dfa.n_states,
-                  live_states=int((dfa.can_reach_accepting() & ~dfa.accepting_mask()).sum()),
-                  horizon=spec.horizon, band_widths=band_widths(reduction.game_r, grid),
-                  noise_dim=game.d, adversary_dim=game.p)
-    check_memory(sizes, budget, store_adversary=store, block_size=int(val_cfg.get("block_size", 1000)),
-                 with_monte_carlo=mc)
+    check_memory(run_sizes(reduction.game_r, grid, u_hat, w_hat, spec, game), budget, store_adversary=store,
+                 block_size=int(val_cfg.get("block_size", 1000)), with_monte_carlo=mc)
     if mc:
         check_monte_carlo(int(val_cfg.get("n_runs", 100_000)), spec.horizon, budget)
+
+
+def run_sizes(game_r: Game, grid, u_hat: np.ndarray, w_hat: np.ndarray, spec: Spec, game: Game):
+    """The sizes that drive a run's memory (:class:`repro.resources.Sizes`)."""
+    from .resources import Sizes
+
+    dfa = spec.dfa
+    return Sizes(cells=grid.size, inputs=u_hat.shape[0], adversary_inputs=w_hat.shape[0],
+                 state_dim=grid.dim, dfa_states=dfa.n_states,
+                 live_states=int((dfa.can_reach_accepting() & ~dfa.accepting_mask()).sum()),
+                 horizon=spec.horizon, band_widths=band_widths(game_r, grid), noise_dim=game.d,
+                 adversary_dim=game.p)
+
+
+def check_abstraction_memory(abstraction: Abstraction, spec: Spec, cfg: Mapping, *,
+                             with_monte_carlo: bool = False, game: Game | None = None) -> None:
+    """The memory check of :func:`check_before_work` for an abstraction that is already built."""
+    from .resources import Budget, check_memory
+
+    store = bool((cfg.get("synthesis") or {}).get("store_adversary", True))
+    sizes = run_sizes(abstraction.game, abstraction.grid, abstraction.u_hat, abstraction.w_hat, spec,
+                      game or abstraction.game)
+    check_memory(sizes, Budget.from_config(cfg.get("resources")), store_adversary=store,
+                 block_size=int((cfg.get("validation") or {}).get("block_size", 1000)),
+                 with_monte_carlo=with_monte_carlo)
 
 
 def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:

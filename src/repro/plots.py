@@ -7,6 +7,17 @@ import math
 import numpy as np
 
 
+def _finish(fig, path):
+    """Write the figure to ``path`` (PNG) and close it, or return it open when ``path`` is None."""
+    if path is None:
+        return fig
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, format="png")
+    plt.close(fig)
+    return str(path)
+
+
 def _letter_intervals(spec, y_lo: float, y_hi: float):
     """(letter name, [(lo, hi), ...]) for scalar labellings, intervals clipped to the plot range."""
     out = []
@@ -74,9 +85,7 @@ def plot_trajectories(result, spec, path, *, dt: float | None = None, title: str
                  f"P_e = {100 * s['p']:.2f} % ({s['adversary']})", fontsize=9)
     ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     fig.tight_layout()
-    fig.savefig(path, format="png")
-    plt.close(fig)
-    return str(path)
+    return _finish(fig, path)
 
 
 def plot_phase(result, spec, path, *, title: str | None = None) -> str:
@@ -119,6 +128,43 @@ def plot_phase(result, spec, path, *, title: str | None = None) -> str:
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     fig.tight_layout()
-    fig.savefig(path, format="png")
-    plt.close(fig)
-    return str(path)
+    return _finish(fig, path)
+
+
+def plot_values(V: np.ndarray, states, centers, path=None):
+    """Heatmaps (2-D grids) or curves (1-D) of V_H per DFA state; states constant on the grid are skipped.
+
+    Returns the figure (and writes a PNG when ``path`` is given).  Grids of more than two
+    axes show the slice through the middle cell of the later axes.
+    """
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    V = np.asarray(V)
+    states = [str(q) for q in states]
+    show = [i for i in range(len(states)) if not np.all(V[i] == V[i].flat[0])] or list(range(len(states)))
+    if V.ndim > 3:
+        V = V[(slice(None), slice(None), slice(None)) + tuple(n // 2 for n in V.shape[3:])]
+    fig, axes = plt.subplots(1, len(show), figsize=(3.2 * len(show), 3.0), squeeze=False, sharey=True,
+                             constrained_layout=True)
+    im = None
+    for ax, i in zip(axes[0], show):
+        if V.ndim == 3:
+            c0, c1 = centers[0], centers[1]
+            im = ax.imshow(V[i].T, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
+                           extent=[c0[0], c0[-1], c1[0], c1[-1]])
+            ax.set_xlabel("x̂₁")
+            if ax is axes[0][0]:
+                ax.set_ylabel("x̂₂")
+        else:
+            ax.plot(centers[0], V[i])
+            ax.set_ylim(-0.02, 1.02)
+            ax.set_xlabel("x̂")
+        ax.set_title(f"V_H(·, {states[i]})", fontsize=9)
+    if im is not None:
+        fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

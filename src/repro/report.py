@@ -115,34 +115,13 @@ def _heatmaps(run_dir: Path, name: str, out: Path) -> Path | None:
     vals = run_dir / "values.npz"
     if not vals.exists():
         return None
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import plot_values
 
-    data = np.load(vals)
-    V, Q = data["V"], [str(q) for q in data["Q"]]
-    show = [i for i in range(len(Q)) if not (np.all(V[i] == V[i].flat[0]))] or list(range(len(Q)))
-    fig, axes = plt.subplots(1, len(show), figsize=(3.2 * len(show), 3.0), squeeze=False,
-                             sharey=True, constrained_layout=True)
-    for ax, i in zip(axes[0], show):
-        if V.ndim == 3:
-            c0, c1 = data["centers_0"], data["centers_1"]
-            im = ax.imshow(V[i].T, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
-                           extent=[c0[0], c0[-1], c1[0], c1[-1]])
-            ax.set_xlabel("x̂₁")
-            if ax is axes[0][0]:
-                ax.set_ylabel("x̂₂")
-        else:
-            ax.plot(data["centers_0"], V[i])
-            ax.set_ylim(-0.02, 1.02)
-            ax.set_xlabel("x̂")
-            im = None
-        ax.set_title(f"V_H(·, {Q[i]})", fontsize=9)
-    if V.ndim == 3 and im is not None:
-        fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    with np.load(vals, allow_pickle=False) as data:
+        V, Q = data["V"], [str(q) for q in data["Q"]]
+        centers = [data[f"centers_{k}"] for k in range(V.ndim - 1)]
     path = out / f"{name}_values.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_values(V, Q, centers, path)
     return path
 
 

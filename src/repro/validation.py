@@ -217,6 +217,7 @@ class MonteCarloResult:
     executor: str = "loky"
     n_jobs: int = 1
     meta: dict[str, Any] = field(default_factory=dict)
+    _spec: Any = field(default=None, repr=False, compare=False)
 
     @property
     def hits(self) -> int:
@@ -236,6 +237,42 @@ class MonteCarloResult:
     def interval(self, level: float = 0.99) -> tuple[float, float]:
         """Clopper–Pearson interval of P_e."""
         return clopper_pearson(self.successes, self.n_runs, level)
+
+    @property
+    def ci_low(self) -> float:
+        """Lower end of the 99 % Clopper–Pearson interval of P_e."""
+        return self.interval()[0]
+
+    @property
+    def ci_high(self) -> float:
+        """Upper end of the 99 % Clopper–Pearson interval of P_e."""
+        return self.interval()[1]
+
+    def to_pandas(self):
+        """Per time step k: realisations first reaching F, first leaving the region, unrelated (x, x̂).
+
+        A ``pandas.DataFrame`` indexed by k = 0..H with columns ``first_hit``, ``first_exit``,
+        ``unrelated`` and ``still_undecided`` (realisations that have not reached F by k);
+        ``.attrs`` holds the summary.
+        """
+        import pandas as pd
+
+        H = self.horizon
+        first_hit = self.hit_histogram[:H + 1]
+        df = pd.DataFrame({"first_hit": first_hit, "first_exit": self.phi_histogram[:H + 1],
+                           "unrelated": self.breach_count,
+                           "still_undecided": self.n_runs - np.cumsum(first_hit)},
+                          index=pd.RangeIndex(H + 1, name="k"))
+        df.attrs.update(self.summary())
+        return df
+
+    def plot(self, path=None, **kw):
+        """The kept sample output trajectories (a phase plot for 2-D outputs); returns the figure."""
+        from .plots import plot_trajectories
+
+        if self._spec is None:
+            raise ValueError("this result does not know its property; use repro.plots.plot_trajectories")
+        return plot_trajectories(self, self._spec, path, **kw)
 
     @property
     def breaches_per_step(self) -> float:
@@ -416,7 +453,7 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
         realisations_with_faults=int(sum(p["faulty"] for p in parts)),
         breach_count=sum(p["breach"] for p in parts), new_breach=sum(p["new"] for p in parts),
         related_count=sum(p["rel"] for p in parts), outcome_digest=digest, samples=samples,
-        executor=backend, n_jobs=workers,
+        executor=backend, n_jobs=workers, _spec=spec,
         meta={"x0": x0.tolist(), "x0_hat_cell": cell0, "n_chunks": len(chunks),
               "simulation_seconds": float(sum(p["seconds"] for p in parts))})
     if latency_steps:

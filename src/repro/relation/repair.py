@@ -13,9 +13,10 @@ from .record import Relation
 
 #: The repair scan of :func:`repair_relation` (sizes of change t, 100 per decade).
 REPAIR_GRID = np.concatenate([[0.0], np.geomspace(1e-8, 1e-1, 701)])
-#: Largest repairs, the size of printing precision: M·(1 + t) with t ≤ 1e-2, M + t·I with
-#: t ≤ 0.1·max|M_ij|, ε raised by at most 1 %.
-REPAIR_MAX_SCALE, REPAIR_MAX_SHIFT, REPAIR_MAX_EPS = 1e-2, 0.1, 1e-2
+#: Largest changes of M, the size of printing precision: M·(1 + t) with t ≤ 1e-2, M + t·I with
+#: t ≤ 0.1·max|M_ij|.  ε is raised as far as needed (to the smallest ε the candidate supports):
+#: the relation's M, K, L then hold for this grid and these inputs with that ε.
+REPAIR_MAX_SCALE, REPAIR_MAX_SHIFT = 1e-2, 0.1
 
 
 def repair_relation(relation: Relation, verify, *, grid: np.ndarray = REPAIR_GRID
@@ -26,9 +27,10 @@ def repair_relation(relation: Relation, verify, *, grid: np.ndarray = REPAIR_GRI
     is not monotone in t): M·(1 + t) when the printed M is positive definite, M + t·I
     when it is not (t > −λ_min(M)); for each, the printed ε, else the smallest ε the
     candidate supports (``epsilon_min`` of the verifier, times 1 + 1e-9) when that is
-    larger.  ε is never lowered.  Only changes of the size of printing precision are
-    tried (:data:`REPAIR_MAX_SCALE`, :data:`REPAIR_MAX_SHIFT` relative to max|M_ij|,
-    :data:`REPAIR_MAX_EPS`): a relation that needs more is not a rounding of a valid one.
+    larger.  ε is never lowered; raising it is reported (``epsilon_printed`` → ``epsilon``).
+    M is changed only by the size of printing precision (:data:`REPAIR_MAX_SCALE`,
+    :data:`REPAIR_MAX_SHIFT` relative to max|M_ij|): an M that needs more is not a
+    rounding of a valid one.
 
     Parameters
     ----------
@@ -57,6 +59,7 @@ def repair_relation(relation: Relation, verify, *, grid: np.ndarray = REPAIR_GRI
     shift = not lam > 0
     unit = float(np.max(np.abs(M0))) if shift else 1.0
     limit = REPAIR_MAX_SHIFT if shift else REPAIR_MAX_SCALE
+    closest: dict[str, Any] | None = None     # the candidate that fails the fewest conditions
     for t_rel in grid[grid <= limit]:
         t = t_rel * unit
         if shift and not t > -lam:
@@ -66,14 +69,16 @@ def repair_relation(relation: Relation, verify, *, grid: np.ndarray = REPAIR_GRI
         ver = verify(cand)
         if not ver["valid"]:
             need = ver.get("epsilon_min")
-            if need is None or not np.isfinite(need) or need * (1 + 1e-9) <= eps0 \
-                    or need * (1 + 1e-9) > eps0 * (1 + REPAIR_MAX_EPS):
-                continue
-            cand = replace(cand, epsilon=float(need * (1 + 1e-9)))
-            ver = verify(cand)
+            if need is not None and np.isfinite(need) and need * (1 + 1e-9) > eps0:
+                cand = replace(cand, epsilon=float(need * (1 + 1e-9)))
+                ver = verify(cand)
             if not ver["valid"]:
+                if closest is None or len(ver["failed"]) < len(closest["failed"]):
+                    closest = {"failed": list(ver["failed"]), "epsilon": float(cand.epsilon), "t": float(t),
+                               "margins": {k: float(ver["margins"][k]) for k in ver["failed"]}}
                 continue
         record.update(epsilon=float(cand.epsilon), M_scale=1.0 if shift else float(1.0 + t),
                       M_shift=float(t) if shift else 0.0, repaired=True)
         return replace(cand, verification=ver), record
+    record["closest_attempt"] = closest
     return replace(relation, verification=printed), record
