@@ -1,0 +1,5 @@
+# The zones on the safe box itself (outside it the property is already violated), the walls over ±5σ
+# of their noise around the operating point (x3, x4) ≈ (33, 33); 40 × 40 × 10 × 10 cells.
+region: {lo: [19.5, 19.5, 31.0, 31.5], hi: [20.5, 20.5, 35.0, 34.5]}
+eta: [0.025, 0.025, 0.4, 0.3]
+u: {lo: [15.75], hi: [21.25], eta: [0.5]}
