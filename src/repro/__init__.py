@@ -9,7 +9,7 @@ From Python, in three lines::
 See :class:`Problem`, :class:`Solution`, :func:`run` and the README.
 """
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 from .abstraction import Abstraction
 from .automata import Spec

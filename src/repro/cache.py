@@ -75,7 +75,7 @@ def fingerprint(obj: Any) -> Any:
 
 def content_key(*parts: Any) -> str:
     """SHA-256 of the canonical JSON of the :func:`fingerprint` of ``parts`` (and the package version)."""
-    from . import __version__
+    from ._version import __version__
 
     text = json.dumps([VERSION, __version__, *(fingerprint(p) for p in parts)], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
