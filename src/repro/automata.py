@@ -410,6 +410,8 @@ class Spec:
         ``"satisfaction"`` (F = good prefixes) or ``"violation"`` (F = bad prefixes).
     phi_letter
         Index of the letter that labels the absorbing state φ.
+    formula
+        The LTLf formula the DFA was translated from (:mod:`repro.ltlf`), if any.
     """
 
     name: str
@@ -419,6 +421,7 @@ class Spec:
     problem: str
     phi_letter: int
     description: str = ""
+    formula: str | None = None
 
     def neighbourhood(self, y_hat: np.ndarray, eps: float) -> np.ndarray:
         """Q'_ε as a mask of shape ``(n_points, |Q|, |Q|)``: [i, q, q'] = q' ∈ Q'_ε(x̂'_i, q).
@@ -451,7 +454,8 @@ class Spec:
         ----------
         cfg
             The block (``problem``, ``horizon``, ``states``, ``initial``, ``accepting``,
-            ``labels``, ``transitions``, optional ``phi_letter``).
+            ``labels``, ``transitions``, optional ``phi_letter``), or ``atoms`` and an LTLf
+            ``formula`` instead of the DFA and its labels (:func:`repro.ltlf.spec_from_formula`).
         output_dim
             The number of outputs q of the model (rows of C).  Every region must have q
             sides.  The old key ``output_dim`` is accepted when it agrees with it.
@@ -465,6 +469,9 @@ class Spec:
             raise SpecError(f"spec.output_dim = {given} but the model's C has {output_dim} rows",
                             key="spec.output_dim", fix="drop spec.output_dim: it is taken from C")
         q = int(output_dim if output_dim is not None else (given if given is not None else 1))
+        if cfg.get("formula") is not None:
+            from .ltlf import spec_from_formula
+            return spec_from_formula(cfg, q, problem)
         labelling = Labelling.from_config(cfg["labels"], q)
         dfa_cfg = dict(cfg)
         dfa_cfg["letters"] = list(labelling.letters)

@@ -74,6 +74,8 @@ class SpecSchema:
     phi_letter: Optional[str] = None
     transitions: Dict[str, Any] = field(default_factory=dict)
     output_dim: Optional[int] = None   # deprecated: the output dimension is taken from C
+    atoms: Dict[str, Any] = field(default_factory=dict)   # with formula: {name: region | [region, …]}
+    formula: Optional[str] = None      # LTLf over the atoms (repro.ltlf) instead of states/labels/transitions
 
 
 @dataclass
