@@ -22,6 +22,7 @@ import numpy as np
 
 from .abstraction import Abstraction, abstraction_from_config, abstraction_inputs, band_widths
 from .automata import Spec
+from .dfa_ops import dfa_record, to_dot
 from .errors import ConfigError, InitialStateError, RelationError
 from .models import Box, Game
 from .reduction import Reduction, reduction_from_config
@@ -616,7 +617,7 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
     sizes = {"states": abstraction.n_states, "inputs": int(abstraction.u_hat.shape[0]),
              "inputs_all": int(abstraction.u_hat_all.shape[0]),
              "adversary_inputs": int(abstraction.w_hat.shape[0]),
-             "dfa_states": spec.dfa.n_states, "horizon": spec.horizon,
+             "dfa_states": spec.dfa.n_states, "dfa_letters": len(spec.dfa.letters), "horizon": spec.horizon,
              "kernel_band_entries": abstraction.kernel.band_entries,
              "policy_entries": int(result.policy.size),
              "adversary_entries": 0 if result.adversary is None else int(result.adversary.size)}
@@ -652,6 +653,7 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
         "memory_gib": memory,
         "timings_s": {k: round(v, 4) for k, v in timer.seconds.items()},
         "relation": rel,
+        "dfa": dfa_record(spec),
     }
     if cert.paper is not None:
         record["guarantee_paper_operator"] = cert.paper.guarantee(float(cert.paper.V[init.q0_bar, init.cell]))
@@ -692,11 +694,23 @@ def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spe
             from .plots import plot_trajectories
             out.save_figure("trajectories.png", lambda path: plot_trajectories(
                 mc, spec, path, title=f"{results['experiment']}: {spec.name}"))
+        if "dfa" in results:
+            out.write("dfa.dot", to_dot(results["dfa"], spec.name).encode())
         out.write("results.json", json_bytes(results))
 
 
 def _json_default(obj: Any) -> Any:
     return json_default(obj)
+
+
+def dfa_summary_lines(results: Mapping) -> list[str]:
+    """The automaton's size (and its formula) for the run summary."""
+    dfa = results.get("dfa")
+    if not dfa:
+        return []
+    source = f", from the formula {dfa['formula']!r}" if dfa.get("formula") else ""
+    return [f"DFA: {len(dfa['states'])} states, {len(dfa['letters'])} letters"
+            f"{' (minimal)' if dfa.get('minimal') else ' (not minimal)'}, F = {dfa['accepts']}{source}"]
 
 
 def summary_lines(results: Mapping) -> list[str]:
@@ -711,6 +725,7 @@ def summary_lines(results: Mapping) -> list[str]:
         f"|Û′| = {results['sizes']['inputs']}, |Ŵ| = {results['sizes']['adversary_inputs']}",
         f"relation {rel['source']}: ε = {results['epsilon']:.6g}, δ = {results['delta']:.4g}, "
         f"verified at zero tolerance: {ver.get('valid')}",
+        *dfa_summary_lines(results),
     ]
     if repair and repair.get("repaired"):
         lines.append(f"  repaired (as printed it fails {', '.join(repair['printed_failed'])}): "

@@ -122,3 +122,74 @@ def plot_phase(result, spec, path, *, title: str | None = None) -> str:
     fig.savefig(path, format="png")
     plt.close(fig)
     return str(path)
+
+
+def dfa_layout(record) -> dict[str, tuple[float, float]]:
+    """Positions of a DFA's states on a circle, q0 on the left, then clockwise in breadth-first order.
+
+    On a circle a straight or slightly bent edge never crosses a third state.
+    """
+    order = [record["initial"]]
+    for src in order:
+        for dst in record["transitions"][src].values():
+            if dst not in order:
+                order.append(dst)
+    order += [s for s in record["states"] if s not in order]
+    n = len(order)
+    radius = max(1.0, n / 4.0)
+    return {s: (round(radius * math.cos(math.pi - 2 * math.pi * k / n), 9),
+                round(radius * math.sin(math.pi - 2 * math.pi * k / n), 9)) for k, s in enumerate(order)}
+
+
+def draw_dfa(record, path, *, title: str | None = None) -> str:
+    """Draw a DFA (a :func:`repro.dfa_ops.dfa_record`) as PNG with networkx and matplotlib.
+
+    Accepting states have a double ring, the initial state an incoming arrow; each edge is
+    labelled with its letters.  No graphviz binary is needed.
+    """
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    import networkx as nx
+
+    from .dfa_ops import edge_labels
+
+    edges = edge_labels(record)
+    graph = nx.DiGraph()
+    graph.add_nodes_from(record["states"])
+    graph.add_edges_from(edges)
+    pos = dfa_layout(record)
+    reach_x = max(abs(x) for x, _ in pos.values()) + 0.8
+    reach_y = max(abs(y) for _, y in pos.values()) + 0.8
+    fig, ax = plt.subplots(figsize=(1.0 + 2.4 * reach_x, 1.4 + 2.4 * reach_y), dpi=130)
+    accepting = set(record["accepting"])
+    nx.draw_networkx_nodes(graph, pos, ax=ax, node_size=900, node_color="white", edgecolors="black")
+    nx.draw_networkx_nodes(graph, pos, nodelist=[s for s in record["states"] if s in accepting], ax=ax,
+                           node_size=600, node_color="white", edgecolors="black")
+    nx.draw_networkx_labels(graph, pos, ax=ax, font_size=10)
+    n_letters = len(record["letters"])
+    labels = {e: "any" if len(v) == n_letters else ", ".join(v) for e, v in edges.items()}
+    loops = [e for e in edges if e[0] == e[1]]
+    arcs = [e for e in edges if e[0] != e[1]]
+    style = "arc3,rad=0.12"        # reversed edges bend to opposite sides
+    nx.draw_networkx_edges(graph, pos, edgelist=arcs, ax=ax, node_size=900, arrows=True, arrowsize=14,
+                           connectionstyle=style)
+    nx.draw_networkx_edge_labels(graph, pos, edge_labels={e: labels[e] for e in arcs}, ax=ax, font_size=7,
+                                 node_size=900, connectionstyle=style, rotate=False, label_pos=0.4,
+                                 bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.85})
+    nx.draw_networkx_edges(graph, pos, edgelist=loops, ax=ax, node_size=900, arrows=True, arrowsize=12)
+    for src, _ in loops:
+        x, y = pos[src]
+        ax.annotate(labels[(src, src)], xy=(x, y), xytext=(0, 34), textcoords="offset points", ha="center",
+                    va="bottom", fontsize=7)
+    x0, y0 = pos[record["initial"]]
+    ax.annotate("", xy=(x0 - 0.1, y0), xytext=(x0 - 0.4, y0),
+                arrowprops={"arrowstyle": "-|>", "color": "black"})
+    ax.set_title(title or (record.get("formula") or ""), fontsize=9)
+    ax.set_xlim(-reach_x, reach_x)
+    ax.set_ylim(-reach_y, reach_y)
+    ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    plt.close(fig)
+    return str(path)

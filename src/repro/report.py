@@ -201,6 +201,29 @@ def _soundness_section(records: Mapping[str, Mapping]) -> list[str]:
     return lines + [""]
 
 
+def _dfa_section(records: Mapping[str, Mapping], figs: Path) -> list[str]:
+    """Each experiment's automaton: its size, formula, DOT text and a drawing (networkx + matplotlib)."""
+    from .dfa_ops import to_dot
+    from .plots import draw_dfa
+
+    md: list[str] = []
+    for exp, rec in records.items():
+        dfa = rec["results"].get("dfa")
+        if not dfa:
+            continue
+        if not md:
+            md = ["## Specifications: the DFAs", ""]
+        spec = rec["results"].get("spec", exp)
+        (figs / f"{exp}_dfa.dot").write_text(to_dot(dfa, str(spec)))
+        png = draw_dfa(dfa, figs / f"{exp}_dfa.png", title=f"{spec}: {dfa.get('formula') or 'hand-written DFA'}")
+        formula = f", from the formula `{dfa['formula']}`" if dfa.get("formula") else ""
+        md += [f"### {exp}: {spec}", "",
+               f"{len(dfa['states'])} states{' (minimal)' if dfa.get('minimal') else ''}, "
+               f"{len(dfa['letters'])} letters, F = {dfa['accepts']}{formula} "
+               f"([DOT](figures/{exp}_dfa.dot)).", "", f"![{exp} DFA](figures/{Path(png).name})", ""]
+    return md
+
+
 def _copy(src: Path, dst: Path) -> Path | None:
     if not src.exists():
         return None
@@ -294,6 +317,7 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
     if mem:
         md += [_md_table(pd.DataFrame(mem)), ""]
 
+    md += _dfa_section(records, figs)
     md += ["## Figures", ""]
     for exp, rec in records.items():
         run_dir = Path(rec["run_dir"]) if rec.get("run_dir") else None

@@ -1,0 +1,91 @@
+"""The paper's properties ψ1, ψ2, ψ3, ψ and ψ′ written as formulas (``spec=<name>_formula``).
+
+Each formula's minimal DFA is proven language-equivalent to the hand-written DFA of
+``conf/spec/<name>.yaml`` by a product search over the common refinement of the two
+partitions of Y (exact interval geometry), and both give the same values: on a coarsened
+grid here by default (the running example and the comparison system at their full size,
+which is small), at the paper's full size for the quadrotor in the slow test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from repro.automata import Spec
+from repro.dfa_ops import equivalence
+from repro.pipeline import build_setup, run_experiment
+from repro.synthesis import synthesize
+
+#: spec name → the experiment that uses it, the formula's minimal DFA size, the overrides of the
+#: coarsened run (the running example and the comparison system are small already).
+CASES = {
+    "psi1": ("quadrotor_psi1", 2, ["abstraction.eta=[0.1,0.1]", "spec.horizon=300"]),
+    "psi2": ("quadrotor_psi2", 3, ["abstraction.eta=[0.1,0.1]"]),
+    "psi3": ("quadrotor_psi3", 6, ["abstraction.eta=[0.1,0.1]"]),
+    "psi": ("running_example_psi", 4, []),
+    "psi_prime": ("compare_haesaert", 3, []),
+}
+TOL = 1e-12
+
+
+def _cfg(compose_config, name: str, formula: bool, extra=()) -> dict:
+    experiment = CASES[name][0]
+    spec = [f"spec={name}_formula"] if formula else []
+    cfg = compose_config([f"experiment={experiment}", *spec, "validation.enabled=false", *extra])
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_formula_is_language_equivalent_to_the_hand_written_dfa(name, compose_config):
+    hand_cfg = _cfg(compose_config, name, False)
+    form_cfg = _cfg(compose_config, name, True)
+    assert "formula" in form_cfg["spec"] and "formula" not in hand_cfg["spec"]
+    q = np.atleast_2d(np.asarray(hand_cfg["model"]["C"], float)).shape[0]
+    hand = Spec.from_config(hand_cfg["spec"], output_dim=q)
+    form = Spec.from_config(form_cfg["spec"], output_dim=q)
+    assert form.dfa.n_states == CASES[name][1]
+    assert (form.problem, form.horizon) == (hand.problem, hand.horizon)
+    res = equivalence(hand, form)
+    assert res.equivalent, res.counterexample
+    # φ's letters lie in one refined letter: the outside of the region is the same set for both
+    assert (hand.labelling.letters[hand.phi_letter], form.labelling.letters[form.phi_letter]) in res.refined_letters
+
+
+def _initial_values(setup, spec, result) -> np.ndarray:
+    """V_H(x̂, τ(q0, L(ĥ(x̂)))) on every cell: the value of starting there."""
+    ab = setup.abstraction
+    y = ab.centers @ np.atleast_2d(ab.game.C).T
+    letters = spec.labelling.label(y if spec.labelling.q > 1 else y[:, 0])
+    q0 = spec.dfa.delta[spec.dfa.initial, letters]
+    return result.V[q0, np.arange(len(q0))]
+
+
+def _same_values(compose_config, name: str, extra) -> float:
+    hand_cfg = _cfg(compose_config, name, False, extra)
+    setup = build_setup(hand_cfg)
+    form = Spec.from_config(_cfg(compose_config, name, True, extra)["spec"], output_dim=setup.game.q)
+    rel = setup.relation
+    out = []
+    for spec in (setup.spec, form):
+        res = synthesize(setup.abstraction, spec, rel.epsilon, rel.delta, store_adversary=False, progress=False)
+        out.append(_initial_values(setup, spec, res))
+    assert out[0].min() < out[0].max()               # the comparison is not between constants
+    return float(np.abs(out[0] - out[1]).max())
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_formula_gives_the_same_values_on_a_coarse_grid(name, compose_config):
+    assert _same_values(compose_config, name, CASES[name][2]) <= TOL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["psi1", "psi2", "psi3", "psi"])
+def test_formula_gives_the_same_guarantee_at_full_size(name, compose_config, tmp_path):
+    hand = run_experiment(_cfg(compose_config, name, False), tmp_path / "hand")
+    form = run_experiment(_cfg(compose_config, name, True), tmp_path / "formula")
+    for key in ("guarantee", "guarantee_best", "value"):
+        assert abs(hand[key] - form[key]) <= TOL, (key, hand[key], form[key])
+    assert form["dfa"]["formula"] and form["dfa"]["minimal"]
+    assert form["sizes"]["dfa_states"] == CASES[name][1]
