@@ -39,3 +39,22 @@ def test_bad_formula_exits_2_with_the_key(override, key, message, tmp_path):
                     f"hydra.run.dir={tmp_path / 'bad'}"], tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert f"[{key}]" in proc.stderr and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_report_draws_each_dfa(tmp_path):
+    from repro.automata import Spec
+    from repro.dfa_ops import dfa_record
+    from repro.report import build_report
+
+    small = Spec.from_config(dict(name="reach_avoid", problem="satisfaction", horizon=5, formula="safe U goal",
+                                  atoms={"goal": "[-0.3, 0.3]", "safe": "[-0.8, 0.8]"}))
+    large = Spec.from_config(dict(name="big", problem="satisfaction", horizon=5, formula="F[40,40] goal",
+                                  atoms={"goal": "[-0.3, 0.3]"}))
+    records = {name: {"results": {"spec": s.name, "dfa": dfa_record(s)}, "run_dir": None}
+               for name, s in (("small", small), ("large", large))}
+    paths = build_report(records, tmp_path)
+    md = paths["md"].read_text()
+    assert "## Specifications: the DFAs" in md and "from the formula `safe U goal`" in md
+    assert (tmp_path / "figures" / "small_dfa.png").stat().st_size > 1000
+    assert (tmp_path / "figures" / "small_dfa.dot").read_text().count("->") == 1 + 5   # start arrow + 5 edges
+    assert not (tmp_path / "figures" / "large_dfa.png").exists() and "Too many states" in md

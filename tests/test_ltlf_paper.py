@@ -83,8 +83,10 @@ def test_formula_gives_the_same_values_on_a_coarse_grid(name, compose_config):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["psi1", "psi2", "psi3", "psi"])
 def test_formula_gives_the_same_guarantee_at_full_size(name, compose_config, tmp_path):
+    # the hand-written run is test_paper_quadrotor's (same config: one synthesis, cached per session)
     hand = run_experiment(_cfg(compose_config, name, False), tmp_path / "hand")
-    form = run_experiment(_cfg(compose_config, name, True), tmp_path / "formula")
+    lean = ["synthesis.store_adversary=false", "synthesis.save_policy=false"]   # no Monte Carlo here
+    form = run_experiment(_cfg(compose_config, name, True, lean), tmp_path / "formula")
     for key in ("guarantee", "guarantee_best", "value"):
         assert abs(hand[key] - form[key]) <= TOL, (key, hand[key], form[key])
     assert form["dfa"]["formula"] and form["dfa"]["minimal"]

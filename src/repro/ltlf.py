@@ -56,8 +56,6 @@ from .errors import SpecError
 class Formula:
     """Base class of LTLf formulas (immutable, hashable, compared by structure)."""
 
-    __slots__ = ()
-
 
 def _wrap(f: "Formula") -> str:
     return str(f) if isinstance(f, (Const, Atom, Not, Next, WeakNext, Eventually, Always)) else f"({f})"

@@ -30,6 +30,8 @@ from scipy.stats import norm
 from .io import read_run
 
 PACKAGE_CLAIMS = Path(__file__).parent / "data" / "claims.yaml"
+#: DFAs with more states are listed in the report (with their DOT file) but not drawn.
+MAX_DRAWN_STATES = 30
 
 
 def claims_path() -> Path:
@@ -215,12 +217,17 @@ def _dfa_section(records: Mapping[str, Mapping], figs: Path) -> list[str]:
             md = ["## Specifications: the DFAs", ""]
         spec = rec["results"].get("spec", exp)
         (figs / f"{exp}_dfa.dot").write_text(to_dot(dfa, str(spec)))
-        png = draw_dfa(dfa, figs / f"{exp}_dfa.png", title=f"{spec}: {dfa.get('formula') or 'hand-written DFA'}")
         formula = f", from the formula `{dfa['formula']}`" if dfa.get("formula") else ""
         md += [f"### {exp}: {spec}", "",
                f"{len(dfa['states'])} states{' (minimal)' if dfa.get('minimal') else ''}, "
                f"{len(dfa['letters'])} letters, F = {dfa['accepts']}{formula} "
-               f"([DOT](figures/{exp}_dfa.dot)).", "", f"![{exp} DFA](figures/{Path(png).name})", ""]
+               f"([DOT](figures/{exp}_dfa.dot)).", ""]
+        if len(dfa["states"]) <= MAX_DRAWN_STATES:
+            png = draw_dfa(dfa, figs / f"{exp}_dfa.png",
+                           title=f"{spec}: {dfa.get('formula') or 'hand-written DFA'}")
+            md += [f"![{exp} DFA](figures/{Path(png).name})", ""]
+        else:
+            md += ["(Too many states to draw legibly; the DOT file has them all.)", ""]
     return md
 
 
