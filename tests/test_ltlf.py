@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import math
 import re
@@ -356,11 +357,13 @@ def _ltlf2dfa_text(f) -> str:
 
 
 def _mona_dfa(dot: str, alphabet):
-    """The DFA of ltlf2dfa's DOT output over our valuations (guards are DNFs of literals)."""
+    """The DFA of ltlf2dfa's DOT output over our valuations (guards are DNFs of literals, like
+    ``(a & ~b) | (b & ~a)``)."""
     accepting = set(re.search(r"node \[shape = doublecircle\];([^\n]*)", dot).group(1).replace(";", " ").split())
     edges = re.findall(r"^\s*(\d+) -> (\d+) \[label=\"([^\"]*)\"\];", dot, flags=re.M)
 
     def guard(text, letter):
+        text = text.replace("(", "").replace(")", "")
         return any(all((lit[1:] not in letter) if lit.startswith("~") else (lit == "true" or lit in letter)
                        for lit in (t.strip() for t in conj.split("&"))) for conj in text.split("|"))
 
@@ -378,10 +381,12 @@ NO_BOUNDS = st.deferred(lambda: formulas(3).filter(lambda f: "[" not in str(f) a
 
 
 @pytest.mark.skipif(shutil.which("mona") is None, reason="MONA is not on PATH (ltlf2dfa needs it)")
+@pytest.mark.skipif(importlib.util.find_spec("ltlf2dfa") is None, reason="ltlf2dfa is not installed")
 @settings(max_examples=40, deadline=None)
 @given(formula=NO_BOUNDS)
 def test_agrees_with_ltlf2dfa(formula):
-    l2d = pytest.importorskip("ltlf2dfa.parser.ltlf", reason="ltlf2dfa is not installed")
+    """Our minimal DFA and MONA's (through ltlf2dfa) accept the same non-empty traces."""
+    import ltlf2dfa.parser.ltlf as l2d
     atoms = sorted({a for a in ATOMS if re.search(rf"\b{a}\b", str(formula))})
     alphabet = [frozenset(s) for r in range(len(atoms) + 1) for s in itertools.combinations(atoms, r)]
     ours = translate(formula, alphabet)
