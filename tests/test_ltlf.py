@@ -210,6 +210,16 @@ def test_reach_avoid_spec_of_the_issue():
         {int(spec.dfa.delta[0, 0]), int(spec.dfa.delta[0, 1])})
 
 
+def test_omegaconf_blocks_are_read_like_plain_ones():
+    from omegaconf import OmegaConf
+
+    cfg = dict(name="t", problem="satisfaction", horizon=4, formula="F goal",
+               atoms={"goal": ["[-0.3, -0.1]", "[0.1, 0.3]"]})
+    spec = Spec.from_config(OmegaConf.create(cfg), output_dim=1)
+    assert spec.dfa.n_states == 2
+    assert [region_text(r) for r in spec.labelling.regions[0]] == ["[-0.3, -0.1]", "[0.1, 0.3]"]
+
+
 def test_boxes_for_two_outputs():
     spec = _spec("!obstacle U target", atoms={"target": "[1, 2] x [1, 2]", "obstacle": "[0, 0.5] x [-1, 3]"},
                  q=2)
@@ -227,16 +237,16 @@ def test_violation_uses_the_negated_formula():
     assert accepts(spec.dfa, [words["{safe}"], words["{}"], words["{safe}"]])   # a bad prefix, for good
 
 
-@pytest.mark.parametrize("formula,problem,fits", [
-    ("G safe", "satisfaction", "fits problem: violation"),
-    ("F goal", "violation", "fits problem: satisfaction"),
-    ("F G goal", "satisfaction", "neither co-safe nor safe"),
-    ("X X N false", "satisfaction", "neither"),
+@pytest.mark.parametrize("formula,problem,key,fits", [
+    ("G safe", "satisfaction", "spec.problem", "fits problem: violation"),
+    ("F goal", "violation", "spec.problem", "fits problem: satisfaction"),
+    ("F G goal", "satisfaction", "spec.formula", "neither co-safe nor safe"),
+    ("X X N false", "satisfaction", "spec.formula", "neither"),
 ])
-def test_languages_not_closed_under_extension_are_refused(formula, problem, fits):
+def test_languages_not_closed_under_extension_are_refused(formula, problem, key, fits):
     with pytest.raises(SpecError, match="not closed under extension") as err:
         _spec(formula, problem)
-    assert err.value.key == "spec.problem" and fits in err.value.fix
+    assert err.value.key == key and fits in err.value.fix
 
 
 @pytest.mark.parametrize("formula,problem,what", [

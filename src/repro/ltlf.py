@@ -845,13 +845,13 @@ def _check_closed(dfa: DFA, text: str, problem: str, formula: Formula, letters: 
     flipped = Not(formula) if problem == "satisfaction" else formula
     works = not extension_violations(translate(flipped, letters.valuations, letters.names))
     fix = (f"this formula fits problem: {other}" if works else
-           "the property is neither co-safe nor safe over this horizon: rewrite it so that a good prefix "
+           "the property is neither co-safe nor safe: rewrite it so that a good prefix "
            "(satisfaction) or a bad prefix (violation) stays decided whatever follows")
     raise SpecError(
         f"the language of {lang} {text!r} is not closed under extension: the trace {trace} is accepted but "
         f"one more step in {_describe(letters, a)} is not. The engine computes the probability that some "
         f"prefix within the horizon is accepted, which is the property's probability only when every "
-        f"accepted prefix stays accepted", key="spec.problem", fix=fix)
+        f"accepted prefix stays accepted.", key="spec.problem" if works else "spec.formula", fix=fix)
 
 
 def _phi_letter(cfg: Mapping, letters: Letters) -> int:
