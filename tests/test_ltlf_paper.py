@@ -20,10 +20,13 @@ from repro.synthesis import synthesize
 
 #: spec name → the experiment that uses it, the formula's minimal DFA size, the overrides of the
 #: coarsened run (the running example and the comparison system are small already).
+#: On the coarse grid the relation's grid-dependent conditions need not hold; only the operators'
+#: values on the two DFAs are compared there.
+COARSE = ["abstraction.eta=[0.1,0.1]", "relation.allow_unverified=true"]
 CASES = {
-    "psi1": ("quadrotor_psi1", 2, ["abstraction.eta=[0.1,0.1]", "spec.horizon=300"]),
-    "psi2": ("quadrotor_psi2", 3, ["abstraction.eta=[0.1,0.1]"]),
-    "psi3": ("quadrotor_psi3", 6, ["abstraction.eta=[0.1,0.1]"]),
+    "psi1": ("quadrotor_psi1", 2, [*COARSE, "spec.horizon=300"]),
+    "psi2": ("quadrotor_psi2", 3, COARSE),
+    "psi3": ("quadrotor_psi3", 6, COARSE),
     "psi": ("running_example_psi", 4, []),
     "psi_prime": ("compare_haesaert", 3, []),
 }
@@ -75,6 +78,7 @@ def _same_values(compose_config, name: str, extra) -> float:
     return float(np.abs(out[0] - out[1]).max())
 
 
+@pytest.mark.filterwarnings("ignore:the relation .* does not verify")
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_formula_gives_the_same_values_on_a_coarse_grid(name, compose_config):
     assert _same_values(compose_config, name, CASES[name][2]) <= TOL

@@ -725,13 +725,13 @@ def summary_lines(results: Mapping) -> list[str]:
         f"|Û′| = {results['sizes']['inputs']}, |Ŵ| = {results['sizes']['adversary_inputs']}",
         f"relation {rel['source']}: ε = {results['epsilon']:.6g}, δ = {results['delta']:.4g}, "
         f"verified at zero tolerance: {ver.get('valid')}",
-        *dfa_summary_lines(results),
     ]
     if repair and repair.get("repaired"):
         lines.append(f"  repaired (as printed it fails {', '.join(repair['printed_failed'])}): "
                      f"M × {repair['M_scale']:.6g} + {repair['M_shift']:.3g}·I, "
                      f"ε {repair['epsilon_printed']:.6g} → {repair['epsilon']:.6g}")
     lines += [f"  note: {n}" for n in ver.get("notes") or []]
+    lines += dfa_summary_lines(results)
     lines.append(f"x0 = {results['x0']}, x̂0 = {np.round(results['x0_hat'], 6).tolist()}, q̄0 = {results['q0_bar']}")
     op = results.get("operator") or {}
     if results.get("guarantee") is None:
