@@ -19,5 +19,5 @@ from .problem import Problem, RunResult, Solution, run
 from .relation import Relation, find_relation, verify_relation
 from .validation import MonteCarloResult
 
-__all__ = ["Abstraction", "Game", "MonteCarloResult", "Problem", "ReproError", "Relation", "RunResult",
+__all__ = ["__version__", "Abstraction", "Game", "MonteCarloResult", "Problem", "ReproError", "Relation", "RunResult",
            "Solution", "Spec", "find_relation", "run", "verify_relation"]

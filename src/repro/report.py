@@ -30,6 +30,8 @@ from scipy.stats import norm
 from .io import read_run
 
 PACKAGE_CLAIMS = Path(__file__).parent / "data" / "claims.yaml"
+#: DFAs with more states are listed in the report (with their DOT file) but not drawn.
+MAX_DRAWN_STATES = 30
 
 
 def claims_path() -> Path:
@@ -180,6 +182,34 @@ def _soundness_section(records: Mapping[str, Mapping]) -> list[str]:
     return lines + [""]
 
 
+def _dfa_section(records: Mapping[str, Mapping], figs: Path) -> list[str]:
+    """Each experiment's automaton: its size, formula, DOT text and a drawing (networkx + matplotlib)."""
+    from .dfa_ops import to_dot
+    from .plots import draw_dfa
+
+    md: list[str] = []
+    for exp, rec in records.items():
+        dfa = rec["results"].get("dfa")
+        if not dfa:
+            continue
+        if not md:
+            md = ["## Specifications: the DFAs", ""]
+        spec = rec["results"].get("spec", exp)
+        (figs / f"{exp}_dfa.dot").write_text(to_dot(dfa, str(spec)))
+        formula = f", from the formula `{dfa['formula']}`" if dfa.get("formula") else ""
+        md += [f"### {exp}: {spec}", "",
+               f"{len(dfa['states'])} states{' (minimal)' if dfa.get('minimal') else ''}, "
+               f"{len(dfa['letters'])} letters, F = {dfa['accepts']}{formula} "
+               f"([DOT](figures/{exp}_dfa.dot)).", ""]
+        if len(dfa["states"]) <= MAX_DRAWN_STATES:
+            png = draw_dfa(dfa, figs / f"{exp}_dfa.png",
+                           title=f"{spec}: {dfa.get('formula') or 'hand-written DFA'}")
+            md += [f"![{exp} DFA](figures/{Path(png).name})", ""]
+        else:
+            md += ["(Too many states to draw legibly; the DOT file has them all.)", ""]
+    return md
+
+
 def _copy(src: Path, dst: Path) -> Path | None:
     if not src.exists():
         return None
@@ -273,6 +303,7 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
     if mem:
         md += [_md_table(pd.DataFrame(mem)), ""]
 
+    md += _dfa_section(records, figs)
     md += ["## Figures", ""]
     for exp, rec in records.items():
         run_dir = Path(rec["run_dir"]) if rec.get("run_dir") else None
