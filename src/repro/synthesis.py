@@ -77,53 +77,64 @@ from .errors import ConfigError, DimensionError
 from .progress import progress_enabled
 
 
-@dataclass
-class SynthesisResult:
-    """Value functions, the Markov policy and the worst-case adversary.
+@dataclass(kw_only=True)
+class OperatorResult:
+    """What every Bellman operator of the package returns (ours and the baselines).
 
     Attributes
     ----------
-    problem
-        ``"satisfaction"`` or ``"violation"``.
     V
         V_H on the grid cells, shape ``(|Q|, n_cells)``.
     V_phi
-        V_H at φ, shape ``(|Q|,)``.
+        V_H at φ (the absorbing state outside the region), shape ``(|Q|,)``.
     policy
-        ρ_k(x̂, q) as indices into Û′, shape ``(H, |Q|, n_cells)``: the input
-        applied at time k (states in F or dead states hold the input nearest 0).
-    adversary
-        λ*_k(x̂, q, û) as indices into Ŵ, shape ``(H, |Q|, n_cells, |Û′|)``, or None.
+        ρ_k(x̂, q) as indices into Û′, shape ``(H, |Q|, n_cells)``: the input applied at time k.
     epsilon, delta
         The relation's ε and δ used by the operator.
-    operator
-        ``"sound"`` or ``"paper"`` (see the module docstring).
-    evaluated
-        True when a given policy was evaluated instead of optimised.
     seconds
         Wall time of the value iteration.
+    meta
+        Operator-specific facts (live and dead DFA states, the dropped tail bound, …).
     """
 
-    problem: str
     V: np.ndarray
     V_phi: np.ndarray
     policy: np.ndarray
-    adversary: np.ndarray | None
     epsilon: float
     delta: float
-    operator: str = "sound"
-    evaluated: bool = False
     seconds: float = 0.0
     meta: dict[str, Any] = field(default_factory=dict)
 
     @property
     def horizon(self) -> int:
         """H."""
-        return self.policy.shape[0]
+        return int(self.policy.shape[0])
 
     def value_at(self, cell: int, q: int) -> float:
         """V_H(x̂, q) for a cell index (−1 for φ)."""
         return float(self.V_phi[q] if cell < 0 else self.V[q, cell])
+
+
+@dataclass(kw_only=True)
+class SynthesisResult(OperatorResult):
+    """Value functions, the Markov policy and the worst-case adversary of :func:`synthesize`.
+
+    Attributes (besides :class:`OperatorResult`'s)
+    ----------------------------------------------
+    problem
+        ``"satisfaction"`` or ``"violation"``.
+    adversary
+        λ*_k(x̂, q, û) as indices into Ŵ, shape ``(H, |Q|, n_cells, |Û′|)``, or None.
+    operator
+        ``"sound"`` or ``"paper"`` (see the module docstring).
+    evaluated
+        True when a given policy was evaluated instead of optimised.
+    """
+
+    problem: str
+    adversary: np.ndarray | None
+    operator: str = "sound"
+    evaluated: bool = False
 
     def guarantee(self, value: float) -> float:
         """Probability of satisfying the property implied by an operator value."""

@@ -118,27 +118,84 @@ def _block_digest(r) -> str:
     return h.hexdigest()
 
 
-def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence[int], n_runs: int,
-               block_size: int, horizon: int, seed: int, n_keep: int) -> dict[str, Any]:
-    """Run the stream blocks ``blocks`` and return their merged statistics.
+@dataclass
+class BlockStats:
+    """The counts of a run of stream blocks: what leaves a worker (bounded memory, any ``n_runs``).
 
-    Only counts leave a block (histograms of the first hit and first φ time, faults, breach
-    counts) plus one digest per block, so a chunk's memory is bounded by one block whatever
+    ``hit_hist[k]`` / ``phi_hist[k]``: realisations that first reached F / left the region at
+    step k ≤ H (last bin: never); ``hits_parity``/``runs_parity``: by even/odd global index;
+    faults; breach counts per step; one outcome digest per block; the kept sample trajectories.
+    :meth:`of` builds the statistics of one block, :meth:`concat` merges them (in block order).
+    """
+
+    blocks: list[int]
+    hit_hist: np.ndarray
+    phi_hist: np.ndarray
+    hits_parity: np.ndarray
+    runs_parity: np.ndarray
+    faults_total: int
+    faulty: int
+    breach: np.ndarray
+    new: np.ndarray
+    rel: np.ndarray
+    digests: list[tuple[int, str]]
+    keep: dict[str, list]
+    seconds: float = 0.0
+
+    @classmethod
+    def of(cls, block: int, first: int, r, horizon: int) -> "BlockStats":
+        """The statistics of one simulated block ``r`` (a :class:`~repro.controller.BlockResult`)."""
+        nb = r.hit_time.shape[0]
+        parity = (first + np.arange(nb)) % 2
+        keep = {"y": [], "u": [], "cell": [], "q": []}
+        if r.keep_y.shape[0]:
+            keep = {"y": [r.keep_y], "u": [r.keep_u], "cell": [r.keep_cell], "q": [r.keep_q]}
+        return cls(blocks=[int(block)],
+                   hit_hist=np.bincount(np.where(r.hit_time >= 0, r.hit_time, horizon + 1), minlength=horizon + 2),
+                   phi_hist=np.bincount(np.where(r.phi_time >= 0, r.phi_time, horizon + 1), minlength=horizon + 2),
+                   hits_parity=np.bincount(parity[r.hit_time >= 0], minlength=2),
+                   runs_parity=np.bincount(parity, minlength=2),
+                   faults_total=int(r.faults.sum(dtype=np.int64)), faulty=int(np.count_nonzero(r.faults)),
+                   breach=r.breach_count.copy(), new=r.new_breach.copy(), rel=r.related_count.copy(),
+                   digests=[(int(block), _block_digest(r))], keep=keep)
+
+    @classmethod
+    def concat(cls, parts: Sequence["BlockStats"]) -> "BlockStats":
+        """Merge statistics of disjoint runs of blocks (sorted by their first block)."""
+        parts = sorted(parts, key=lambda p: p.blocks[0])
+        return cls(blocks=[b for p in parts for b in p.blocks],
+                   hit_hist=sum(p.hit_hist for p in parts), phi_hist=sum(p.phi_hist for p in parts),
+                   hits_parity=sum(p.hits_parity for p in parts), runs_parity=sum(p.runs_parity for p in parts),
+                   faults_total=int(sum(p.faults_total for p in parts)), faulty=int(sum(p.faulty for p in parts)),
+                   breach=sum(p.breach for p in parts), new=sum(p.new for p in parts), rel=sum(p.rel for p in parts),
+                   digests=sorted(d for p in parts for d in p.digests),
+                   keep={k: [a for p in parts for a in p.keep[k]] for k in ("y", "u", "cell", "q")},
+                   seconds=float(sum(p.seconds for p in parts)))
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 over the per-block digests in block order."""
+        return hashlib.sha256("".join(d for _, d in sorted(self.digests)).encode()).hexdigest()
+
+
+def _block_digest(r) -> str:
+    """SHA-256 of a block's per-realisation outcomes (first hit time, faults, first φ time)."""
+    h = hashlib.sha256()
+    for a in (r.hit_time, r.faults, r.phi_time):
+        h.update(np.ascontiguousarray(a, dtype=np.int64).tobytes())
+    return h.hexdigest()
+
+
+def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence[int], n_runs: int,
+               block_size: int, horizon: int, seed: int, n_keep: int) -> BlockStats:
+    """Run the stream blocks ``blocks`` and return their merged :class:`BlockStats`.
+
+    Only counts leave a block, so a chunk's memory is bounded by one block whatever
     ``n_runs`` is; the kept sample trajectories are the first ``n_keep`` realisations.
     """
     s, m, p, d, qd = sim.dims
-    hit_hist = np.zeros(horizon + 2, np.int64)       # first hit at k = 0..H, last bin: never
-    phi_hist = np.zeros(horizon + 2, np.int64)
-    hits_parity = np.zeros(2, np.int64)
-    runs_parity = np.zeros(2, np.int64)
-    faults_total = 0
-    faulty = 0
-    breach = np.zeros(horizon + 1, np.int64)
-    new = np.zeros(horizon, np.int64)
-    rel = np.zeros(horizon, np.int64)
-    digests: list[tuple[int, str]] = []
-    keep: dict[str, list] = {"y": [], "u": [], "cell": [], "q": []}
     t0 = time.perf_counter()
+    stats = []
     for b in blocks:
         first = b * block_size
         nb = min(block_size, n_runs - first)
@@ -146,25 +203,10 @@ def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence
         noise = rng.standard_normal((horizon, nb, d))
         w_unif = rng.random((horizon, nb, p)) if sim.mode == 1 else None
         r = sim.run(x0, cell0, noise, w_unif, first_index=first, n_keep=n_keep)
-        hit_hist += np.bincount(np.where(r.hit_time >= 0, r.hit_time, horizon + 1), minlength=horizon + 2)
-        phi_hist += np.bincount(np.where(r.phi_time >= 0, r.phi_time, horizon + 1), minlength=horizon + 2)
-        parity = (first + np.arange(nb)) % 2
-        hits_parity += np.bincount(parity[r.hit_time >= 0], minlength=2)
-        runs_parity += np.bincount(parity, minlength=2)
-        faults_total += int(r.faults.sum(dtype=np.int64))
-        faulty += int(np.count_nonzero(r.faults))
-        breach += r.breach_count
-        new += r.new_breach
-        rel += r.related_count
-        digests.append((int(b), _block_digest(r)))
-        if r.keep_y.shape[0]:
-            keep["y"].append(r.keep_y)
-            keep["u"].append(r.keep_u)
-            keep["cell"].append(r.keep_cell)
-            keep["q"].append(r.keep_q)
-    return dict(blocks=list(blocks), hit_hist=hit_hist, phi_hist=phi_hist, hits_parity=hits_parity,
-                runs_parity=runs_parity, faults_total=faults_total, faulty=faulty, breach=breach, new=new,
-                rel=rel, digests=digests, keep=keep, seconds=time.perf_counter() - t0)
+        stats.append(BlockStats.of(b, first, r, horizon))
+    out = BlockStats.concat(stats)
+    out.seconds = time.perf_counter() - t0
+    return out
 
 
 @dataclass
@@ -439,23 +481,18 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     else:
         raise ConfigError(f"unknown executor {executor!r}", key="executor.backend",
                           fix="use loky, threads, serial or dask")
-    parts = sorted(parts, key=lambda r: r["blocks"][0])
-
-    keep = {k: [a for part in parts for a in part["keep"][k]] for k in ("y", "u", "cell", "q")}
-    samples = {k: (np.concatenate(v) if v else np.zeros((0,))) for k, v in keep.items()}
-    digest = hashlib.sha256("".join(d for part in parts for _, d in sorted(part["digests"])).encode()).hexdigest()
+    st = BlockStats.concat(parts)
+    samples = {k: (np.concatenate(v) if v else np.zeros((0,))) for k, v in st.keep.items()}
     res = MonteCarloResult(
         problem=spec.problem, adversary=adversary, n_runs=n_runs, horizon=H, seed=int(seed),
         block_size=block_size, epsilon=float(relation.epsilon), delta=float(relation.delta),
-        hit_histogram=sum(p["hit_hist"] for p in parts), phi_histogram=sum(p["phi_hist"] for p in parts),
-        hits_by_parity=sum(p["hits_parity"] for p in parts), runs_by_parity=sum(p["runs_parity"] for p in parts),
-        faults_total=int(sum(p["faults_total"] for p in parts)),
-        realisations_with_faults=int(sum(p["faulty"] for p in parts)),
-        breach_count=sum(p["breach"] for p in parts), new_breach=sum(p["new"] for p in parts),
-        related_count=sum(p["rel"] for p in parts), outcome_digest=digest, samples=samples,
+        hit_histogram=st.hit_hist, phi_histogram=st.phi_hist, hits_by_parity=st.hits_parity,
+        runs_by_parity=st.runs_parity, faults_total=st.faults_total, realisations_with_faults=st.faulty,
+        breach_count=st.breach, new_breach=st.new, related_count=st.rel, outcome_digest=st.digest,
+        samples=samples,
         executor=backend, n_jobs=workers, _spec=spec,
         meta={"x0": x0.tolist(), "x0_hat_cell": cell0, "n_chunks": len(chunks),
-              "simulation_seconds": float(sum(p["seconds"] for p in parts))})
+              "simulation_seconds": st.seconds})
     if latency_steps:
         res.step_latency_ms = measure_latency(ctrl, x0, cell0, steps=latency_steps, seed=seed)
     res.wall_seconds = time.perf_counter() - t_start

@@ -40,54 +40,34 @@ Conventions (the same as ours, so that only the operator differs)
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..abstraction import Abstraction
 from ..automata import Spec
-from ..synthesis import neighbourhood_extreme
+from ..synthesis import OperatorResult, neighbourhood_extreme
 
 __all__ = ["HaesaertResult", "haesaert_operator", "haesaert_step", "effective_values"]
 
 
-@dataclass
-class HaesaertResult:
-    """Value functions of the Haesaert–Soudjani operator after H steps.
+@dataclass(kw_only=True)
+class HaesaertResult(OperatorResult):
+    """Value functions of the Haesaert–Soudjani operator after H steps (an :class:`OperatorResult`).
 
-    Attributes
-    ----------
-    V
-        V_H on the grid cells, shape ``(|Q|, n_cells)``.
-    V_phi
-        V_H at φ, shape ``(|Q|,)``.
+    Attributes (besides :class:`~repro.synthesis.OperatorResult`'s)
+    -----------------------------------------------------------------
     S
         S(x̂0) of eq. (43) for every start cell, shape ``(n_cells,)`` (q0 = the DFA's initial state).
     S_all
         min_{q'∈τ̄(q,x̂)} W_H(x̂, q') for every DFA state q taken as the start, shape ``(|Q|, n_cells)``
         (``S_all[dfa.initial] == S``).
-    policy
-        ρ_t(x̂, q) as indices into Û′, shape ``(H, |Q|, n_cells)`` (the argmax, first index on ties;
-        the given policy when one was evaluated).
-    epsilon, delta
-        ε (sizes τ̄) and δ.
+
+    ``policy`` is the argmax (first index on ties), or the given policy when one was evaluated.
     """
 
-    V: np.ndarray
-    V_phi: np.ndarray
     S: np.ndarray
     S_all: np.ndarray
-    policy: np.ndarray
-    epsilon: float
-    delta: float
-    seconds: float = 0.0
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def horizon(self) -> int:
-        """H."""
-        return int(self.policy.shape[0])
 
 
 def effective_values(V: np.ndarray, V_phi: np.ndarray, nbh: np.ndarray, accepting: np.ndarray,
