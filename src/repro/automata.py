@@ -459,6 +459,18 @@ class Spec:
         output_dim
             The number of outputs q of the model (rows of C).  Every region must have q
             sides.  The old key ``output_dim`` is accepted when it agrees with it.
+
+        Examples
+        --------
+        >>> spec = Spec.from_config({"name": "stay", "problem": "violation", "horizon": 6,
+        ...                          "states": ["ok", "out"], "initial": "ok", "accepting": ["out"],
+        ...                          "labels": {"safe": "[19.5, 20.5] x [19.5, 20.5]", "unsafe": "else"},
+        ...                          "transitions": {"ok": {"safe": "ok", "unsafe": "out"}, "out": "out"}},
+        ...                         output_dim=2)
+        >>> spec.labelling.label([[20.0, 20.0], [21.0, 20.0]]).tolist()
+        [0, 1]
+        >>> spec.neighbourhood([[20.45, 20.0]], 0.1)[0, 0].tolist()        # Q'_ε from "ok": both
+        [True, True]
         """
         problem = str(cfg.get("problem", "satisfaction"))
         if problem not in ("satisfaction", "violation"):

@@ -154,6 +154,16 @@ class Game:
         ``(b_lo, b_hi)`` with ``b_lo <= b_hi``; defaults to the bounds of φ.
     name
         A label for reports.
+
+    Examples
+    --------
+    >>> from repro.models import Box, Game
+    >>> g = Game(A=[[1.0, 0.05], [0.0, 1.0]], B=[[0.01225], [0.49]], C=[[1.0, 0.0]], D=[[0.00125], [0.05]],
+    ...          E=[0, 0], F=[0, 0], R=[[0.02, 0.0], [0.0, 0.02]], U=Box([-0.25], [0.25]), W=Box([-0.6], [0.6]))
+    >>> (g.s, g.m, g.p, g.d, g.q), g.has_adversary
+    ((2, 1, 1, 2, 1), True)
+    >>> g.mean([0.1, 0.0], [0.1], [0.0])
+    array([0.101225, 0.049   ])
     """
 
     A: np.ndarray
@@ -266,7 +276,21 @@ class Game:
 
     @classmethod
     def from_config(cls, cfg: Mapping) -> "Game":
-        """Build a game from a ``model`` config mapping (matrices as nested lists, checked strictly)."""
+        """Build a game from a ``model`` config mapping (matrices as nested lists, checked strictly).
+
+        Examples
+        --------
+        >>> from repro.models import Game
+        >>> g = Game.from_config({"A": [[0.5]], "B": [[1.0]], "C": [[1.0]], "R": [[0.1]], "c": [0.2],
+        ...                       "U": {"lo": [-1.0], "hi": [1.0]}})
+        >>> g.c, g.is_affine
+        (array([0.2]), True)
+        >>> Game.from_config({"A": [[0.5]], "B": [[1.0], [2.0]], "C": [[1.0]], "R": [[0.1]],
+        ...                   "U": {"lo": [-1.0], "hi": [1.0]}})
+        Traceback (most recent call last):
+        ...
+        repro.errors.DimensionError: [model.B] B has shape (2, 1), expected (1, *) Fix: check the dimensions of the model matrices
+        """
         if cfg.get("A") is None:
             raise ConfigError("the model has no matrix A", key="model.A")
         for name in ("B", "C", "R", "U"):

@@ -245,6 +245,17 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     -------
     SynthesisResult
 
+    Examples
+    --------
+    The counterexample to Assumption 5.2 (``experiment=counterexample_assumption_5_2``):
+
+    >>> from repro.testing import counterexample
+    >>> game, reduction, relation, abstraction, spec = counterexample()
+    >>> cell = int(abstraction.grid.locate([0.0])[0])
+    >>> round(float(synthesize(abstraction, spec, relation.epsilon, relation.delta, operator="paper").V[0, cell]), 4)
+    0.1842
+    >>> float(synthesize(abstraction, spec, relation.epsilon, relation.delta).V[0, cell])
+    0.0
     """
     check_operator(operator)
     if not 0.0 <= float(delta) < 1.0:

@@ -437,6 +437,16 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     Returns
     -------
     MonteCarloResult
+
+    Examples
+    --------
+    >>> from repro.synthesis import synthesize
+    >>> from repro.testing import counterexample
+    >>> game, red, rel, ab, spec = counterexample(horizon=5)
+    >>> res = synthesize(ab, spec, rel.epsilon, rel.delta, operator="paper")
+    >>> mc = monte_carlo(game, ab, spec, rel, res, red, [0.0], n_runs=2000, executor="serial", latency_steps=0)
+    >>> mc.hits, round(mc.ci_high, 4)                 # the paper's 18 %: not one run reaches the goal
+    (0, 0.0026)
     """
     t_start = time.perf_counter()
     if x0 is None:

@@ -25,6 +25,13 @@ def chi2_radius(delta: float, d: int, reading: str = "sqrt") -> float:
     paper's ε = 0.1509 for the running example; it is conservative only while
     χ⁻¹_d(1−δ) ≥ √χ⁻¹_d(1−δ), i.e. χ⁻¹_d(1−δ) ≥ 1 (δ ≤ 0.317 for d = 1, δ ≤ 0.607 for
     d = 2), and is refused beyond.  δ = 0 gives ∞.
+
+    Examples
+    --------
+    >>> round(chi2_radius(0.3, 1), 4), round(chi2_radius(0.001, 1, "literal"), 3)
+    (1.0364, 10.828)
+    >>> chi2_radius(0.0, 2)
+    inf
     """
     if reading not in CHI2_READINGS:
         raise ConfigError(f"unknown chi-square reading {reading!r}", key="relation.chi2_radius",
@@ -53,6 +60,16 @@ def covering_radius(W: Box, w_hat: np.ndarray, M_tilde=1.0) -> float:
     the convex norm attains its maximum over each box at a vertex.
 
     Returns 0 when W is a single point of Ŵ or when Ŵ = W.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from repro.models import Box
+    >>> W = Box([-0.6], [0.6])
+    >>> round(covering_radius(W, np.arange(-0.55, 0.6, 0.1).reshape(-1, 1)), 6)   # the quadrotor's Ŵ
+    0.05
+    >>> covering_radius(W, np.array([[-0.3], [0.3]]))
+    0.3
     """
     w_hat = np.atleast_2d(np.asarray(w_hat, float))
     p = W.dim

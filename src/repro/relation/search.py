@@ -181,6 +181,21 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
     RelationError
         When the game is not stabilisable, the constraint set is infeasible, or
         no κ, ε in range gives a valid relation.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from repro.abstraction import UniformGrid, input_points
+    >>> from repro.models import Box, Game
+    >>> from repro.reduction import identity_reduction
+    >>> game = Game(A=[[0.9]], B=[[1.0]], C=[[1.0]], D=[[0.0]], E=[0.0], F=[0.0], R=[[0.1]],
+    ...             U=Box([-1.0], [1.0]), W=Box([0.0], [0.0]))
+    >>> grid = UniformGrid(Box([-1.0], [1.0]), [0.05])
+    >>> rel = find_relation(game, identity_reduction(game), eta=[0.05], delta=0.0, eps_range=[0.01, 0.5],
+    ...                     u_prime_points=input_points(Box([-0.5], [0.5]), 0.1, "u"),
+    ...                     w_hat_points=np.zeros((1, 1)), x_hat_points=grid.centers(), n_kappa=6, n_refine=2)
+    >>> rel.verification["valid"], round(rel.epsilon, 3)
+    (True, 0.025)
     """
     t0 = time.perf_counter()
     check_stabilisable(game)

@@ -46,6 +46,15 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
         ``failed`` (names with negative margin), ``kappa_used``, ``gamma``,
         ``epsilon_min`` (= γ̃/(1 − √κ_min), the smallest ε this M, K, L supports),
         ``eps_tilde`` and ``notes``.
+
+    Examples
+    --------
+    >>> from repro.testing import counterexample
+    >>> game, reduction, relation, ab, spec = counterexample()
+    >>> ver = verify_relation(game, reduction, relation, eta=[0.1], u_prime_points=ab.u_hat,
+    ...                       w_hat_points=ab.w_hat, x_hat_points=ab.centers)
+    >>> ver["valid"], ver["failed"], round(ver["epsilon_min"], 6)
+    (True, [], 1.076069)
     """
     M = np.asarray(relation.M, float)
     K = np.asarray(relation.K, float).reshape(game.m, game.s)
