@@ -40,7 +40,7 @@ def test_kernel_matches_dense_brute_force(make):
 def test_quadrotor_uses_the_shift_structure():
     ab = tiny_quadrotor()
     assert shift_axes(ab.game) == [0, 1]
-    assert ab.kernel.steps[-1].key is not None
+    assert ab.kernel.steps[-1].sliding
     # one band per distinct rest: far fewer than one per mean
     assert ab.kernel.band_entries < ab.kernel.n_means * ab.kernel.steps[-1].probs.shape[1] / 4
 

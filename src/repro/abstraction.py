@@ -18,19 +18,16 @@ partial means take (:class:`GaussianGridKernel`).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numba
 import numpy as np
-from scipy.special import ndtr
+from scipy.special import ndtr, ndtri
 
 from .errors import GridError, NoiseError, DimensionError
 from .models import Box, Game
-
-#: Number of standard deviations kept on each side of the mean.  The mass
-#: beyond it, Φ(−9) ≈ 1.1e-19, is far below the 1e-12 accuracy we promise.
-TAIL_SIGMAS = 9.0
 
 
 def _cells_along(lo: float, hi: float, eta: float, key: str) -> int:
@@ -152,6 +149,23 @@ def independent_noise_sigma(R: np.ndarray, key: str = "model.R") -> np.ndarray:
     return np.sqrt(diag)
 
 
+#: Default tolerance on the probability mass *inside the region* that the band
+#: truncation may drop from one row of the kernel (one mean μ).  See
+#: :func:`band_truncation`.
+DROPPED_MASS_TOLERANCE = 1e-12
+
+#: Relative margin by which every tail bound is rounded up.  It covers the
+#: floating-point evaluation of ndtr (relative error ~1e-15), of the cell edges
+#: and of the cell holding μ (absolute errors ~1e-15, i.e. a relative change of
+#: the tail ≤ z·1e-15/σ), with many orders of magnitude to spare.
+_BOUND_MARGIN = 1e-9
+
+
+def _tail(z: np.ndarray | float) -> np.ndarray:
+    """Q(z) = P(ς > z) for a standard normal ς, computed in the tail (no cancellation)."""
+    return ndtr(-np.asarray(z, dtype=float))
+
+
 def _cell_probabilities(edges_lo: np.ndarray, edges_hi: np.ndarray, mu: np.ndarray,
                         sigma: float) -> np.ndarray:
     """Φ((b − μ)/σ) − Φ((a − μ)/σ), accurate in both tails."""
@@ -161,88 +175,448 @@ def _cell_probabilities(edges_lo: np.ndarray, edges_hi: np.ndarray, mu: np.ndarr
     return np.where(upper, ndtr(-a) - ndtr(-b), ndtr(b) - ndtr(a))
 
 
+@dataclass(frozen=True)
+class BandTruncation:
+    """The cells a factorised Gaussian kernel keeps per axis (made by :func:`band_truncation`).
+
+    Attributes
+    ----------
+    lo, eta, n
+        Lower edge, cell size and number of cells of the grid, per axis.
+    sigma
+        Standard deviation of the noise, per axis.
+    tolerance
+        The per-row tolerance on the dropped in-region mass it was built for.
+    half
+        Cells kept on each side of the cell holding μ, per axis (≥ 1).
+    width
+        Cells kept per axis in clipped mode, ``min(2 half + 1, n)``.
+    side_bound
+        Rigorous upper bound of the mass beyond one edge of the band, per axis:
+        ``Q(half·η/σ)`` rounded up; each is ≤ tolerance / (2·dim).
+    """
+
+    lo: np.ndarray
+    eta: np.ndarray
+    n: np.ndarray
+    sigma: np.ndarray
+    tolerance: float
+    half: np.ndarray
+    width: np.ndarray
+    side_bound: np.ndarray
+
+    @property
+    def dim(self) -> int:
+        """Number of axes."""
+        return int(self.n.size)
+
+    def spans(self, axis: int) -> bool:
+        """Whether the clipped band along ``axis`` is the whole axis (nothing dropped there)."""
+        return bool(self.width[axis] == self.n[axis])
+
+    def cell_of(self, axis: int, mu: np.ndarray) -> np.ndarray:
+        """Index c of the cell holding each μ along ``axis`` (may lie outside ``[0, n)``)."""
+        return np.floor((np.asarray(mu, dtype=float) - self.lo[axis]) / self.eta[axis]).astype(np.int64)
+
+    def start(self, axis: int, mu: np.ndarray) -> np.ndarray:
+        """First kept cell along ``axis`` in clipped mode: ``clip(c − half, 0, n − width)``."""
+        n, w = int(self.n[axis]), int(self.width[axis])
+        return np.clip(self.cell_of(axis, mu) - int(self.half[axis]), 0, n - w)
+
+    def band(self, axis: int, mu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Clipped band of each mean: first cell ``(N,)`` and the cell probabilities ``(N, width)``.
+
+        Cell ``start[i] + j`` has probability ``probs[i, j]`` (exact, from the Gaussian CDF
+        evaluated in its tails); every kept cell lies inside the grid.
+        """
+        mu = np.asarray(mu, dtype=float).ravel()
+        start = self.start(axis, mu)
+        cells = start[:, None] + np.arange(int(self.width[axis]))[None, :]
+        lo, eta = self.lo[axis], self.eta[axis]
+        probs = _cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu[:, None],
+                                    float(self.sigma[axis]))
+        return start, probs
+
+    def bound(self, sliding: Sequence[int] = ()) -> float:
+        """Upper bound of the in-region mass one row drops, for any mean μ.
+
+        Parameters
+        ----------
+        sliding
+            Axes used in sliding mode (the band ``c − half … c + half`` cut to the grid,
+            not clipped into it); there the band may miss cells even if ``2 half + 1 ≥ n``.
+
+        Returns
+        -------
+        float
+            ``Σ_k 2·side_bound[k]`` over the axes that can drop mass (a union bound over
+            axes and sides); at most ``tolerance``.
+        """
+        sliding = set(int(k) for k in sliding)
+        return float(sum(2.0 * self.side_bound[k] for k in range(self.dim)
+                         if k in sliding or not self.spans(k)))
+
+    @property
+    def dropped_mass_bound(self) -> float:
+        """:meth:`bound` with every axis in clipped mode."""
+        return self.bound()
+
+
+def band_truncation(grid: UniformGrid, sigma: np.ndarray,
+                    tolerance: float = DROPPED_MASS_TOLERANCE) -> BandTruncation:
+    """The truncation rule of the Gaussian band kernel: one rule for every consumer.
+
+    The transition operator, and the sparse products built for Storm and paynt,
+    keep from each row T̂(· | μ) only a band of cells around μ per axis.  This
+    function decides the bands; nothing else may.
+
+    Parameters
+    ----------
+    grid
+        The grid of the region of interest.
+    sigma
+        Standard deviation of the independent Gaussian noise per axis.
+    tolerance
+        Largest in-region probability mass a row may drop (> 0).
+
+    Returns
+    -------
+    BandTruncation
+
+    Notes
+    -----
+    Contract.  The tolerance is split evenly over the 2·dim band edges:
+    ``half_k`` is the smallest integer ≥ 1 with ``Q(half_k·η_k/σ_k) ≤
+    tolerance/(2·dim)`` (Q the standard normal tail, computed as ``ndtr(−z)``
+    and rounded up).  For a row with mean μ — inside the region or not — keep
+    along axis k either
+
+    * (clipped mode, :meth:`BandTruncation.band`) the ``width_k = min(2 half_k + 1, n_k)``
+      cells from ``clip(c_k − half_k, 0, n_k − width_k)``, c_k the cell holding μ_k; or
+    * (sliding mode) the cells ``c_k − half_k … c_k + half_k`` that lie in the grid.
+
+    Every kept cell keeps its exact probability.  A dropped cell of axis k starts
+    at least ``half_k·η_k`` from μ_k, so the in-region mass outside the kept
+    product of bands is at most :meth:`BandTruncation.bound` ≤ tolerance (union
+    bound over axes and sides; an axis whose clipped band is the whole axis
+    contributes 0).  Mass outside the region is never truncated: it is φ's,
+    computed exactly by :func:`outside_mass`.  The dropped mass carries no value:
+    it counts as failure for robust satisfaction, and a worst-case-violation
+    operator must add the bound as violation.
+    """
+    tolerance = float(tolerance)
+    if not (np.isfinite(tolerance) and 0.0 < tolerance < 1.0):
+        raise GridError(f"the truncation tolerance must lie in (0, 1), got {tolerance}",
+                        key="abstraction.truncation_tolerance")
+    sigma = np.broadcast_to(np.asarray(sigma, dtype=float), (grid.dim,))
+    per_side = tolerance / (2 * grid.dim)
+    z = -float(ndtri(per_side / (1.0 + _BOUND_MARGIN)))
+    half, side = [], []
+    for k in range(grid.dim):
+        ratio = grid.eta[k] / sigma[k]
+        h = max(1, int(np.ceil(z / ratio)))
+
+        def ok(h: int) -> bool:
+            return float(_tail(h * ratio)) * (1.0 + _BOUND_MARGIN) <= per_side
+        while not ok(h):
+            h += 1
+        while h > 1 and ok(h - 1):
+            h -= 1
+        half.append(h)
+        side.append(float(_tail(h * ratio)) * (1.0 + _BOUND_MARGIN))
+    n = np.asarray(grid.shape, dtype=np.int64)
+    half_a = np.asarray(half, dtype=np.int64)
+    return BandTruncation(lo=grid.box.lo.astype(float), eta=grid.eta.astype(float), n=n,
+                          sigma=sigma.copy(), tolerance=tolerance, half=half_a,
+                          width=np.minimum(2 * half_a + 1, n), side_bound=np.asarray(side))
+
+
+# ---------------------------------------------------------------------------- compiled kernels
+# Every output entry is summed by one thread in a fixed order, so results do not
+# depend on the number of threads.  Inner loops run over slices (computed once per
+# band cell) so that the compiler sees unit-stride, non-negative indices and
+# vectorises them; band cells are taken four at a time to cut the read-modify-write
+# traffic on the accumulator.
+
 @numba.njit(parallel=True, cache=True, fastmath=True)
-def _band_contract(T, parent, start, probs, out):  # pragma: no cover - compiled
-    """out[p, u] = Σ_j probs[u, j] · T[p, parent[u], start[u] + j]."""
-    P = T.shape[0]
-    K, w = probs.shape
-    for u in numba.prange(K):
-        pu = parent[u]
-        s0 = start[u]
-        for p in range(P):
+def _contract_level(T, p0, parent, vid, start, probs, k0, out, col0):  # pragma: no cover - compiled
+    """out[k − k0, col0:col0+L] = Σ_j probs[vid[k], j] · T[parent[k] − p0, start[vid[k]] + j, :].
+
+    ``T`` is ``(K_parent, n, L)``: the band runs along its middle axis, which is
+    clipped into the grid (every index is valid).
+    """
+    K = out.shape[0]
+    L = T.shape[2]
+    w = probs.shape[1]
+    for kk in numba.prange(K):
+        k = k0 + kk
+        v = vid[k]
+        s = start[v]
+        src = T[parent[k] - p0]
+        row = out[kk, col0:col0 + L]
+        for q in range(L):
+            row[q] = 0.0
+        j = 0
+        while j + 3 < w:
+            c0, c1, c2, c3 = probs[v, j], probs[v, j + 1], probs[v, j + 2], probs[v, j + 3]
+            a0, a1, a2, a3 = src[s + j], src[s + j + 1], src[s + j + 2], src[s + j + 3]
+            for q in range(L):
+                row[q] += (c0 * a0[q] + c1 * a1[q]) + (c2 * a2[q] + c3 * a3[q])
+            j += 4
+        while j < w:
+            c = probs[v, j]
+            a = src[s + j]
+            for q in range(L):
+                row[q] += c * a[q]
+            j += 1
+
+
+@numba.njit(parallel=True, cache=True, fastmath=True)
+def _final_level(T, p0, parent, vid, start, probs, k0, k1, offsets, targets, v_phi, phi_mass,
+                 E):  # pragma: no cover - compiled
+    """E[b, t] = Σ_j probs[v, j] · T[p, (start[v] + j)·B + b] + v_phi[b] · phi_mass[t].
+
+    For each key k (band v = vid[k], parent p = parent[k] − p0) and each of its
+    targets t = targets[offsets[k]:offsets[k+1]]; ``T`` is ``(K_parent, n·B)``.
+    """
+    B = E.shape[0]
+    w = probs.shape[1]
+    for kk in numba.prange(k1 - k0):
+        k = k0 + kk
+        v = vid[k]
+        s = start[v]
+        src = T[parent[k] - p0, s * B:(s + w) * B]
+        pv = probs[v]
+        for b in range(B):
             acc = 0.0
             for j in range(w):
-                acc += probs[u, j] * T[p, pu, s0 + j]
-            out[p, u] = acc
+                acc += pv[j] * src[j * B + b]
+            for r in range(offsets[k], offsets[k + 1]):
+                t = targets[r]
+                E[b, t] = acc + v_phi[b] * phi_mass[t]
 
 
-_CHUNK = 1 << 16
+@numba.njit(cache=True, fastmath=True)
+def _slide_one(row, s0, P, n, B, pv, acc):  # pragma: no cover - compiled
+    """acc[i·B + b] = Σ_j pv[j] · row[(P + s0 + i + j)·B + b] over the cells s0 + i + j in [0, n).
 
-
-def _band_half_width(sigma: float, eta: float) -> int:
-    """Cells kept on each side of the cell holding μ.
-
-    The first dropped cell starts at least ``half·η`` from μ, so the dropped
-    mass per side is at most Q(half·η/σ) ≤ Q(9) ≈ 1.1e-19.
+    ``row`` holds the n cells of the parent with P zero cells of padding on each side.
     """
-    return max(1, int(np.ceil(TAIL_SIGMAS * sigma / eta - 1e-9)))
-
-
-def _unique_pairs(mu: np.ndarray, parent: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distinct (μ, parent) pairs, their parents and the inverse map (exact equality)."""
-    order = np.lexsort((parent, mu))
-    mu_s, parent_s = mu[order], parent[order]
-    new = np.ones(mu.size, dtype=bool)
-    new[1:] = (mu_s[1:] != mu_s[:-1]) | (parent_s[1:] != parent_s[:-1])
-    ids = np.cumsum(new) - 1
-    inverse = np.empty(mu.size, dtype=np.int64)
-    inverse[order] = ids
-    return mu_s[new], parent_s[new], inverse
+    nB = n * B
+    w = pv.size
+    for q in range(nB):
+        acc[q] = 0.0
+    if s0 + P >= 0 and s0 + w - 1 <= P:   # the whole band stays inside the padding
+        base = (P + s0) * B
+        j = 0
+        while j + 3 < w:
+            c0, c1, c2, c3 = pv[j], pv[j + 1], pv[j + 2], pv[j + 3]
+            a0 = row[base + j * B:base + j * B + nB]
+            a1 = row[base + (j + 1) * B:base + (j + 1) * B + nB]
+            a2 = row[base + (j + 2) * B:base + (j + 2) * B + nB]
+            a3 = row[base + (j + 3) * B:base + (j + 3) * B + nB]
+            for q in range(nB):
+                acc[q] += (c0 * a0[q] + c1 * a1[q]) + (c2 * a2[q] + c3 * a3[q])
+            j += 4
+        while j < w:
+            c = pv[j]
+            a = row[base + j * B:base + j * B + nB]
+            for q in range(nB):
+                acc[q] += c * a[q]
+            j += 1
+        return
+    for j in range(w):                      # clipped: only the cells inside the grid
+        off = s0 + j
+        i0 = max(0, -off)
+        i1 = min(n, n - off)
+        if i1 <= i0:
+            continue
+        c = pv[j]
+        a = row[(P + off + i0) * B:(P + off + i1) * B]
+        dst = acc[i0 * B:i1 * B]
+        for q in range(dst.size):
+            dst[q] += c * a[q]
 
 
 @numba.njit(parallel=True, cache=True, fastmath=True)
-def _shift_correlate(T, parent, start0, probs, n_index, out2):  # pragma: no cover - compiled
-    """out2[b, i, u] = Σ_j probs[u, j] · T[b, parent[u], start0[u] + i + j] for i < n_index.
+def _final_sliding(T, P, n, p0, parent, vid, start0, probs, k0, k1, offsets, targets, tindex,
+                   stride, base, v_phi, phi_mass, E, scratch):  # pragma: no cover - compiled
+    """Final level along a shift axis: one band per key slides along its parent row.
 
-    One band per key u slides along its parent row (a 1-D correlation, cache
-    friendly).  Cells outside the grid are skipped: their mass belongs to φ.
+    acc[i, b] = Σ_j probs[v, j] · T[p, s0 + i + j, b] over the cells inside the grid
+    (a 1-D correlation; cells outside belong to φ), then E[b, t] = acc[tindex, b] +
+    v_phi[b] · phi_mass[t] for the targets t of the key.  ``T`` is
+    ``(K_parent, (n + 2P)·B)`` (P zero cells each side); ``scratch`` is
+    ``(chunks, tile, n·B)``.  With ``stride > 0`` (the targets of key k are
+    base[k] + i·stride for i = 0 … n−1) a tile of keys is written row by row, so
+    that neighbouring keys write neighbouring entries.
     """
-    B, _, n = T.shape
-    K, w = probs.shape
-    for u in numba.prange(K):
-        p = parent[u]
-        acc = np.empty(n_index)
-        for b in range(B):
-            acc[:] = 0.0
-            for j in range(w):
-                c = probs[u, j]
-                off = start0[u] + j
-                i0 = max(0, -off)
-                i1 = min(n_index, n - off)
-                for i in range(i0, i1):
-                    acc[i] += c * T[b, p, off + i]
-            for i in range(n_index):
-                out2[b, i, u] = acc[i]
+    B = E.shape[0]
+    K = k1 - k0
+    chunks, tile = scratch.shape[0], scratch.shape[1]
+    for ch in numba.prange(chunks):
+        a = k0 + (K * ch) // chunks
+        z = k0 + (K * (ch + 1)) // chunks
+        acc = scratch[ch]
+        for t0 in range(a, z, tile):
+            t1 = min(t0 + tile, z)
+            m = t1 - t0
+            for k in range(t0, t1):
+                v = vid[k]
+                _slide_one(T[parent[k] - p0], start0[v], P, n, B, probs[v], acc[k - t0])
+            if stride > 0 and base[t1 - 1] - base[t0] == m - 1:
+                for i in range(n):
+                    t = base[t0] + i * stride
+                    ph = phi_mass[t:t + m]
+                    for b in range(B):
+                        e = E[b, t:t + m]
+                        col = acc[:m, i * B + b]
+                        vb = v_phi[b]
+                        for q in range(m):
+                            e[q] = col[q] + vb * ph[q]
+            elif stride > 0:
+                for i in range(n):
+                    for k in range(t0, t1):
+                        t = base[k] + i * stride
+                        for b in range(B):
+                            E[b, t] = acc[k - t0, i * B + b] + v_phi[b] * phi_mass[t]
+            else:
+                for k in range(t0, t1):
+                    for r in range(offsets[k], offsets[k + 1]):
+                        t = targets[r]
+                        i = tindex[r]
+                        for b in range(B):
+                            E[b, t] = acc[k - t0, i * B + b] + v_phi[b] * phi_mass[t]
 
 
-@numba.njit(parallel=True, cache=True)
-def _gather_shift(out2, key, index, v_phi, phi_mass, out):  # pragma: no cover - compiled
-    """out[b, m] = out2[b, index[m], key[m]] + v_phi[b] · phi_mass[m]."""
-    B = out.shape[0]
-    for m in numba.prange(key.shape[0]):
-        for b in range(B):
-            out[b, m] = out2[b, index[m], key[m]] + v_phi[b] * phi_mass[m]
-
-
+# ---------------------------------------------------------------------------- planning
 @dataclass
-class _AxisStep:
+class _Level:
+    """One axis of the contraction chain.
+
+    Keys are the distinct (value of this axis' mean coordinate, key of the
+    previous level) pairs; ``vid`` points into the band tables, which are
+    stored once per distinct value (not per key).
+    """
+
     axis: int
-    parent: np.ndarray  # (K,) key of the later axes
-    start: np.ndarray   # (K,) first cell of the band
-    probs: np.ndarray   # (K, w) cell probabilities of the band
-    key: np.ndarray | None = None    # shift mode: band of each mean
-    index: np.ndarray | None = None  # shift mode: cell offset of each mean
-    dense: np.ndarray | None = None  # first step on a short axis: the band as a dense (K, n) matrix
+    sliding: bool
+    parent: np.ndarray            # (K,) key of the previous level
+    vid: np.ndarray               # (K,) row of start/probs
+    start: np.ndarray             # (n_values,) first band cell (sliding: of the mean's band at cell 0)
+    probs: np.ndarray             # (n_values, width) band probabilities
+    child_start: np.ndarray | None = None   # (K_previous + 1,) keys of parent p: child_start[p] … child_start[p+1]
+    offsets: np.ndarray | None = None       # final level: targets of key k are targets[offsets[k]:offsets[k+1]]
+    targets: np.ndarray | None = None       # final level: flat mean index
+    tindex: np.ndarray | None = None        # final sliding level: cell index along the axis of each target
+    pad: int = 0                            # final sliding level: zero cells each side of its input rows
+    stride: int = 0                         # final sliding level: if > 0, the targets of key k are
+                                            # base[k] + i·stride, i = 0 … n−1
+    base: np.ndarray | None = None          # final sliding level: first target of each key
+    dense: None = None                      # kept for callers that inspected the old engine's tables
+
+    @property
+    def n_keys(self) -> int:
+        return int(self.parent.size)
+
+
+def _dependencies(values: np.ndarray, factor_shape: tuple[int, ...]) -> frozenset[int]:
+    """Factors (axes of ``factor_shape``) along which ``values`` (flat, C order) varies."""
+    arr = values.reshape(factor_shape)
+    deps = set()
+    for f, size in enumerate(factor_shape):
+        if size > 1 and np.any(arr != np.take(arr, [0], axis=f)):
+            deps.add(f)
+    return frozenset(deps)
+
+
+def _estimated_keys(S_deps: frozenset[int], S_axes: Sequence[int], factor_shape: tuple[int, ...],
+                    distinct: Sequence[int], N: int) -> int:
+    """Upper estimate of the number of distinct tuples of partial means over a set of axes."""
+    by_factors = int(np.prod([factor_shape[f] for f in S_deps], dtype=float)) if S_deps else 1
+    by_values = int(np.prod([distinct[k] for k in S_axes], dtype=float))
+    return max(1, min(N, by_factors, by_values))
+
+
+def _chain_cost(order: Sequence[int], sliding_last: bool, n: Sequence[int], width: Sequence[int],
+                slide_width: Sequence[int], deps: Sequence[frozenset[int]],
+                rest_deps: Mapping[int, frozenset[int]], distinct: Sequence[int],
+                rest_distinct: Mapping[int, int], factor_shape: tuple[int, ...], N: int
+                ) -> tuple[float, float]:
+    """Estimated (multiply-adds + writes, largest intermediate) of one expect call per batch member."""
+    cost, peak = 0.0, 0.0
+    L = float(np.prod([n[a] for a in order], dtype=float))
+    used: frozenset[int] = frozenset()
+    axes: list[int] = []
+    K_prev = 1
+    for i, a in enumerate(order):
+        L /= n[a]
+        if i == len(order) - 1 and sliding_last:
+            # keys: distinct (rest, previous key) pairs; one band slides over the n[a] cells
+            by_factors = _estimated_keys(used | rest_deps[a], (), factor_shape, distinct, N)
+            K = max(1, min(N, by_factors, K_prev * rest_distinct[a]))
+            cost += K * n[a] * (min(slide_width[a], n[a]) + 1) + N
+            break
+        used = used | deps[a]
+        axes.append(a)
+        K = _estimated_keys(used, axes, factor_shape, distinct, N)
+        K_prev = K
+        cost += K * L * (width[a] + 1)
+        if i < len(order) - 1:
+            peak = max(peak, K * L)
+    return cost, peak
+
+
+def _contraction_order(n: Sequence[int], width: Sequence[int], slide_width: Sequence[int],
+                       deps: Sequence[frozenset[int]], rest_deps: Mapping[int, frozenset[int]],
+                       distinct: Sequence[int], rest_distinct: Mapping[int, int],
+                       factor_shape: tuple[int, ...], N: int) -> tuple[tuple[int, ...], bool]:
+    """The axis order (first contracted first) and sliding flag of least estimated cost.
+
+    Ties go to the smaller peak intermediate, then to the order that contracts
+    the axes whose mean takes fewest distinct values first.
+    """
+    dim = len(n)
+    heuristic = tuple(sorted(range(dim), key=lambda k: distinct[k]))
+    if dim > 7:
+        return heuristic, heuristic[-1] in rest_deps
+    best = None
+    rank = {a: i for i, a in enumerate(heuristic)}
+    for order in itertools.permutations(range(dim)):
+        for sliding in ((True, False) if order[-1] in rest_deps else (False,)):
+            cost, peak = _chain_cost(order, sliding, n, width, slide_width, deps, rest_deps,
+                                     distinct, rest_distinct, factor_shape, N)
+            key = (cost, peak, not sliding, [rank[a] for a in order])
+            if best is None or key < best[0]:
+                best = (key, order, sliding)
+    return best[1], best[2]
+
+
+def _regroup(targets: np.ndarray, offsets: np.ndarray, perm: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """CSR lists (targets of key k at offsets[k]:offsets[k+1]) with the keys put in order ``perm``."""
+    counts = np.diff(offsets)[perm]
+    new_offsets = np.zeros(perm.size + 1, dtype=np.int64)
+    np.cumsum(counts, out=new_offsets[1:])
+    within = np.arange(new_offsets[-1]) - np.repeat(new_offsets[:-1], counts)
+    return targets[np.repeat(offsets[:-1][perm], counts) + within], new_offsets
+
+
+def _group(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct codes (ascending) and the key of every entry."""
+    uniq, inverse = np.unique(codes, return_inverse=True)
+    return uniq, inverse.reshape(-1).astype(np.int64)
+
+
+#: Keys per tile of the sliding final level (their accumulators stay in L1/L2) and
+#: the number of chunks of keys its parallel loop splits into.
+_SLIDE_TILE = 32
+_SLIDE_CHUNKS = 64
+#: Full intermediate tables above this size (per batch member) switch the
+#: contraction to blocks over the keys of the first level that exceeds it.
+_FULL_LEVEL_BYTES = 32 * 2**20
+#: Target size of the intermediates of one block (all batch members).
+_BLOCK_BYTES = 4 * 2**20
 
 
 class GaussianGridKernel:
@@ -253,106 +627,169 @@ class GaussianGridKernel:
     grid
         The grid of the region of interest.
     means
-        Means of the successor distribution, shape ``(N, dim)``.
+        Means of the successor distribution, shape ``(N, dim)``, in C order of
+        ``factor_shape`` if given.
     sigma
         Standard deviation of the independent Gaussian noise per axis.
+    shift
+        Optional ``{axis: (index, rest)}``: along a shift axis the mean is
+        ``centre_k(index) + rest`` with ``index`` the cell of x̂ along that axis
+        (see :func:`shift_axes`); the kernel may then store one band per distinct rest.
+    tolerance
+        Per-row tolerance on the dropped in-region mass (:func:`band_truncation`).
+    factor_shape
+        The means as a product of factors (for an abstraction:
+        ``(*grid.shape, |Û′|, |Ŵ|)``); it only steers the choice of the
+        contraction order.  Default: one factor of size N.
 
     Notes
     -----
-    Axes are contracted one at a time, last to first in an order chosen so
-    that the axes whose mean depends on fewest others come first.  At each
-    step the distinct (partial mean, key of the later axes) pairs are the new
-    keys, so a mean coordinate that does not depend on some state coordinates
-    is contracted once for all of them.  Bands are ``2 ceil(9σ/η) + 1`` cells
-    wide; every probability inside a band is exact, the mass outside it is
-    below 1e-19 per side.  Along a shift axis (see :func:`shift_axes`) the
-    last contraction stores one band per distinct rest of the mean.
+    Axes are contracted one at a time.  After contracting the axes of a set S
+    the intermediate is indexed by the distinct tuples of partial means
+    (μ_k, k ∈ S) — the *keys* — times the cells of the axes not yet
+    contracted, so a mean coordinate that does not depend on some state
+    coordinate or input is contracted once for all of them.  The order is the
+    permutation of least estimated work (multiply-adds and writes per call,
+    from the factors each mean coordinate depends on).  Band tables are stored
+    once per distinct value of a mean coordinate, never per key.  When a full
+    intermediate would exceed 32 MiB per value function, the levels from there
+    on are evaluated in blocks of keys (each block's intermediates ~4 MiB), so
+    memory does not grow with (band width)^n.  Bands follow
+    :func:`band_truncation`; the in-region mass dropped per row is at most
+    :attr:`dropped_mass_bound` and carries value 0.
     """
 
     def __init__(self, grid: UniformGrid, means: np.ndarray, sigma: np.ndarray,
-                 shift: dict[int, tuple[np.ndarray, np.ndarray]] | None = None):
+                 shift: dict[int, tuple[np.ndarray, np.ndarray]] | None = None, *,
+                 tolerance: float = DROPPED_MASS_TOLERANCE,
+                 factor_shape: Sequence[int] | None = None):
         means = np.asarray(means, dtype=float)
-        self.shift = shift or {}
-        self._buffers: dict[str, np.ndarray] = {}
         if means.ndim != 2 or means.shape[1] != grid.dim:
             raise DimensionError(f"means have shape {means.shape}, expected (N, {grid.dim})")
         self.grid = grid
         self.sigma = np.asarray(sigma, dtype=float)
         self.n_means = means.shape[0]
-        self.order = self._axis_order(means)
-        self.steps: list[_AxisStep] = []
-        key = np.zeros(self.n_means, dtype=np.int64)
-        for axis in reversed(self.order):
-            key = self._plan_axis(axis, means[:, axis], key)
-        self.final_key = key  # None: the last step is already in the order of the means
-        self.phi_mass = self._outside_mass(means)
+        self.shift = shift or {}
+        self.factor_shape = tuple(int(f) for f in (factor_shape or (self.n_means,)))
+        if int(np.prod(self.factor_shape)) != self.n_means:
+            raise DimensionError(f"factor shape {self.factor_shape} does not hold {self.n_means} means")
+        self.truncation = band_truncation(grid, self.sigma, tolerance)
+        self.order, sliding = self._choose_order(means)
+        self.levels: list[_Level] = []
+        self._build_levels(means, sliding)
+        self.dropped_mass_bound = self.truncation.bound(
+            [self.order[-1]] if self.levels[-1].sliding else [])
+        self.phi_mass = outside_mass(grid, means, self.sigma)
+        self._block_plans: dict[int, list[tuple[int, int]]] = {}
         self._check_probabilities()
 
     # planning ---------------------------------------------------------------
-    @staticmethod
-    def _axis_order(means: np.ndarray) -> list[int]:
-        """Axes sorted by how many distinct values their mean takes (most first)."""
-        distinct = [np.unique(means[:, k]).size for k in range(means.shape[1])]
-        return sorted(range(means.shape[1]), key=lambda k: -distinct[k])
+    @property
+    def steps(self) -> list[_Level]:
+        """The levels of the contraction chain, first contracted first."""
+        return self.levels
 
-    def _plan_axis(self, axis: int, mu: np.ndarray, parent_key: np.ndarray) -> np.ndarray:
-        last = len(self.steps) == self.grid.dim - 1
-        if last and axis in self.shift:
-            return self._plan_shift_axis(axis, parent_key)
-        mu_u, parent_u, inverse = _unique_pairs(mu, parent_key)
-        if last and mu_u.size > mu.size // 2:
-            # Few repeats: one band per mean saves the final gather.
-            mu_u, parent_u, inverse = mu, parent_key, None
-        n = self.grid.shape[axis]
-        eta = self.grid.eta[axis]
-        lo = self.grid.box.lo[axis]
-        half = _band_half_width(self.sigma[axis], eta)
-        width = min(2 * half + 1, n)
-        start = np.clip(np.floor((mu_u - lo) / eta).astype(np.int64) - half, 0, n - width)
-        probs = np.empty((mu_u.size, width))
-        offsets = np.arange(width)
-        for a in range(0, mu_u.size, _CHUNK):
-            b = min(a + _CHUNK, mu_u.size)
-            cells = start[a:b, None] + offsets[None, :]
-            probs[a:b] = _cell_probabilities(lo + eta * cells, lo + eta * (cells + 1),
-                                             mu_u[a:b, None], self.sigma[axis])
-        step = _AxisStep(axis, np.ascontiguousarray(parent_u), start, probs)
-        if not self.steps and n <= 8 * width:
-            dense = np.zeros((mu_u.size, n))
-            np.put_along_axis(dense, start[:, None] + np.arange(width)[None, :], probs, axis=1)
-            step.dense = dense
-        self.steps.append(step)
-        return inverse
+    def _choose_order(self, means: np.ndarray) -> tuple[tuple[int, ...], bool]:
+        tr, dim = self.truncation, self.grid.dim
+        n = [int(v) for v in tr.n]
+        deps = [_dependencies(means[:, k], self.factor_shape) for k in range(dim)]
+        distinct = [int(np.unique(means[:, k]).size) for k in range(dim)]
+        rest_deps = {k: _dependencies(np.asarray(rest, float).ravel(), self.factor_shape)
+                     for k, (_, rest) in self.shift.items()}
+        rest_distinct = {k: int(np.unique(np.asarray(rest, float)).size)
+                         for k, (_, rest) in self.shift.items()}
+        slide_width = [2 * int(h) + 1 for h in tr.half]
+        return _contraction_order(n, [int(w) for w in tr.width], slide_width, deps, rest_deps,
+                                  distinct, rest_distinct, self.factor_shape, self.n_means)
 
-    def _plan_shift_axis(self, axis: int, parent_key: np.ndarray) -> None:
-        """Final step along a shift axis: one band per distinct (rest, parent).
-
-        The band of a mean c_i + rest is the band of c_0 + rest moved by i cells
-        (exact in real arithmetic; in floating point the two means differ by
-        rounding only, about 1e-16).
-        """
-        index, rest = self.shift[axis]
-        rest_u, parent_u, key = _unique_pairs(np.asarray(rest, float), parent_key)
-        eta, lo = self.grid.eta[axis], self.grid.box.lo[axis]
-        half = _band_half_width(self.sigma[axis], eta)
-        width = 2 * half + 1
-        mu0 = (lo + 0.5 * eta) + rest_u
-        start0 = np.floor((mu0 - lo) / eta).astype(np.int64) - half
-        cells = start0[:, None] + np.arange(width)[None, :]
+    def _tables(self, axis: int, values: np.ndarray, sliding: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Band start and probabilities for distinct values of one mean coordinate."""
+        tr = self.truncation
+        if not sliding:
+            return tr.band(axis, values)
+        # The band of a mean c_i + rest is the band of c_0 + rest moved by i cells (exact in
+        # real arithmetic; in floating point the two means differ by rounding only, ~1e-16).
+        lo, eta, h = tr.lo[axis], tr.eta[axis], int(tr.half[axis])
+        mu0 = (lo + 0.5 * eta) + values
+        start0 = tr.cell_of(axis, mu0) - h
+        cells = start0[:, None] + np.arange(2 * h + 1)[None, :]
         probs = _cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu0[:, None],
-                                    self.sigma[axis])
-        self.steps.append(_AxisStep(axis, np.ascontiguousarray(parent_u), start0,
-                                    np.ascontiguousarray(probs), key=key,
-                                    index=np.asarray(index, dtype=np.int64)))
-        return None
+                                    float(tr.sigma[axis]))
+        return start0, np.ascontiguousarray(probs)
 
-    def _outside_mass(self, means: np.ndarray) -> np.ndarray:
-        return outside_mass(self.grid, means, self.sigma)
+    def _build_levels(self, means: np.ndarray, sliding: bool) -> None:
+        N, order = self.n_means, self.order
+        parent_of_mean = np.zeros(N, dtype=np.int64)
+        n_parent = 1
+        L = int(np.prod([self.grid.shape[a] for a in order]))
+        self._block_level: int | None = None
+        for i, axis in enumerate(order):
+            L //= self.grid.shape[axis]
+            final = i == len(order) - 1
+            slide = final and sliding
+            source = np.asarray(self.shift[axis][1], float).ravel() if slide else means[:, axis]
+            values, vid_of_mean = _group(source)
+            start, probs = self._tables(axis, values, slide)
+            codes, key_of_mean = _group(parent_of_mean * values.size + vid_of_mean)
+            parent, vid = codes // values.size, codes % values.size
+            level = _Level(axis, slide, parent, vid, np.ascontiguousarray(start, dtype=np.int64),
+                           np.ascontiguousarray(probs))
+            if not final:
+                level.child_start = np.searchsorted(parent, np.arange(n_parent + 1)).astype(np.int64)
+                if self._block_level is None and codes.size * L * 8 > _FULL_LEVEL_BYTES:
+                    self._block_level = i
+                parent_of_mean, n_parent = key_of_mean, codes.size
+                self.levels.append(level)
+                continue
+            level.child_start = np.searchsorted(parent, np.arange(n_parent + 1)).astype(np.int64)
+            targets = np.argsort(key_of_mean, kind="stable")
+            counts = np.bincount(key_of_mean, minlength=codes.size)
+            offsets = np.zeros(codes.size + 1, dtype=np.int64)
+            np.cumsum(counts, out=offsets[1:])
+            if self._block_level is None:
+                # keys in the order of their first target: consecutive keys write neighbouring entries
+                perm = np.argsort(targets[offsets[:-1]], kind="stable")
+                level.parent, level.vid = level.parent[perm], level.vid[perm]
+                targets, offsets = _regroup(targets, offsets, perm)
+                level.child_start = None
+            level.offsets, level.targets = offsets, targets.astype(np.int64)
+            if slide:
+                index = np.asarray(self.shift[axis][0], dtype=np.int64).ravel()
+                level.tindex = index[level.targets]
+                level.stride = self._affine_stride(level, self.grid.shape[axis])
+                level.base = np.ascontiguousarray(level.targets[level.offsets[:-1]])
+                w = level.probs.shape[1]
+                need = np.maximum(0, np.maximum(-level.start, level.start + w - 1))
+                need = need[need <= self.grid.shape[axis] + w]
+                level.pad = int(need.max()) if need.size else 0
+            self.levels.append(level)
+        if self._block_level is not None:
+            # first descendant, at every level from the blocking level on, of each key of that level
+            b = self._block_level
+            first = [np.arange(self.levels[b].n_keys + 1, dtype=np.int64)]
+            for lvl in self.levels[b + 1:]:
+                first.append(lvl.child_start[first[-1]])
+            self._first = first
+
+    @staticmethod
+    def _affine_stride(level: _Level, n: int) -> int:
+        """The stride s if every key's targets are t_0 + i·s for the cells i = 0 … n−1 in order, else 0."""
+        K = level.n_keys
+        if level.offsets[-1] != K * n or not np.all(np.diff(level.offsets) == n):
+            return 0
+        t = level.targets.reshape(K, n)
+        if n == 1:
+            return 1
+        stride = int(t[0, 1] - t[0, 0])
+        ok = (stride > 0 and np.array_equal(level.tindex.reshape(K, n), np.broadcast_to(np.arange(n), (K, n)))
+              and np.array_equal(t, t[:, :1] + stride * np.arange(n)[None, :]))
+        return stride if ok else 0
 
     def _check_probabilities(self) -> None:
         """No NaN, negative or >1 probability may reach the operators."""
-        for step in self.steps:
-            if not (np.all(np.isfinite(step.probs)) and np.all(step.probs >= 0) and np.all(step.probs <= 1)):
+        for level in self.levels:
+            p = level.probs
+            if not (np.all(np.isfinite(p)) and np.all(p >= 0) and np.all(p <= 1)):
                 raise NoiseError("the abstraction produced cell probabilities outside [0, 1] or NaN",
                                  key="model", fix="check the model for non-finite or huge coefficients")
         if not (np.all(np.isfinite(self.phi_mass)) and np.all((self.phi_mass >= 0) & (self.phi_mass <= 1))):
@@ -362,7 +799,61 @@ class GaussianGridKernel:
     @property
     def band_entries(self) -> int:
         """Number of stored band probabilities (the operator's memory, in entries)."""
-        return int(sum(step.probs.size for step in self.steps))
+        return int(sum(level.probs.size for level in self.levels))
+
+    def _widths(self) -> list[int]:
+        """Cells along the not yet contracted axes after each level (the row length per batch member)."""
+        out, L = [], int(np.prod(self.grid.shape))
+        for axis in self.order:
+            L //= self.grid.shape[axis]
+            out.append(L)
+        return out
+
+    def _blocks(self, B: int) -> list[tuple[int, int]]:
+        """Ranges of keys of the blocking level whose intermediates fit the block budget."""
+        plan = self._block_plans.get(B)
+        if plan is not None:
+            return plan
+        b = self._block_level
+        rows = self._widths()
+        caps = [max(1, _BLOCK_BYTES // (8 * B * rows[b + m])) for m in range(len(self._first) - 1)]
+        K = self.levels[b].n_keys
+        plan, k0 = [], 0
+        while k0 < K:
+            k1 = K
+            for first, cap in zip(self._first[:-1], caps):
+                k1 = min(k1, int(np.searchsorted(first, first[k0] + cap, side="right")) - 1)
+            k1 = max(k1, k0 + 1)
+            plan.append((k0, k1))
+            k0 = k1
+        self._block_plans[B] = plan
+        return plan
+
+    def _contract(self, level: _Level, T: np.ndarray, p0: int, k0: int, k1: int, row: int,
+                  B: int, pad: int) -> np.ndarray:
+        """Keys k0 … k1 − 1 of a level, rows of ``row·B`` values with ``pad·B`` zeros each side."""
+        width = row * B
+        out = np.empty((k1 - k0, width + 2 * pad * B))
+        if pad:
+            out[:, :pad * B] = 0.0
+            out[:, pad * B + width:] = 0.0
+        _contract_level(T, p0, level.parent, level.vid, level.start, level.probs, k0, out, pad * B)
+        return out
+
+    def _final(self, level: _Level, T: np.ndarray, p0: int, k0: int, k1: int, B: int,
+               v_phi: np.ndarray, E: np.ndarray) -> None:
+        """The last level, written into E (``T`` is ``(K_parent, cells·B)``, padded if sliding)."""
+        if level.sliding:
+            n = self.grid.shape[level.axis]
+            tile = max(1, min(_SLIDE_TILE, k1 - k0))
+            chunks = max(1, min(_SLIDE_CHUNKS, (k1 - k0 + tile - 1) // tile))
+            scratch = np.empty((chunks, tile, n * B))
+            _final_sliding(T, level.pad, n, p0, level.parent, level.vid, level.start, level.probs,
+                           k0, k1, level.offsets, level.targets, level.tindex, level.stride, level.base, v_phi,
+                           self.phi_mass, E, scratch)
+        else:
+            _final_level(T, p0, level.parent, level.vid, level.start, level.probs, k0, k1,
+                         level.offsets, level.targets, v_phi, self.phi_mass, E)
 
     def expect(self, V: np.ndarray, v_phi: np.ndarray) -> np.ndarray:
         """Expected next value for every mean.
@@ -377,51 +868,56 @@ class GaussianGridKernel:
         Returns
         -------
         numpy.ndarray
-            Shape ``(B, N)``: Σ_cells V T̂ + v_phi · T̂(φ | μ).
+            Shape ``(B, N)``: Σ_kept cells V T̂ + v_phi · T̂(φ | μ).  The dropped mass
+            (at most :attr:`dropped_mass_bound` per mean) contributes nothing.
         """
         V = np.asarray(V, dtype=float)
         v_phi = np.ascontiguousarray(v_phi, dtype=float)
         B = V.shape[0]
-        # Bring the axes into contraction order: order[0] outermost, order[-1] innermost.
-        T = np.ascontiguousarray(np.transpose(V, (0, *[1 + k for k in self.order])))
-        shape = [self.grid.shape[k] for k in self.order]
-        T = T.reshape(B * int(np.prod(shape[:-1])), 1, shape[-1])
-        for i, step in enumerate(self.steps):
-            if step.key is not None:  # final step along a shift axis, φ added in the gather
-                n_index = self.grid.shape[step.axis]
-                out2 = self._buffer("corr", (T.shape[0], n_index, step.probs.shape[0]))
-                _shift_correlate(T, step.parent, step.start, step.probs, n_index, out2)
-                out = np.empty((T.shape[0], step.key.size))
-                _gather_shift(out2, step.key, step.index, v_phi, self.phi_mass, out)
-                return out
-            last = i + 1 == len(self.steps)
-            if step.dense is not None and not last:
-                # first step on a short axis: BLAS, written straight into the next step's layout
-                n_next = shape[-(i + 2)]
-                T = np.matmul(step.dense, T.reshape(-1, n_next, shape[-1]).transpose(0, 2, 1))
-                continue
-            if step.dense is not None:
-                out = T[:, 0, :] @ step.dense.T
-            else:
-                out = np.empty((T.shape[0], step.probs.shape[0]))
-                _band_contract(T, step.parent, step.start, step.probs, out)
-            if not last:
-                n_next = shape[-(i + 2)]
-                T = np.ascontiguousarray(out.reshape(-1, n_next, out.shape[1]).transpose(0, 2, 1))
-            else:
-                T = out
-        values = T.reshape(B, -1)
-        if self.final_key is not None:
-            values = values[:, self.final_key]
-        return values + v_phi[:, None] * self.phi_mass[None, :]
+        rows = self._widths()
+        n_levels = len(self.levels)
+        pads = [0] * n_levels
+        pads[-1] = self.levels[-1].pad            # zero padding of the rows the last level reads
+        # axes in contraction order, first contracted outermost, the batch innermost
+        T = np.ascontiguousarray(np.transpose(V, (*[1 + a for a in self.order], 0)))
+        if n_levels == 1:
+            T = self._pad_rows(T.reshape(1, -1), pads[-1] * B)
+        else:
+            T = T.reshape(1, self.grid.shape[self.order[0]], -1)
+        E = np.empty((B, self.n_means))
+        full = n_levels - 1 if self._block_level is None else self._block_level
+        for i in range(full):
+            level = self.levels[i]
+            T = self._next_input(i, self._contract(level, T, 0, 0, level.n_keys, rows[i], B,
+                                                   pads[i + 1] if i + 1 == n_levels - 1 else 0))
+        if self._block_level is None:
+            self._final(self.levels[-1], T, 0, 0, self.levels[-1].n_keys, B, v_phi, E)
+            return E
+        b = self._block_level
+        for k0, k1 in self._blocks(B):
+            Tb, p0 = T, 0
+            for m in range(b, n_levels - 1):
+                c0, c1 = int(self._first[m - b][k0]), int(self._first[m - b][k1])
+                out = self._contract(self.levels[m], Tb, p0, c0, c1, rows[m], B,
+                                     pads[m + 1] if m + 1 == n_levels - 1 else 0)
+                Tb, p0 = self._next_input(m, out), c0
+            c0, c1 = int(self._first[-1][k0]), int(self._first[-1][k1])
+            self._final(self.levels[-1], Tb, p0, c0, c1, B, v_phi, E)
+        return E
 
-    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
-        """A scratch array reused across calls (no page faults in the Bellman loop)."""
-        buf = self._buffers.get(name)
-        if buf is None or buf.shape != shape:
-            buf = np.empty(shape)
-            self._buffers[name] = buf
-        return buf
+    def _next_input(self, i: int, out: np.ndarray) -> np.ndarray:
+        """The output of level i as the input of level i + 1: ``(K, n, L)``, or flat rows for the last level."""
+        if i + 1 == len(self.levels) - 1:
+            return out
+        return out.reshape(out.shape[0], self.grid.shape[self.order[i + 1]], -1)
+
+    @staticmethod
+    def _pad_rows(T: np.ndarray, pad: int) -> np.ndarray:
+        if not pad:
+            return np.ascontiguousarray(T)
+        out = np.zeros((T.shape[0], T.shape[1] + 2 * pad))
+        out[:, pad:pad + T.shape[1]] = T
+        return out
 
 
 def shift_axes(game: Game) -> list[int]:
@@ -506,6 +1002,8 @@ class Abstraction:
         Player II's finite inputs Ŵ, shape ``(n_w, p)``.
     u_hat_all
         All of Û (for memory accounting); defaults to ``u_hat``.
+    truncation_tolerance
+        In-region mass each kernel row may drop (:func:`band_truncation`).
     """
 
     game: Game
@@ -513,6 +1011,7 @@ class Abstraction:
     u_hat: np.ndarray
     w_hat: np.ndarray
     u_hat_all: np.ndarray | None = None
+    truncation_tolerance: float = DROPPED_MASS_TOLERANCE
 
     def __post_init__(self) -> None:
         self.u_hat = np.atleast_2d(np.asarray(self.u_hat, dtype=float))
@@ -549,9 +1048,20 @@ class Abstraction:
             n_uw = self.u_hat.shape[0] * self.w_hat.shape[0]
             cell_index = np.indices(self.grid.shape).reshape(self.grid.dim, -1)
             shift = {k: (np.repeat(cell_index[k], n_uw), rest.ravel()) for k, rest in rests.items()}
-            self._kernel = GaussianGridKernel(self.grid, means.reshape(-1, self.game.s),
-                                              self.sigma, shift=shift)
+            self._kernel = GaussianGridKernel(
+                self.grid, means.reshape(-1, self.game.s), self.sigma, shift=shift,
+                tolerance=self.truncation_tolerance,
+                factor_shape=(*self.grid.shape, self.u_hat.shape[0], self.w_hat.shape[0]))
         return self._kernel
+
+    @property
+    def dropped_mass_bound(self) -> float:
+        """Upper bound of the in-region mass each row of :meth:`expect` drops (it carries value 0).
+
+        Robust satisfaction counts it as failure as it is; a worst-case-violation
+        operator must add it as violation.  See :func:`band_truncation`.
+        """
+        return self.kernel.dropped_mass_bound
 
     def expect(self, V: np.ndarray, v_phi: np.ndarray) -> np.ndarray:
         """Σ_x̂' V(x̂') T̂(x̂'|x̂,û,ŵ) for a batch of value functions.
