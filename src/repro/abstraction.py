@@ -371,6 +371,18 @@ def _contract_level(T, p0, parent, vid, start, probs, k0, out, col0):  # pragma:
             j += 1
 
 
+@numba.njit(parallel=True, cache=True)
+def _gather_transposed(T, parents, p0, out):  # pragma: no cover - compiled
+    """out[j, g, :] = T[parents[g] − p0, j, :] (the parents of a class side by side)."""
+    n = T.shape[1]
+    for j in numba.prange(n):
+        for g in range(parents.size):
+            src = T[parents[g] - p0, j]
+            dst = out[j, g]
+            for q in range(src.size):
+                dst[q] = src[q]
+
+
 @numba.njit(parallel=True, cache=True, fastmath=True)
 def _final_level(T, p0, parent, vid, start, probs, k0, k1, offsets, targets, v_phi, phi_mass,
                  E):  # pragma: no cover - compiled
@@ -514,19 +526,37 @@ class _Level:
                                             # base[k] + i·stride, i = 0 … n−1
     base: np.ndarray | None = None          # final sliding level: first target of each key
     dense: None = None                      # kept for callers that inspected the old engine's tables
+    classes: list[tuple[int, np.ndarray, np.ndarray]] | None = None
+    # class mode: (first key, parents, vids) per class of parents that share one ordered list
+    # of child bands; key first + i·len(parents) + g is (parents[g], vids[i]), so the level
+    # is one long-row contraction per class (a GEMM in disguise)
 
     @property
     def n_keys(self) -> int:
         return int(self.parent.size)
 
 
+@numba.njit(cache=True)
+def _varies_along(arr3):  # pragma: no cover - compiled
+    """Whether ``arr3[o, j, i]`` differs from ``arr3[o, 0, i]`` anywhere (early exit)."""
+    O, J, I = arr3.shape
+    for o in range(O):
+        for j in range(1, J):
+            for i in range(I):
+                if arr3[o, j, i] != arr3[o, 0, i]:
+                    return True
+    return False
+
+
 def _dependencies(values: np.ndarray, factor_shape: tuple[int, ...]) -> frozenset[int]:
-    """Factors (axes of ``factor_shape``) along which ``values`` (flat, C order) varies."""
-    arr = values.reshape(factor_shape)
+    """Factors (axes of ``factor_shape``) along which ``values`` (flat, C order) varies (exactly)."""
+    values = np.ascontiguousarray(values, dtype=float)
     deps = set()
     for f, size in enumerate(factor_shape):
-        if size > 1 and np.any(arr != np.take(arr, [0], axis=f)):
-            deps.add(f)
+        if size > 1:
+            outer = int(np.prod(factor_shape[:f], dtype=np.int64))
+            if _varies_along(values.reshape(outer, size, -1)):
+                deps.add(f)
     return frozenset(deps)
 
 
@@ -592,6 +622,53 @@ def _contraction_order(n: Sequence[int], width: Sequence[int], slide_width: Sequ
     return best[1], best[2]
 
 
+def _class_mode(level: _Level, n_parent: int) -> np.ndarray | None:
+    """Switch a level to class mode if its parents fall into few classes; return the key renumbering.
+
+    A class is a set of parents whose children are the same ordered list of bands
+    (for a linear model: the parents that share û and ŵ).  In class mode the
+    keys are renumbered class by class, child-major (see :class:`_Level`).
+    Returns ``new_id`` (old key → new key), or None when the level is left as it is.
+    """
+    counts = np.diff(level.child_start)
+    if n_parent < _CLASS_MIN_PARENTS or counts.min() != counts.max() or counts[0] < 2:
+        return None
+    m = int(counts[0])
+    rows = level.vid.reshape(n_parent, m)
+    # group identical rows: by a hash, then check that every member equals its class's first row
+    weights = np.random.default_rng(0).integers(1, 2**62, size=m, dtype=np.int64) | 1
+    with np.errstate(over="ignore"):
+        h = (rows * weights[None, :]).sum(axis=1)
+    _, cls = _group(h)
+    n_cls = int(cls.max()) + 1
+    if n_cls * _CLASS_MIN_PARENTS > n_parent:
+        return None
+    rep = np.zeros(n_cls, dtype=np.int64)
+    rep[cls[::-1]] = np.arange(n_parent)[::-1]               # first parent of each class
+    if not np.array_equal(rows, rows[rep[cls]]):
+        return None                                           # a hash collision: leave the level
+    patterns = rows[rep]
+    order = np.argsort(cls, kind="stable")                   # parents class by class, ascending
+    sizes = np.bincount(cls, minlength=n_cls)
+    first_parent = np.zeros(n_cls + 1, dtype=np.int64)
+    np.cumsum(sizes, out=first_parent[1:])
+    rank = np.empty(n_parent, dtype=np.int64)
+    rank[order] = np.arange(n_parent) - first_parent[cls[order]]
+    first_key = first_parent[:-1] * m
+    old_parent = level.parent
+    child = np.arange(level.n_keys) - level.child_start[old_parent]
+    new_id = first_key[cls[old_parent]] + child * sizes[cls[old_parent]] + rank[old_parent]
+    parent = np.empty_like(old_parent)
+    vid = np.empty_like(level.vid)
+    parent[new_id] = old_parent
+    vid[new_id] = level.vid
+    level.parent, level.vid = parent, vid
+    level.classes = [(int(first_key[c]), np.ascontiguousarray(order[first_parent[c]:first_parent[c + 1]]),
+                      np.ascontiguousarray(patterns[c], dtype=np.int64)) for c in range(n_cls)]
+    level.child_start = None
+    return new_id
+
+
 def _regroup(targets: np.ndarray, offsets: np.ndarray, perm: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
     """CSR lists (targets of key k at offsets[k]:offsets[k+1]) with the keys put in order ``perm``."""
@@ -602,19 +679,58 @@ def _regroup(targets: np.ndarray, offsets: np.ndarray, perm: np.ndarray
     return targets[np.repeat(offsets[:-1][perm], counts) + within], new_offsets
 
 
-def _group(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distinct codes (ascending) and the key of every entry."""
-    uniq, inverse = np.unique(codes, return_inverse=True)
-    return uniq, inverse.reshape(-1).astype(np.int64)
+def _group(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct values (ascending) and the id of every entry (same shape as ``values``).
+
+    Ids are ranks among the distinct values, so they do not depend on how ties are sorted.
+    """
+    flat = values.reshape(-1)
+    order = np.argsort(flat)
+    srt = flat[order]
+    new = np.empty(flat.size, dtype=bool)
+    new[:1] = True
+    np.not_equal(srt[1:], srt[:-1], out=new[1:])
+    ids = np.empty(flat.size, dtype=np.int64)
+    ids[order] = np.cumsum(new) - 1
+    return srt[new], ids.reshape(values.shape)
+
+
+def _restrict(values: np.ndarray, factor_shape: tuple[int, ...], deps: frozenset[int]) -> np.ndarray:
+    """``values`` (flat, C order of the factors) on its dependencies only: size-1 axes elsewhere."""
+    arr = values.reshape(factor_shape)
+    return arr[tuple(slice(None) if f in deps else slice(0, 1) for f in range(len(factor_shape)))]
+
+
+@numba.njit(cache=True)
+def _csr(key, n_keys):  # pragma: no cover - compiled
+    """Counting sort: the entries of each key, ascending (offsets ``(K+1,)``, entries ``(N,)``)."""
+    offsets = np.zeros(n_keys + 1, dtype=np.int64)
+    for k in key:
+        offsets[k + 1] += 1
+    for k in range(n_keys):
+        offsets[k + 1] += offsets[k]
+    fill = offsets[:-1].copy()
+    entries = np.empty(key.size, dtype=np.int64)
+    for m in range(key.size):
+        k = key[m]
+        entries[fill[k]] = m
+        fill[k] += 1
+    return offsets, entries
 
 
 #: Keys per tile of the sliding final level (their accumulators stay in L1/L2) and
 #: the number of chunks of keys its parallel loop splits into.
 _SLIDE_TILE = 32
 _SLIDE_CHUNKS = 64
+#: Class mode (see :func:`_class_mode`) is tried on levels whose rows are shorter than
+#: this (per value function), and taken when the classes average this many parents.
+_CLASS_ROW = 64
+_CLASS_MIN_PARENTS = 8
+#: Parent tables of the last level larger than this are read in order (keys sorted by parent).
+_CACHE_BYTES = 16 * 2**20
 #: Full intermediate tables above this size (per batch member) switch the
 #: contraction to blocks over the keys of the first level that exceeds it.
-_FULL_LEVEL_BYTES = 32 * 2**20
+_FULL_LEVEL_BYTES = 256 * 2**20
 #: Target size of the intermediates of one block (all batch members).
 _BLOCK_BYTES = 4 * 2**20
 
@@ -652,7 +768,7 @@ class GaussianGridKernel:
     permutation of least estimated work (multiply-adds and writes per call,
     from the factors each mean coordinate depends on).  Band tables are stored
     once per distinct value of a mean coordinate, never per key.  When a full
-    intermediate would exceed 32 MiB per value function, the levels from there
+    intermediate would exceed 256 MiB per value function, the levels from there
     on are evaluated in blocks of keys (each block's intermediates ~4 MiB), so
     memory does not grow with (band width)^n.  Bands follow
     :func:`band_truncation`; the in-region mass dropped per row is at most
@@ -679,8 +795,9 @@ class GaussianGridKernel:
         self._build_levels(means, sliding)
         self.dropped_mass_bound = self.truncation.bound(
             [self.order[-1]] if self.levels[-1].sliding else [])
-        self.phi_mass = outside_mass(grid, means, self.sigma)
+        self.phi_mass = self._outside_mass(means)
         self._block_plans: dict[int, list[tuple[int, int]]] = {}
+        self._buffers: dict[tuple, np.ndarray] = {}
         self._check_probabilities()
 
     # planning ---------------------------------------------------------------
@@ -690,17 +807,31 @@ class GaussianGridKernel:
         return self.levels
 
     def _choose_order(self, means: np.ndarray) -> tuple[tuple[int, ...], bool]:
-        tr, dim = self.truncation, self.grid.dim
+        tr, dim, fs = self.truncation, self.grid.dim, self.factor_shape
         n = [int(v) for v in tr.n]
-        deps = [_dependencies(means[:, k], self.factor_shape) for k in range(dim)]
-        distinct = [int(np.unique(means[:, k]).size) for k in range(dim)]
-        rest_deps = {k: _dependencies(np.asarray(rest, float).ravel(), self.factor_shape)
-                     for k, (_, rest) in self.shift.items()}
-        rest_distinct = {k: int(np.unique(np.asarray(rest, float)).size)
+        self._deps = [_dependencies(means[:, k], fs) for k in range(dim)]
+        self._rest_deps = {k: _dependencies(np.asarray(rest, float).ravel(), fs)
+                           for k, (_, rest) in self.shift.items()}
+        distinct = [int(np.unique(_restrict(means[:, k], fs, self._deps[k])).size) for k in range(dim)]
+        rest_distinct = {k: int(np.unique(_restrict(np.asarray(rest, float).ravel(), fs,
+                                                     self._rest_deps[k])).size)
                          for k, (_, rest) in self.shift.items()}
         slide_width = [2 * int(h) + 1 for h in tr.half]
-        return _contraction_order(n, [int(w) for w in tr.width], slide_width, deps, rest_deps,
-                                  distinct, rest_distinct, self.factor_shape, self.n_means)
+        return _contraction_order(n, [int(w) for w in tr.width], slide_width, self._deps,
+                                  self._rest_deps, distinct, rest_distinct, fs, self.n_means)
+
+    def _outside_mass(self, means: np.ndarray) -> np.ndarray:
+        """:func:`outside_mass` (bit for bit), each axis' term on the factors its mean depends on."""
+        grid, fs = self.grid, self.factor_shape
+        log_inside: np.ndarray | float = np.zeros((1,) * len(fs))
+        for k in range(grid.dim):
+            mu = _restrict(means[:, k], fs, self._deps[k])
+            a = (grid.box.lo[k] - mu) / self.sigma[k]
+            b = (grid.box.hi[k] - mu) / self.sigma[k]
+            outside = ndtr(a) + ndtr(-b)
+            with np.errstate(divide="ignore"):
+                log_inside = log_inside + np.log1p(-np.minimum(outside, 1.0))
+        return -np.expm1(np.broadcast_to(log_inside, fs).reshape(-1))
 
     def _tables(self, axis: int, values: np.ndarray, sliding: bool) -> tuple[np.ndarray, np.ndarray]:
         """Band start and probabilities for distinct values of one mean coordinate."""
@@ -718,8 +849,14 @@ class GaussianGridKernel:
         return start0, np.ascontiguousarray(probs)
 
     def _build_levels(self, means: np.ndarray, sliding: bool) -> None:
-        N, order = self.n_means, self.order
-        parent_of_mean = np.zeros(N, dtype=np.int64)
+        """Keys, band tables and (last level) target lists along the chosen order.
+
+        Keys are computed on the factors they depend on only (size-1 axes elsewhere),
+        so that a level whose keys ignore some state coordinates or inputs costs
+        nothing per abstract state.
+        """
+        order, fs = self.order, self.factor_shape
+        parent_of = np.zeros((1,) * len(fs), dtype=np.int64)   # key of the previous level, as a factor function
         n_parent = 1
         L = int(np.prod([self.grid.shape[a] for a in order]))
         self._block_level: int | None = None
@@ -727,32 +864,31 @@ class GaussianGridKernel:
             L //= self.grid.shape[axis]
             final = i == len(order) - 1
             slide = final and sliding
-            source = np.asarray(self.shift[axis][1], float).ravel() if slide else means[:, axis]
-            values, vid_of_mean = _group(source)
+            if slide:
+                source = _restrict(np.asarray(self.shift[axis][1], float).ravel(), fs, self._rest_deps[axis])
+            else:
+                source = _restrict(means[:, axis], fs, self._deps[axis])
+            values, vid_of = _group(source)
             start, probs = self._tables(axis, values, slide)
-            codes, key_of_mean = _group(parent_of_mean * values.size + vid_of_mean)
+            codes, key_of = _group(parent_of * values.size + vid_of)
             parent, vid = codes // values.size, codes % values.size
             level = _Level(axis, slide, parent, vid, np.ascontiguousarray(start, dtype=np.int64),
                            np.ascontiguousarray(probs))
+            level.child_start = np.searchsorted(parent, np.arange(n_parent + 1)).astype(np.int64)
             if not final:
-                level.child_start = np.searchsorted(parent, np.arange(n_parent + 1)).astype(np.int64)
-                if self._block_level is None and codes.size * L * 8 > _FULL_LEVEL_BYTES:
+                blocked_before = self._block_level is not None
+                if not blocked_before and codes.size * L * 8 > _FULL_LEVEL_BYTES:
                     self._block_level = i
-                parent_of_mean, n_parent = key_of_mean, codes.size
+                next_pads = i + 1 == len(order) - 1 and sliding
+                if not blocked_before and not next_pads and L < _CLASS_ROW:
+                    new_id = _class_mode(level, n_parent)
+                    if new_id is not None:
+                        key_of = new_id[key_of]
+                parent_of, n_parent = key_of, codes.size
                 self.levels.append(level)
                 continue
-            level.child_start = np.searchsorted(parent, np.arange(n_parent + 1)).astype(np.int64)
-            targets = np.argsort(key_of_mean, kind="stable")
-            counts = np.bincount(key_of_mean, minlength=codes.size)
-            offsets = np.zeros(codes.size + 1, dtype=np.int64)
-            np.cumsum(counts, out=offsets[1:])
-            if self._block_level is None:
-                # keys in the order of their first target: consecutive keys write neighbouring entries
-                perm = np.argsort(targets[offsets[:-1]], kind="stable")
-                level.parent, level.vid = level.parent[perm], level.vid[perm]
-                targets, offsets = _regroup(targets, offsets, perm)
-                level.child_start = None
-            level.offsets, level.targets = offsets, targets.astype(np.int64)
+            key_of_mean = np.ascontiguousarray(np.broadcast_to(key_of, fs)).reshape(-1)
+            self._final_targets(level, key_of_mean, L, n_parent)
             if slide:
                 index = np.asarray(self.shift[axis][0], dtype=np.int64).ravel()
                 level.tindex = index[level.targets]
@@ -764,12 +900,43 @@ class GaussianGridKernel:
                 level.pad = int(need.max()) if need.size else 0
             self.levels.append(level)
         if self._block_level is not None:
-            # first descendant, at every level from the blocking level on, of each key of that level
+            # first descendant, at every level from the blocking level on, of each unit of that
+            # level (a key, or a whole class in class mode)
             b = self._block_level
-            first = [np.arange(self.levels[b].n_keys + 1, dtype=np.int64)]
+            lvl_b = self.levels[b]
+            if lvl_b.classes is not None:
+                first = [np.asarray([c[0] for c in lvl_b.classes] + [lvl_b.n_keys], dtype=np.int64)]
+            else:
+                first = [np.arange(lvl_b.n_keys + 1, dtype=np.int64)]
             for lvl in self.levels[b + 1:]:
                 first.append(lvl.child_start[first[-1]])
             self._first = first
+
+    def _final_targets(self, level: _Level, key_of_mean: np.ndarray, row: int, n_parent: int) -> None:
+        """Target lists of the last level and the order of its keys.
+
+        Blocked plans, and plans whose last parent table is too large for the cache,
+        keep the keys sorted by parent (sequential reads); otherwise the keys follow
+        their first target (sequential writes).
+        """
+        K = level.n_keys
+        parent_bytes = n_parent * self.grid.shape[level.axis] * row * 8
+        by_parent = self._block_level is not None or parent_bytes > _CACHE_BYTES
+        if K == key_of_mean.size and not by_parent:
+            # one key per mean: put key m on mean m
+            level.parent = np.ascontiguousarray(level.parent[key_of_mean])
+            level.vid = np.ascontiguousarray(level.vid[key_of_mean])
+            level.offsets = np.arange(K + 1, dtype=np.int64)
+            level.targets = np.arange(K, dtype=np.int64)
+            level.child_start = None
+            return
+        offsets, targets = _csr(key_of_mean, K)
+        if not by_parent:
+            perm = np.argsort(targets[offsets[:-1]], kind="stable")
+            level.parent, level.vid = level.parent[perm], level.vid[perm]
+            targets, offsets = _regroup(targets, offsets, perm)
+            level.child_start = None
+        level.offsets, level.targets = offsets, targets
 
     @staticmethod
     def _affine_stride(level: _Level, n: int) -> int:
@@ -833,12 +1000,38 @@ class GaussianGridKernel:
                   B: int, pad: int) -> np.ndarray:
         """Keys k0 … k1 − 1 of a level, rows of ``row·B`` values with ``pad·B`` zeros each side."""
         width = row * B
-        out = np.empty((k1 - k0, width + 2 * pad * B))
+        out = self._scratch(("out", level.axis), (k1 - k0, width + 2 * pad * B))
+        if level.classes is not None:
+            # one long-row contraction per class: its parents side by side (pad is 0 here)
+            for first, parents, vids in level.classes:
+                size = parents.size * vids.size
+                if first + size <= k0 or first >= k1:
+                    continue
+                Tc = self._scratch(("class", level.axis), (T.shape[1], parents.size, T.shape[2]))
+                _gather_transposed(T, parents, p0, Tc)
+                Tc = Tc.reshape(1, T.shape[1], -1)
+                dst = out[first - k0:first - k0 + size].reshape(vids.size, -1)
+                _contract_level(Tc, 0, np.zeros(vids.size, dtype=np.int64), vids, level.start,
+                                level.probs, 0, dst, 0)
+            return out
         if pad:
             out[:, :pad * B] = 0.0
             out[:, pad * B + width:] = 0.0
         _contract_level(T, p0, level.parent, level.vid, level.start, level.probs, k0, out, pad * B)
         return out
+
+    def _scratch(self, name: tuple, shape: tuple[int, ...]) -> np.ndarray:
+        """A reusable work array of ``shape`` (one per name; grown when needed, never shrunk).
+
+        Intermediate tables are rewritten in full by every call, so keeping their memory
+        saves the page faults of fresh allocations (hundreds of MiB on n-D grids).
+        """
+        size = int(np.prod(shape))
+        buf = self._buffers.get(name)
+        if buf is None or buf.size < size:
+            buf = np.empty(size)
+            self._buffers[name] = buf
+        return buf[:size].reshape(shape)
 
     def _final(self, level: _Level, T: np.ndarray, p0: int, k0: int, k1: int, B: int,
                v_phi: np.ndarray, E: np.ndarray) -> None:
@@ -955,14 +1148,21 @@ def _mean_coordinates(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray) -
 
 def _mean_parts(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
                 ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
-    """Means and, for every shift axis k, the rest_k with mean_k = x_k + rest_k."""
+    """Means (shape ``(n_x, n_u, n_w, s)``) and, for every shift axis k, the rest_k with mean_k = x_k + rest_k."""
+    by_axis, rests = _mean_parts_by_axis(game, x, u, w)
+    return np.moveaxis(by_axis, 0, -1), rests
+
+
+def _mean_parts_by_axis(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
+                        ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+    """As :func:`_mean_parts`, with the means stored axis by axis: shape ``(s, n_x, n_u, n_w)``."""
     s = game.s
     shifts = set(shift_axes(game))
     fx = np.zeros(x.shape[0])
     for j in np.flatnonzero(game.F[0]):
         fx = fx + game.F[0, j] * x[:, j]
     phi = game.phi(fx)
-    out = np.empty((x.shape[0], u.shape[0], w.shape[0], s))
+    out = np.empty((s, x.shape[0], u.shape[0], w.shape[0]))
     rests: dict[int, np.ndarray] = {}
     for i in range(s):
         xs = np.zeros(x.shape[0])
@@ -977,12 +1177,13 @@ def _mean_parts(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
         ws = np.zeros(w.shape[0])
         for j in np.flatnonzero(game.D[i]):
             ws = ws + game.D[i, j] * w[:, j]
-        rest = (xs[:, None, None] + us[None, :, None]) + ws[None, None, :]
         if i in shifts:
+            rest = (xs[:, None, None] + us[None, :, None]) + ws[None, None, :]
             rests[i] = rest
-            out[..., i] = x[:, i, None, None] + rest
-        else:
-            out[..., i] = rest
+            np.add(x[:, i, None, None], rest, out=out[i])
+        else:   # (xs + us) + ws, written in place (no temporaries of the full size)
+            np.add(xs[:, None, None], us[None, :, None], out=out[i])
+            out[i] += ws[None, None, :]
     return out, rests
 
 
@@ -1044,12 +1245,12 @@ class Abstraction:
     def kernel(self) -> GaussianGridKernel:
         """The factorised transition operator (built on first use)."""
         if self._kernel is None:
-            means, rests = _mean_parts(self.game, self.centers, self.u_hat, self.w_hat)
+            by_axis, rests = _mean_parts_by_axis(self.game, self.centers, self.u_hat, self.w_hat)
             n_uw = self.u_hat.shape[0] * self.w_hat.shape[0]
             cell_index = np.indices(self.grid.shape).reshape(self.grid.dim, -1)
             shift = {k: (np.repeat(cell_index[k], n_uw), rest.ravel()) for k, rest in rests.items()}
             self._kernel = GaussianGridKernel(
-                self.grid, means.reshape(-1, self.game.s), self.sigma, shift=shift,
+                self.grid, by_axis.reshape(self.game.s, -1).T, self.sigma, shift=shift,
                 tolerance=self.truncation_tolerance,
                 factor_shape=(*self.grid.shape, self.u_hat.shape[0], self.w_hat.shape[0]))
         return self._kernel
