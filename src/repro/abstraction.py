@@ -476,7 +476,12 @@ def _final_sliding(T, P, n, p0, parent, vid, start0, probs, k0, k1, offsets, tar
             for k in range(t0, t1):
                 v = vid[k]
                 _slide_one(T[parent[k] - p0], start0[v], P, n, B, probs[v], acc[k - t0])
-            if stride > 0 and base[t1 - 1] - base[t0] == m - 1:
+            run = stride > 0
+            for k in range(t0, t1 - 1):
+                if base[k + 1] != base[k] + 1:
+                    run = False
+                    break
+            if run:                               # the tile's keys write neighbouring entries
                 for i in range(n):
                     t = base[t0] + i * stride
                     ph = phi_mass[t:t + m]
@@ -631,40 +636,43 @@ def _class_mode(level: _Level, n_parent: int) -> np.ndarray | None:
     Returns ``new_id`` (old key → new key), or None when the level is left as it is.
     """
     counts = np.diff(level.child_start)
-    if n_parent < _CLASS_MIN_PARENTS or counts.min() != counts.max() or counts[0] < 2:
+    if n_parent < _CLASS_MIN_PARENTS or counts.min() < 1:
         return None
-    m = int(counts[0])
-    rows = level.vid.reshape(n_parent, m)
-    # group identical rows: by a hash, then check that every member equals its class's first row
-    weights = np.random.default_rng(0).integers(1, 2**62, size=m, dtype=np.int64) | 1
+    parent, vid = level.parent, level.vid
+    pos = np.arange(level.n_keys) - level.child_start[parent]       # place in the parent's list
+    # group parents with identical lists: by a hash, then check every member against its class's first
+    weights = np.random.default_rng(0).integers(1, 2**62, size=int(counts.max()), dtype=np.int64) | 1
     with np.errstate(over="ignore"):
-        h = (rows * weights[None, :]).sum(axis=1)
+        h = np.add.reduceat(vid * weights[pos], level.child_start[:-1]) * np.int64(1000003) + counts
     _, cls = _group(h)
     n_cls = int(cls.max()) + 1
     if n_cls * _CLASS_MIN_PARENTS > n_parent:
         return None
     rep = np.zeros(n_cls, dtype=np.int64)
     rep[cls[::-1]] = np.arange(n_parent)[::-1]               # first parent of each class
-    if not np.array_equal(rows, rows[rep[cls]]):
+    rep_of = rep[cls]
+    if not (np.array_equal(counts, counts[rep_of])
+            and np.array_equal(vid, vid[level.child_start[rep_of[parent]] + pos])):
         return None                                           # a hash collision: leave the level
-    patterns = rows[rep]
     order = np.argsort(cls, kind="stable")                   # parents class by class, ascending
     sizes = np.bincount(cls, minlength=n_cls)
     first_parent = np.zeros(n_cls + 1, dtype=np.int64)
     np.cumsum(sizes, out=first_parent[1:])
     rank = np.empty(n_parent, dtype=np.int64)
     rank[order] = np.arange(n_parent) - first_parent[cls[order]]
-    first_key = first_parent[:-1] * m
-    old_parent = level.parent
-    child = np.arange(level.n_keys) - level.child_start[old_parent]
-    new_id = first_key[cls[old_parent]] + child * sizes[cls[old_parent]] + rank[old_parent]
-    parent = np.empty_like(old_parent)
-    vid = np.empty_like(level.vid)
-    parent[new_id] = old_parent
-    vid[new_id] = level.vid
-    level.parent, level.vid = parent, vid
-    level.classes = [(int(first_key[c]), np.ascontiguousarray(order[first_parent[c]:first_parent[c + 1]]),
-                      np.ascontiguousarray(patterns[c], dtype=np.int64)) for c in range(n_cls)]
+    first_key = np.zeros(n_cls + 1, dtype=np.int64)
+    np.cumsum(sizes * counts[rep], out=first_key[1:])
+    c_of = cls[parent]
+    new_id = first_key[c_of] + pos * sizes[c_of] + rank[parent]
+    new_parent = np.empty_like(parent)
+    new_vid = np.empty_like(vid)
+    new_parent[new_id] = parent
+    new_vid[new_id] = vid
+    level.parent, level.vid = new_parent, new_vid
+    level.classes = [
+        (int(first_key[c]), np.ascontiguousarray(order[first_parent[c]:first_parent[c + 1]]),
+         np.ascontiguousarray(vid[level.child_start[rep[c]]:level.child_start[rep[c] + 1]]))
+        for c in range(n_cls)]
     level.child_start = None
     return new_id
 
@@ -977,14 +985,14 @@ class GaussianGridKernel:
         return out
 
     def _blocks(self, B: int) -> list[tuple[int, int]]:
-        """Ranges of keys of the blocking level whose intermediates fit the block budget."""
+        """Ranges of units (keys, or classes) of the blocking level whose intermediates fit the block budget."""
         plan = self._block_plans.get(B)
         if plan is not None:
             return plan
         b = self._block_level
         rows = self._widths()
         caps = [max(1, _BLOCK_BYTES // (8 * B * rows[b + m])) for m in range(len(self._first) - 1)]
-        K = self.levels[b].n_keys
+        K = self._first[0].size - 1                 # units: keys, or classes in class mode
         plan, k0 = [], 0
         while k0 < K:
             k1 = K
