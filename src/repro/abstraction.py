@@ -627,6 +627,45 @@ def _contraction_order(n: Sequence[int], width: Sequence[int], slide_width: Sequ
     return best[1], best[2]
 
 
+@numba.njit(cache=True)
+def _parent_hashes(vid, child_start, weights):  # pragma: no cover - compiled
+    """A hash of each parent's ordered list of child bands (and of its length)."""
+    n = child_start.size - 1
+    h = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        acc = np.int64(child_start[p + 1] - child_start[p])
+        for r in range(child_start[p], child_start[p + 1]):
+            acc = acc * np.int64(1000003) + vid[r] * weights[r - child_start[p]]
+        h[p] = acc
+    return h
+
+
+@numba.njit(cache=True)
+def _class_renumber(parent, vid, child_start, cls, rep, rank, sizes, first_key):  # pragma: no cover - compiled
+    """New key ids in class mode, or ok = False if some parent's list differs from its class's.
+
+    Key (p, i-th child) becomes first_key[c] + i·sizes[c] + rank[p], c = cls[p].
+    """
+    K = parent.size
+    new_id = np.empty(K, dtype=np.int64)
+    new_parent = np.empty(K, dtype=np.int64)
+    new_vid = np.empty(K, dtype=np.int64)
+    for p in range(child_start.size - 1):
+        c = cls[p]
+        q = rep[c]
+        if child_start[p + 1] - child_start[p] != child_start[q + 1] - child_start[q]:
+            return new_id, new_parent, new_vid, False
+        for i in range(child_start[p + 1] - child_start[p]):
+            k = child_start[p] + i
+            if vid[k] != vid[child_start[q] + i]:
+                return new_id, new_parent, new_vid, False
+            n = first_key[c] + i * sizes[c] + rank[p]
+            new_id[k] = n
+            new_parent[n] = p
+            new_vid[n] = vid[k]
+    return new_id, new_parent, new_vid, True
+
+
 def _class_mode(level: _Level, n_parent: int) -> np.ndarray | None:
     """Switch a level to class mode if its parents fall into few classes; return the key renumbering.
 
@@ -638,22 +677,14 @@ def _class_mode(level: _Level, n_parent: int) -> np.ndarray | None:
     counts = np.diff(level.child_start)
     if n_parent < _CLASS_MIN_PARENTS or counts.min() < 1:
         return None
-    parent, vid = level.parent, level.vid
-    pos = np.arange(level.n_keys) - level.child_start[parent]       # place in the parent's list
     # group parents with identical lists: by a hash, then check every member against its class's first
     weights = np.random.default_rng(0).integers(1, 2**62, size=int(counts.max()), dtype=np.int64) | 1
-    with np.errstate(over="ignore"):
-        h = np.add.reduceat(vid * weights[pos], level.child_start[:-1]) * np.int64(1000003) + counts
-    _, cls = _group(h)
+    _, cls = _group(_parent_hashes(level.vid, level.child_start, weights))
     n_cls = int(cls.max()) + 1
     if n_cls * _CLASS_MIN_PARENTS > n_parent:
         return None
     rep = np.zeros(n_cls, dtype=np.int64)
     rep[cls[::-1]] = np.arange(n_parent)[::-1]               # first parent of each class
-    rep_of = rep[cls]
-    if not (np.array_equal(counts, counts[rep_of])
-            and np.array_equal(vid, vid[level.child_start[rep_of[parent]] + pos])):
-        return None                                           # a hash collision: leave the level
     order = np.argsort(cls, kind="stable")                   # parents class by class, ascending
     sizes = np.bincount(cls, minlength=n_cls)
     first_parent = np.zeros(n_cls + 1, dtype=np.int64)
@@ -662,18 +693,14 @@ def _class_mode(level: _Level, n_parent: int) -> np.ndarray | None:
     rank[order] = np.arange(n_parent) - first_parent[cls[order]]
     first_key = np.zeros(n_cls + 1, dtype=np.int64)
     np.cumsum(sizes * counts[rep], out=first_key[1:])
-    c_of = cls[parent]
-    new_id = first_key[c_of] + pos * sizes[c_of] + rank[parent]
-    new_parent = np.empty_like(parent)
-    new_vid = np.empty_like(vid)
-    new_parent[new_id] = parent
-    new_vid[new_id] = vid
-    level.parent, level.vid = new_parent, new_vid
-    level.classes = [
-        (int(first_key[c]), np.ascontiguousarray(order[first_parent[c]:first_parent[c + 1]]),
-         np.ascontiguousarray(vid[level.child_start[rep[c]]:level.child_start[rep[c] + 1]]))
-        for c in range(n_cls)]
-    level.child_start = None
+    new_id, new_parent, new_vid, ok = _class_renumber(level.parent, level.vid, level.child_start,
+                                                      cls, rep, rank, sizes, first_key)
+    if not ok:
+        return None                                           # a hash collision: leave the level
+    classes = [(int(first_key[c]), np.ascontiguousarray(order[first_parent[c]:first_parent[c + 1]]),
+                np.ascontiguousarray(level.vid[level.child_start[rep[c]]:level.child_start[rep[c] + 1]]))
+               for c in range(n_cls)]
+    level.parent, level.vid, level.classes, level.child_start = new_parent, new_vid, classes, None
     return new_id
 
 
@@ -710,6 +737,53 @@ def _restrict(values: np.ndarray, factor_shape: tuple[int, ...], deps: frozenset
 
 
 @numba.njit(cache=True)
+def _group_pairs_sorted(a, b, na, nb):  # pragma: no cover - compiled
+    """Distinct pairs (a[m], b[m]) in increasing (a, b) order, by two counting sorts (O(N)).
+
+    Returns the pairs' a and b, the id of every entry, and ``first`` (na + 1,):
+    the pairs with a = p are ``first[p] … first[p+1] − 1``.
+    """
+    N = a.size
+    cb = np.zeros(nb + 1, dtype=np.int64)
+    for m in range(N):
+        cb[b[m] + 1] += 1
+    for v in range(nb):
+        cb[v + 1] += cb[v]
+    by_b = np.empty(N, dtype=np.int64)
+    for m in range(N):
+        by_b[cb[b[m]]] = m
+        cb[b[m]] += 1
+    ca = np.zeros(na + 1, dtype=np.int64)
+    for m in range(N):
+        ca[a[m] + 1] += 1
+    for v in range(na):
+        ca[v + 1] += ca[v]
+    order = np.empty(N, dtype=np.int64)
+    for r in range(N):
+        m = by_b[r]
+        order[ca[a[m]]] = m
+        ca[a[m]] += 1
+    ids = np.empty(N, dtype=np.int64)
+    pa = np.empty(N, dtype=np.int64)
+    pb = np.empty(N, dtype=np.int64)
+    first = np.zeros(na + 1, dtype=np.int64)
+    K = -1
+    last_a, last_b = -1, -1
+    for r in range(N):
+        m = order[r]
+        if a[m] != last_a or b[m] != last_b:
+            K += 1
+            last_a, last_b = a[m], b[m]
+            pa[K] = last_a
+            pb[K] = last_b
+            first[last_a + 1] += 1
+        ids[m] = K
+    for v in range(na):
+        first[v + 1] += first[v]
+    return pa[:K + 1].copy(), pb[:K + 1].copy(), ids, first
+
+
+@numba.njit(cache=True)
 def _csr(key, n_keys):  # pragma: no cover - compiled
     """Counting sort: the entries of each key, ascending (offsets ``(K+1,)``, entries ``(N,)``)."""
     offsets = np.zeros(n_keys + 1, dtype=np.int64)
@@ -728,7 +802,7 @@ def _csr(key, n_keys):  # pragma: no cover - compiled
 
 #: Keys per tile of the sliding final level (their accumulators stay in L1/L2) and
 #: the number of chunks of keys its parallel loop splits into.
-_SLIDE_TILE = 32
+_SLIDE_TILE_MIN, _SLIDE_TILE_MAX = 32, 512
 _SLIDE_CHUNKS = 64
 #: Class mode (see :func:`_class_mode`) is tried on levels whose rows are shorter than
 #: this (per value function), and taken when the classes average this many parents.
@@ -878,21 +952,32 @@ class GaussianGridKernel:
                 source = _restrict(means[:, axis], fs, self._deps[axis])
             values, vid_of = _group(source)
             start, probs = self._tables(axis, values, slide)
-            codes, key_of = _group(parent_of * values.size + vid_of)
-            parent, vid = codes // values.size, codes % values.size
+            shape = np.broadcast_shapes(parent_of.shape, vid_of.shape)
+            if shape == parent_of.shape and n_parent == parent_of.size:
+                # every entry has its own parent: the pairs are the parents (one child each)
+                key_of = parent_of
+                parent = np.arange(n_parent, dtype=np.int64)
+                vid = np.empty(n_parent, dtype=np.int64)
+                vid[parent_of.reshape(-1)] = np.broadcast_to(vid_of, shape).reshape(-1)
+                child_start = np.arange(n_parent + 1, dtype=np.int64)
+            else:
+                parent, vid, key_of, child_start = _group_pairs_sorted(
+                    np.ascontiguousarray(np.broadcast_to(parent_of, shape)).reshape(-1),
+                    np.ascontiguousarray(np.broadcast_to(vid_of, shape)).reshape(-1), n_parent, values.size)
+                key_of = key_of.reshape(shape)
             level = _Level(axis, slide, parent, vid, np.ascontiguousarray(start, dtype=np.int64),
                            np.ascontiguousarray(probs))
-            level.child_start = np.searchsorted(parent, np.arange(n_parent + 1)).astype(np.int64)
+            level.child_start = child_start
             if not final:
                 blocked_before = self._block_level is not None
-                if not blocked_before and codes.size * L * 8 > _FULL_LEVEL_BYTES:
+                if not blocked_before and level.n_keys * L * 8 > _FULL_LEVEL_BYTES:
                     self._block_level = i
                 next_pads = i + 1 == len(order) - 1 and sliding
                 if not blocked_before and not next_pads and L < _CLASS_ROW:
                     new_id = _class_mode(level, n_parent)
                     if new_id is not None:
                         key_of = new_id[key_of]
-                parent_of, n_parent = key_of, codes.size
+                parent_of, n_parent = key_of, level.n_keys
                 self.levels.append(level)
                 continue
             key_of_mean = np.ascontiguousarray(np.broadcast_to(key_of, fs)).reshape(-1)
@@ -930,13 +1015,16 @@ class GaussianGridKernel:
         K = level.n_keys
         parent_bytes = n_parent * self.grid.shape[level.axis] * row * 8
         by_parent = self._block_level is not None or parent_bytes > _CACHE_BYTES
-        if K == key_of_mean.size and not by_parent:
-            # one key per mean: put key m on mean m
-            level.parent = np.ascontiguousarray(level.parent[key_of_mean])
-            level.vid = np.ascontiguousarray(level.vid[key_of_mean])
+        if K == key_of_mean.size:
             level.offsets = np.arange(K + 1, dtype=np.int64)
-            level.targets = np.arange(K, dtype=np.int64)
-            level.child_start = None
+            if by_parent:    # one key per mean, in key order: the targets are the inverse map
+                level.targets = np.empty(K, dtype=np.int64)
+                level.targets[key_of_mean] = np.arange(K)
+            else:            # one key per mean: put key m on mean m
+                level.parent = np.ascontiguousarray(level.parent[key_of_mean])
+                level.vid = np.ascontiguousarray(level.vid[key_of_mean])
+                level.targets = np.arange(K, dtype=np.int64)
+                level.child_start = None
             return
         offsets, targets = _csr(key_of_mean, K)
         if not by_parent:
@@ -1046,7 +1134,9 @@ class GaussianGridKernel:
         """The last level, written into E (``T`` is ``(K_parent, cells·B)``, padded if sliding)."""
         if level.sliding:
             n = self.grid.shape[level.axis]
-            tile = max(1, min(_SLIDE_TILE, k1 - k0))
+            # about 256 KiB of accumulators per tile: long runs of neighbouring writes, and the
+            # tile stays in L2 while it is written out
+            tile = max(1, min(k1 - k0, _SLIDE_TILE_MAX, max(_SLIDE_TILE_MIN, 2**18 // (8 * n * B))))
             chunks = max(1, min(_SLIDE_CHUNKS, (k1 - k0 + tile - 1) // tile))
             scratch = np.empty((chunks, tile, n * B))
             _final_sliding(T, level.pad, n, p0, level.parent, level.vid, level.start, level.probs,
