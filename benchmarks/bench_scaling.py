@@ -114,7 +114,7 @@ def write_outputs(rows: list[dict], out: Path) -> None:
         ax1.loglog(x, [r["ms_per_step"] for r in rs], "o-", label=f"{n}-D")
         ax2.loglog(x, [r["peak_rss_gib"] for r in rs], "o-", label=f"{n}-D")
     xs = np.array([min(r["means"] for r in rows), max(r["means"] for r in rows)], dtype=float)
-    ax1.loglog(xs, xs * 1e-5, "k:", label="linear (10 ns per mean)")
+    ax1.loglog(xs, xs * 1e-4, "k:", label="linear (100 ns per mean)")
     ax1.set_xlabel("|X̂|·|Û′|·|Ŵ| (means)")
     ax1.set_ylabel("time per Bellman step (ms)")
     ax2.set_xlabel("|X̂|·|Û′|·|Ŵ| (means)")
@@ -134,7 +134,17 @@ def main() -> None:
     parser.add_argument("--dims", default="2,3,4,5")
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "reports"))
+    parser.add_argument("--replot", help="redraw the table and plot from this scaling.csv")
     args = parser.parse_args()
+    if args.replot:
+        with open(args.replot) as fh:
+            rows = [{**r, "band_width": [int(w) for w in r["band_width"].split("x")],
+                     **{k: int(r[k]) for k in ("dim", "cells_per_axis", "cells", "means")},
+                     **{k: float(r[k]) for k in ("kernel_build_s", "ms_per_step", "cpu_ms_per_step",
+                                                 "ns_per_mean_step", "peak_rss_gib")}}
+                    for r in csv.DictReader(fh)]
+        write_outputs(rows, Path(args.out))
+        return
     if args.config:
         n, m = map(int, args.config.split(","))
         print(json.dumps(run_config(n, m)))

@@ -13,7 +13,13 @@ independent noise per axis they factorise:
 
 The expectation Σ_x̂' V(x̂') T̂(x̂'|μ) is therefore a chain of one-dimensional
 banded contractions (one per axis), each over the distinct values that the
-partial means take (:class:`GaussianGridKernel`).
+partial means take (:class:`GaussianGridKernel`), in the axis order of least
+work.  Each row keeps, per axis, a band of cells around μ chosen by one rule,
+:func:`band_truncation`: the in-region mass it drops is at most a tolerance
+(1e-12 by default) and is bounded rigorously by ``dropped_mass_bound``; it
+carries value 0 (failure for robust satisfaction; the worst-case-violation
+operator adds the bound as violation).  The Storm and paynt product builders
+must use the same rule.
 """
 
 from __future__ import annotations
@@ -837,8 +843,21 @@ class GaussianGridKernel:
         Per-row tolerance on the dropped in-region mass (:func:`band_truncation`).
     factor_shape
         The means as a product of factors (for an abstraction:
-        ``(*grid.shape, |Û′|, |Ŵ|)``); it only steers the choice of the
-        contraction order.  Default: one factor of size N.
+        ``(*grid.shape, |Û′|, |Ŵ|)``).  The planning finds, by exact comparison,
+        the factors each mean coordinate varies along and works on those only;
+        it also steers the contraction order.  Default: one factor of size N.
+
+    Attributes
+    ----------
+    truncation : BandTruncation
+        The bands kept (:func:`band_truncation`).
+    dropped_mass_bound : float
+        Rigorous upper bound, for every mean, of the in-region probability mass
+        that :meth:`expect` leaves out (at most ``tolerance``).
+    phi_mass : numpy.ndarray
+        T̂(φ | μ) per mean, computed from the tails.
+    order : tuple of int
+        Axes in the order they are contracted.
 
     Notes
     -----
@@ -849,12 +868,16 @@ class GaussianGridKernel:
     coordinate or input is contracted once for all of them.  The order is the
     permutation of least estimated work (multiply-adds and writes per call,
     from the factors each mean coordinate depends on).  Band tables are stored
-    once per distinct value of a mean coordinate, never per key.  When a full
-    intermediate would exceed 256 MiB per value function, the levels from there
-    on are evaluated in blocks of keys (each block's intermediates ~4 MiB), so
-    memory does not grow with (band width)^n.  Bands follow
-    :func:`band_truncation`; the in-region mass dropped per row is at most
-    :attr:`dropped_mass_bound` and carries value 0.
+    once per distinct value of a mean coordinate, never per key.  A level whose
+    parents fall into a few classes sharing one list of child bands (for a
+    linear model: the parents with the same û, ŵ) runs in *class mode*: the
+    parents of a class side by side, one long-row contraction per class.  When
+    a full intermediate would exceed 256 MiB per value function, the levels
+    from there on are evaluated in blocks of keys or whole classes (each
+    block's intermediates ~4 MiB), so memory does not grow with (band
+    width)^n.  Work arrays are kept between calls; an instance must not be
+    used from two threads at once.  Every output entry is summed by one thread
+    in a fixed order: results do not depend on the number of threads.
     """
 
     def __init__(self, grid: UniformGrid, means: np.ndarray, sigma: np.ndarray,
