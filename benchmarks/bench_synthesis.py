@@ -176,7 +176,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--cases", default=",".join(CASES))
     parser.add_argument("--cs1bas-old", action="store_true",
-                        help="also run the old engine on the 4-D case (needs > 6 GiB)")
+                        help="also run the old engine on the 4-D case (issue 15 measured 6.35 GiB peak)")
     parser.add_argument("--json", help="write all measurements here")
     args = parser.parse_args()
     if args.case:

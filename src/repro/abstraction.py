@@ -268,6 +268,21 @@ class BandTruncation:
         return self.bound()
 
 
+def _side_bound(z: float) -> float:
+    """Q(z) rounded up by the margin: a rigorous bound of the mass beyond z standard deviations."""
+    return float(_tail(z)) * (1.0 + _BOUND_MARGIN)
+
+
+def _smallest_half(ratio: float, per_side: float, z: float) -> int:
+    """Smallest h ≥ 1 with _side_bound(h·ratio) ≤ per_side (ratio = η/σ, z ≈ Q⁻¹(per_side))."""
+    h = max(1, int(np.ceil(z / ratio)))
+    while _side_bound(h * ratio) > per_side:
+        h += 1
+    while h > 1 and _side_bound((h - 1) * ratio) <= per_side:
+        h -= 1
+    return h
+
+
 def band_truncation(grid: UniformGrid, sigma: np.ndarray,
                     tolerance: float = DROPPED_MASS_TOLERANCE) -> BandTruncation:
     """The truncation rule of the Gaussian band kernel: one rule for every consumer.
@@ -317,19 +332,8 @@ def band_truncation(grid: UniformGrid, sigma: np.ndarray,
     sigma = np.broadcast_to(np.asarray(sigma, dtype=float), (grid.dim,))
     per_side = tolerance / (2 * grid.dim)
     z = -float(ndtri(per_side / (1.0 + _BOUND_MARGIN)))
-    half, side = [], []
-    for k in range(grid.dim):
-        ratio = grid.eta[k] / sigma[k]
-        h = max(1, int(np.ceil(z / ratio)))
-
-        def ok(h: int) -> bool:
-            return float(_tail(h * ratio)) * (1.0 + _BOUND_MARGIN) <= per_side
-        while not ok(h):
-            h += 1
-        while h > 1 and ok(h - 1):
-            h -= 1
-        half.append(h)
-        side.append(float(_tail(h * ratio)) * (1.0 + _BOUND_MARGIN))
+    half = [_smallest_half(float(grid.eta[k] / sigma[k]), per_side, z) for k in range(grid.dim)]
+    side = [_side_bound(h * float(grid.eta[k] / sigma[k])) for k, h in enumerate(half)]
     n = np.asarray(grid.shape, dtype=np.int64)
     half_a = np.asarray(half, dtype=np.int64)
     return BandTruncation(lo=grid.box.lo.astype(float), eta=grid.eta.astype(float), n=n,
