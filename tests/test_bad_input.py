@@ -1,8 +1,8 @@
 """Every bad input through the command line: exit 2, a message naming the key, no traceback,
 the MLflow run FAILED with that message, and nothing tracked or cached lost."""
 
+import json
 import os
-import pickle  # noqa: F401 - used in the last test
 import subprocess
 import sys
 
@@ -12,8 +12,8 @@ PSI3 = ["experiment=quadrotor_psi3", "spec.horizon=2", "validation.n_runs=200"]
 BAD = {
     "non-total DFA": (PSI3 + ["~spec.transitions.q1"], "spec.transitions"),
     "non-deterministic DFA": (PSI3 + ["spec.transitions.q0.p1=[q0,q1]"], "spec.transitions.q0.p1"),
-    "overlapping labels": (PSI3 + ["spec.labels.p1='[-0.2, 0.2]'"], "spec.letters"),
-    "labels leave outputs uncovered": (PSI3 + ["spec.labels.p4='(0.9, inf)'"], "spec.letters"),
+    "overlapping labels": (PSI3 + ["spec.labels.p1='[-0.2, 0.2]'"], "spec.labels"),
+    "labels leave outputs uncovered": (PSI3 + ["spec.labels.p4='(0.9, inf)'"], "spec.labels"),
     "image conditions violated": (["experiment=running_example_psi", "validation.n_runs=200",
                                    "model.B=[[1.0,0,0],[0,0,0],[0,0,0]]"], "im"),
     "unstabilisable pair": (PSI3 + ["relation=sdp", "relation.u_prime={lo:[-0.12],hi:[0.12]}",
@@ -23,6 +23,19 @@ BAD = {
     "x0 related to no abstract state": (PSI3 + ["initial.x0_hat=[0.5,0.3]"], "initial.x0_hat"),
     "infeasible relation search": (PSI3 + ["relation=sdp", "relation.u_prime={lo:[-0.24],hi:[0.24]}",
                                            "relation.eps_range=[0.01,0.02]"], "relation"),
+    "relation does not verify and cannot be repaired": (PSI3 + ["relation.epsilon=0.02"],
+                                                         "sqrt_kappa_le_1_minus_gamma_over_eps (-0.916)"),
+    "delta not a probability": (PSI3 + ["relation.delta=1.5"], "relation.delta"),
+    "M not symmetric": (PSI3 + ["relation.M=[[1.7699,0.5494],[0.5,0.392]]"], "relation.M"),
+    "kappa not below 1": (PSI3 + ["relation.kappa=1.5"], "relation.kappa"),
+    "R_w fails: eps_tilde below the covering radius": (PSI3 + ["abstraction.w.eta=[0.6]", "relation.eps_tilde=0"],
+                                                        "R_w_covering"),
+    "slope bounds do not hold": (["experiment=running_example_psi", "validation.n_runs=200",
+                                  "model.slope_bounds=[0,0.5]"], "model.slope_bounds"),
+    "literal chi-square reading beyond its range": (["experiment=running_example_psi", "validation.n_runs=200",
+                                                     "relation.chi2_radius=literal", "relation.delta=0.4"],
+                                                    "relation.chi2_radius"),
+    "unknown Bellman operator": (PSI3 + ["synthesis.operator=optimistic"], "synthesis.operator"),
     "unknown config key": (PSI3 + ["+model.gain=3"], "model.gain"),
     "wrong type": (PSI3 + ["validation.n_runs=many"], "validation.n_runs"),
     "unknown experiment": (["experiment=quadrotor_psi9"], "experiment"),
@@ -38,7 +51,7 @@ def store(tmp_path_factory):
     good = subprocess.run([sys.executable, "-m", "repro", *PSI3, f"hydra.run.dir={root / 'good'}"],
                           cwd=root, env=env, capture_output=True, text=True, timeout=600)
     assert good.returncode == 0, good.stderr
-    cache = {p: p.read_bytes() for p in (root / "cache").rglob("*.pkl")}
+    cache = {p: p.read_bytes() for p in (root / "cache").rglob("*.npz")}
     assert cache
     return root, env, cache
 
@@ -47,7 +60,7 @@ def store(tmp_path_factory):
 def test_bad_input_is_refused_clearly(case, store):
     root, env, _ = store
     args, key = BAD[case]
-    proc = subprocess.run([sys.executable, "-m", "repro", *args, f"hydra.run.dir={root / case.replace(' ', '_')}"],
+    proc = subprocess.run([sys.executable, "-m", "repro", *args, f"hydra.run.dir={root / case.replace(' ', '_').replace(':', '')}"],
                           cwd=root, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
     assert "Traceback" not in proc.stderr
@@ -71,12 +84,19 @@ def test_failures_tracked_and_nothing_lost(store):
 
 
 def test_corrupt_cache_entry_is_recomputed(store, tmp_path):
+    """Eight changed bytes in a cache entry: set aside, recomputed, the same guarantee as before."""
     root, env, cache = store
-    entry = next(iter(cache))
-    entry.write_bytes(b"not a pickle")
+    entry = next(p for p in cache if "synthesis" in str(p))
+    data = bytearray(entry.read_bytes())
+    data[len(data) // 2: len(data) // 2 + 8] = b"\xff" * 8
+    entry.write_bytes(bytes(data))
     proc = subprocess.run([sys.executable, "-m", "repro", *PSI3, "tracking=none",
                            f"hydra.run.dir={tmp_path / 'again'}"], cwd=root, env=env,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert "corrupt" in proc.stderr
-    assert pickle.loads(entry.read_bytes()) is not None   # replaced by a valid entry
+    assert "set aside" in proc.stderr and "checksum" in proc.stderr
+    assert list(entry.parent.glob(entry.name + ".corrupt-*"))
+    assert entry.read_bytes() == cache[entry]                  # recomputed: the same bytes as the first run
+    good = json.loads((root / "good" / "results.json").read_text())
+    again = json.loads((tmp_path / "again" / "results.json").read_text())
+    assert again["guarantee"] == good["guarantee"]

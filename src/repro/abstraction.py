@@ -120,6 +120,28 @@ class UniformGrid:
         return np.where(inside, flat, -1)
 
 
+def grid_steps(eta, dim: int, key: str) -> np.ndarray:
+    """Cell sizes from a config value: one positive finite number, or one per axis (``dim`` entries).
+
+    Raises
+    ------
+    GridError
+        Naming ``key`` for a missing, non-numeric, non-positive or wrongly sized value.
+    """
+    if eta is None:
+        raise GridError("no cell size given", key=key, fix=f"give {key} (one number or {dim})")
+    try:
+        arr = np.atleast_1d(np.asarray(eta, dtype=float))
+    except (TypeError, ValueError):
+        raise GridError(f"cell sizes {eta!r} are not numbers", key=key) from None
+    if arr.ndim != 1 or arr.size not in (1, dim):
+        raise GridError(f"{arr.size} cell sizes given for {dim} axes", key=key,
+                        fix=f"give one number or {dim} numbers")
+    if not np.all(np.isfinite(arr) & (arr > 0)):
+        raise GridError(f"cell sizes must be positive and finite, got {arr.tolist()}", key=key)
+    return np.broadcast_to(arr, (dim,)).copy()
+
+
 def input_points(box: Box, eta: Sequence[float] | float | None, key: str) -> np.ndarray:
     """Centres of a uniform grid of an input box, shape ``(n, dim)``.
 
@@ -1087,6 +1109,24 @@ class GaussianGridKernel:
 
     # evaluation -------------------------------------------------------------
     @property
+    def dropped_mass_bound(self) -> float:
+        """An upper bound of the in-region mass a row loses to the band truncation.
+
+        Every dropped cell of axis k lies at least ``half_k·η_k`` from the mean, so a
+        side loses at most Q(half_k·η_k/σ_k); an axis whose band always spans all its
+        cells loses nothing; the union bound sums the axes.
+        """
+        total = 0.0
+        for step in self.steps:
+            k = step.axis
+            n = self.grid.shape[k]
+            half = _band_half_width(self.sigma[k], self.grid.eta[k])
+            covers = (2 * half + 1 >= n) if step.key is None else (half >= n - 1)
+            if not covers:
+                total += 2.0 * float(ndtr(-half * self.grid.eta[k] / self.sigma[k]))
+        return total
+
+    @property
     def band_entries(self) -> int:
         """Number of stored band probabilities (the operator's memory, in entries)."""
         return int(sum(level.probs.size for level in self.levels))
@@ -1296,6 +1336,8 @@ def _mean_parts_by_axis(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
                 xs = xs + game.A[i, j] * x[:, j]
         if game.E[i, 0] != 0:
             xs = xs + game.E[i, 0] * phi
+        if game.c[i] != 0:
+            xs = xs + game.c[i]
         us = np.zeros(u.shape[0])
         for j in np.flatnonzero(game.B[i]):
             us = us + game.B[i, j] * u[:, j]
@@ -1362,6 +1404,11 @@ class Abstraction:
         """|X̂| including φ."""
         return self.grid.size + 1
 
+    @property
+    def dropped_mass_bound(self) -> float:
+        """Upper bound of the in-region probability a kernel row drops (see the kernel)."""
+        return self.kernel.dropped_mass_bound
+
     def means(self) -> np.ndarray:
         """Successor means for all (x̂, û, ŵ), shape ``(n_x, n_u, n_w, s)``."""
         return _mean_coordinates(self.game, self.centers, self.u_hat, self.w_hat)
@@ -1426,16 +1473,34 @@ def abstraction_from_config(game: Game, cfg: Mapping, u_prime: Box | None = None
     Keys: ``region {lo, hi}``, ``eta``, ``u {lo, hi, eta}``, ``w {lo, hi, eta}``.
     ``u`` and ``w`` default to the game's boxes.  ``u_prime`` restricts Û to Û′.
     """
-    region = Box.from_config(cfg["region"], "abstraction.region")
-    grid = UniformGrid(region, np.asarray(cfg["eta"], dtype=float), key="abstraction")
+    grid, u_hat, w_hat, u_all = abstraction_inputs(game, cfg, u_prime)
+    return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all)
+
+
+def band_widths(game: Game, grid: UniformGrid) -> tuple[int, ...]:
+    """Cells per band along each axis (the kernel's truncation rule), without building the kernel."""
+    sigma = independent_noise_sigma(game.R)
+    return tuple(min(2 * _band_half_width(sg, e) + 1, n) for sg, e, n in zip(sigma, grid.eta, grid.shape))
+
+
+def abstraction_inputs(game: Game, cfg: Mapping, u_prime: Box | None = None
+                       ) -> tuple[UniformGrid, np.ndarray, np.ndarray, np.ndarray]:
+    """The grid, Û′, Ŵ and Û of an ``abstraction`` block: cheap, nothing of size |X̂| is allocated."""
+    if cfg.get("region") is None or cfg.get("eta") is None:
+        raise GridError("the abstraction needs a region {lo, hi} and cell sizes eta", key="abstraction",
+                        fix="give abstraction.region and abstraction.eta")
+    region = Box.from_config(cfg["region"], "abstraction.region", dim=game.s)
+    grid = UniformGrid(region, grid_steps(cfg["eta"], game.s, "abstraction.eta"), key="abstraction")
     u_cfg = cfg.get("u") or {}
-    u_box = Box.from_config(u_cfg, "abstraction.u") if "lo" in u_cfg else game.U
-    u_all = input_points(u_box, u_cfg.get("eta"), "abstraction.u")
+    u_box = Box.from_config(u_cfg, "abstraction.u", dim=game.m) if "lo" in u_cfg else game.U
+    u_all = input_points(u_box, None if u_box.is_point else grid_steps(u_cfg.get("eta"), game.m, "abstraction.u.eta"),
+                         "abstraction.u")
     w_cfg = cfg.get("w") or {}
-    w_box = Box.from_config(w_cfg, "abstraction.w") if "lo" in w_cfg else game.W
-    w_hat = input_points(w_box, w_cfg.get("eta"), "abstraction.w")
+    w_box = Box.from_config(w_cfg, "abstraction.w", dim=game.p) if "lo" in w_cfg else game.W
+    w_hat = input_points(w_box, None if w_box.is_point else grid_steps(w_cfg.get("eta"), game.p, "abstraction.w.eta"),
+                         "abstraction.w")
     u_hat = u_all if u_prime is None else u_all[u_prime.contains(u_all, tol=1e-12)]
     if u_hat.shape[0] == 0:
         raise GridError("the restriction Û′ of the relation keeps none of the inputs Û",
                         key="relation.u_prime", fix="widen relation.u_prime or refine abstraction.u.eta")
-    return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all)
+    return grid, u_hat, w_hat, u_all

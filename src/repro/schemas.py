@@ -41,6 +41,7 @@ class ModelSchema:
     E: Any = None
     F: Any = None
     R: Any = None
+    c: Any = None          # affine term of x⁺ = Ax + Bu + Eφ(Fx) + Dw + Rς + c (null: 0)
     nonlinearity: str = "zero"
     slope_bounds: Optional[List[float]] = None
     U: BoxSchema = field(default_factory=BoxSchema)
@@ -55,6 +56,7 @@ class ReductionSchema:
     E_r: Any = None
     D_r: Any = None
     R_r: Any = None
+    c_r: Any = None
     U_r: Optional[BoxSchema] = None
     W_r: Optional[BoxSchema] = None
 
@@ -71,7 +73,7 @@ class SpecSchema:
     labels: Dict[str, Any] = field(default_factory=dict)
     phi_letter: Optional[str] = None
     transitions: Dict[str, Any] = field(default_factory=dict)
-    output_dim: int = 1
+    output_dim: Optional[int] = None   # deprecated: the output dimension is taken from C
 
 
 @dataclass
@@ -95,7 +97,8 @@ class RelationSchema:
     R_r: Any = None
     u_prime: Optional[BoxSchema] = None
     M_tilde: Any = 1.0
-    eps_tilde: float = 0.05
+    eps_tilde: Optional[float] = None   # null: the covering radius of Ŵ in W (the smallest valid ε̃)
+    allow_unverified: bool = False     # run on with an invalid relation: value_unverified, no guarantee
     eps_range: Optional[List[float]] = None
     eps_tol: float = 1e-3
     solver: Optional[str] = None
@@ -107,6 +110,7 @@ class RelationSchema:
 
 @dataclass
 class SynthesisSchema:
+    operator: str = "sound"           # sound | paper (eqs. (5.9)/(5.17), valid under Assumption 5.2)
     store_adversary: bool = True
     save_policy: bool = True
 
@@ -150,6 +154,18 @@ class CacheSchema:
 
 
 @dataclass
+class CheckSchema:
+    drop_below: float = 0.0   # task=game_check: drop transition entries below this (counted as failure)
+    atol: float = 1e-9        # task=game_check: agreement required between paynt and the engine
+
+
+@dataclass
+class ResourcesSchema:
+    max_memory_gib: Optional[float] = None   # null: 70 % of the RAM available when the run starts
+    max_mc_steps: float = 1e10               # Monte Carlo budget: n_runs × H realisation-steps
+
+
+@dataclass
 class InitialSchema:
     x0: Any = None
     x0_hat: Any = None
@@ -159,7 +175,7 @@ GROUPS: dict[str, type] = {
     "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema,
     "abstraction": AbstractionSchema, "relation": RelationSchema, "synthesis": SynthesisSchema,
     "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema,
+    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "resources": ResourcesSchema, "check": CheckSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
 TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report", "overrides", "unreduced"}

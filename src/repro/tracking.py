@@ -51,7 +51,8 @@ def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
 def metrics_of(results: Mapping) -> dict[str, float]:
     """The numbers of a results record that are worth plotting across runs."""
     keep = {}
-    for key in ("value", "guarantee", "guarantee_best", "guarantee_projection", "epsilon", "delta"):
+    for key in ("value", "guarantee", "guarantee_best", "guarantee_projection", "guarantee_paper_operator",
+                "epsilon", "delta"):
         if isinstance(results.get(key), (int, float)) and results.get(key) is not None:
             keep[key] = float(results[key])
     if "guarantee" in keep:
@@ -155,6 +156,10 @@ class Tracker:
         import mlflow
 
         mlflow.log_metrics(metrics_of(results))
+        from .io import MANIFEST, manifest_ok
+        if (self.run_dir / MANIFEST).exists() and not manifest_ok(self.run_dir):
+            mlflow.set_tag("repro.outputs", "incomplete: manifest.json does not match the files")
+            return
         for path in sorted(self.run_dir.rglob("*")):
             if path.is_file() and not path.name.endswith(".tmp") and path.name != ".mlflow_lock":
                 rel = path.relative_to(self.run_dir).parent
