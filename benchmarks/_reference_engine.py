@@ -6,6 +6,8 @@ This is a verbatim copy of the factorised Gaussian band kernel
 of issue 15, so that ``benchmarks/bench_synthesis.py`` can time old and new
 side by side in one run and the tests can check that the new values never
 exceed the old satisfaction bound (nor fall below the old violation bound).
+The only addition is ``GaussianGridKernel.dropped_mass_bound`` (this engine's
+own tail bound), which the sound violation operator now requires.
 
 Do not edit it to follow the library: it is the fixed point of comparison.
 :func:`reference_abstraction` wraps a :class:`repro.abstraction.Abstraction`
@@ -236,6 +238,24 @@ class GaussianGridKernel:
             raise NoiseError("the abstraction produced an exit probability to φ outside [0, 1]", key="model")
 
     # evaluation -------------------------------------------------------------
+    @property
+    def dropped_mass_bound(self) -> float:
+        """The in-region mass a row of this engine's 9σ band may lose (union bound over axes).
+
+        Not in f9d8a91 itself: the sound worst-case-violation operator of
+        ``repro.synthesis`` adds it as violation, so the pinned engine states its own
+        (about 1e-19 per side, and 0 on axes its band always spans).
+        """
+        total = 0.0
+        for step in self.steps:
+            k = step.axis
+            n = self.grid.shape[k]
+            half = _band_half_width(self.sigma[k], self.grid.eta[k])
+            covers = (2 * half + 1 >= n) if step.key is None else (half >= n - 1)
+            if not covers:
+                total += 2.0 * float(ndtr(-half * self.grid.eta[k] / self.sigma[k]))
+        return total
+
     @property
     def band_entries(self) -> int:
         """Number of stored band probabilities (the operator's memory, in entries)."""

@@ -14,8 +14,8 @@ new see the same machine load.  The old engine is the pinned copy of f9d8a91
 
 Goals (issue 15): ψ1 (3501 states, 13 × 12 inputs, H = 1200) at least 3× faster than
 the old engine; values move by the truncation only (≤ 1e-9), never above the old
-satisfaction value nor below the old violation value once the dropped mass is
-counted as violation; the CS1BAS-size case (40×40×10×10 cells, 14 inputs, H = 6)
+satisfaction value nor below the old violation value (the sound violation
+operator counts each engine's dropped mass as violation); the CS1BAS-size case (40×40×10×10 cells, 14 inputs, H = 6)
 in at most 30× the ψ3 synthesis time with peak RSS ≤ 2 GiB and a kernel build no
 longer than its synthesis.  Timings on a shared machine are noisy: compare the
 columns of one run, not numbers across runs.
@@ -45,7 +45,6 @@ def paper_case(case: str):
     from hydra import compose, initialize_config_module
 
     from repro.abstraction import abstraction_from_config
-    from repro.automata import Spec
     from repro.models import Box, Game
 
     with initialize_config_module("repro.conf", version_base="1.3"):
@@ -58,9 +57,8 @@ def paper_case(case: str):
 def cs1bas_case():
     """The ARCH-COMP19 CS1BAS building model on a 40×40×10×10 grid, 14 inputs, H = 6.
 
-    Model data of issue 15 (ARCH-COMP19 stochastic report, Sec. 4.2.1, eq. (5)); the
-    affine term c is folded in as D·w with W = {1}, which gives the same means.  The
-    region is x1, x2 ∈ [19.5, 20.5] (the safe set, so leaving it is φ) and x3, x4 ∈
+    Model data of issue 15 (ARCH-COMP19 stochastic report, Sec. 4.2.1, eq. (5)), with the
+    affine term c of the model class (no adversary).  The region is x1, x2 ∈ [19.5, 20.5] (the safe set, so leaving it is φ) and x3, x4 ∈
     [31.5, 34.5] (≈ 4σ around the operating point 33); the DFA reads y = x1, so
     "stay in [19.5, 20.5]² for 6 steps" is exactly: never leave the region.  ε = δ = 0:
     this measures the engine, not a certified bound.
@@ -73,8 +71,8 @@ def cs1bas_case():
     B = [[0.1320], [0.1402], [0.0], [0.0]]
     c = [[3.3378], [2.9272], [13.0207], [10.4166]]
     R = np.diag([0.0774, 0.0774, 0.3872, 0.3098])
-    game = Game(A=A, B=B, C=[[1.0, 0.0, 0.0, 0.0]], D=c, E=np.zeros(4), F=np.zeros(4), R=R,
-                U=Box([15.0], [22.0]), W=Box([1.0], [1.0]), name="cs1bas")
+    game = Game(A=A, B=B, C=[[1.0, 0.0, 0.0, 0.0]], D=np.zeros((4, 1)), E=np.zeros(4), F=np.zeros(4),
+                R=R, U=Box([15.0], [22.0]), W=Box([0.0], [0.0]), c=np.ravel(c), name="cs1bas")
     grid = UniformGrid(Box([19.5, 19.5, 31.5, 31.5], [20.5, 20.5, 34.5, 34.5]), [0.025, 0.025, 0.3, 0.3])
     ab = Abstraction(game, grid, input_points(game.U, 0.5, "u"), input_points(game.W, None, "w"))
     spec = dict(name="cs1bas_stay", problem="violation", horizon=6, states=["q0", "q1"],
@@ -108,7 +106,6 @@ def run_case(case: str, engine: str, values_path: str | None) -> dict:
     sys.path.insert(0, str(HERE))
     from _reference_engine import reference_abstraction
 
-    from repro.abstraction import Abstraction
     from repro.automata import Spec
     from repro.synthesis import synthesize
 
@@ -133,15 +130,6 @@ def run_case(case: str, engine: str, values_path: str | None) -> dict:
            "dropped_mass_bound": float(getattr(ab.kernel, "dropped_mass_bound", 0.0)),
            "dense_kernel_gib": ab.dense_kernel_entries() * 4 / 2**30}
     arrays = {"V": res.V, "V_phi": res.V_phi}
-    if engine == "new" and spec.problem == "violation":
-        # the worst-case-violation operator counts the dropped mass as violation (untimed)
-        class Counted(Abstraction):
-            def expect(self, V, v_phi):
-                return super().expect(V, v_phi) + self.dropped_mass_bound
-        counted = Counted(ab.game, ab.grid, ab.u_hat, ab.w_hat, ab.u_hat_all)
-        counted._kernel = ab.kernel
-        res_c = synthesize(counted, spec, eps, delta, store_adversary=False)
-        arrays.update(V_counted=res_c.V, V_phi_counted=res_c.V_phi)
     out["peak_rss_gib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 2**30
     if values_path:
         np.savez(values_path, **arrays)
@@ -157,15 +145,11 @@ def spawn(case: str, engine: str, values_path: str) -> dict:
 
 
 # ---------------------------------------------------------------------------- comparison
-def value_change(problem: str, new: dict, old: dict) -> dict:
-    """max |ΔV| and the signed extremes, plus the ordering with the dropped mass counted."""
+def value_change(new: dict, old: dict) -> dict:
+    """max |ΔV| and the signed extremes of new − old over cells and φ."""
     d = np.concatenate([(new["V"] - old["V"]).ravel(), new["V_phi"] - old["V_phi"]])
-    out = {"max_abs": float(np.abs(d).max()), "max_new_minus_old": float(d.max()),
-           "min_new_minus_old": float(d.min())}
-    if problem == "violation" and "V_counted" in new:
-        dc = np.concatenate([(new["V_counted"] - old["V"]).ravel(), new["V_phi_counted"] - old["V_phi"]])
-        out.update(counted_max_abs=float(np.abs(dc).max()), counted_min_new_minus_old=float(dc.min()))
-    return out
+    return {"max_abs": float(np.abs(d).max()), "max_new_minus_old": float(d.max()),
+            "min_new_minus_old": float(d.min())}
 
 
 def main() -> None:
@@ -202,7 +186,7 @@ def main() -> None:
                           f"kernel {r['kernel_build_s']:.2f} s, peak {r['peak_rss_gib']:.2f} GiB",
                           file=sys.stderr, flush=True)
                 if "old" in vals and case not in changes:
-                    changes[case] = value_change(r["problem"], vals["new"], vals["old"])
+                    changes[case] = value_change(vals["new"], vals["old"])
 
     def best(case: str, engine: str, key: str) -> float | None:
         xs = [r[key] for r in runs if r["case"] == case and r["engine"] == engine]
@@ -231,11 +215,9 @@ def main() -> None:
     print()
     for case, ch in changes.items():
         problem = next(x["problem"] for x in runs if x["case"] == case)
-        line = (f"{case}: {problem}, new − old ∈ [{ch['min_new_minus_old']:.2e}, {ch['max_new_minus_old']:.2e}]")
-        if "counted_min_new_minus_old" in ch:
-            line += (f"; with the dropped mass counted as violation new − old ≥ "
-                     f"{ch['counted_min_new_minus_old']:.2e} (max |ΔV| {ch['counted_max_abs']:.1e})")
-        print(line)
+        goal = "≤ 0: never above the old bound" if problem == "satisfaction" else "≥ 0: never below the old bound"
+        print(f"{case}: {problem}, new − old ∈ [{ch['min_new_minus_old']:.2e}, {ch['max_new_minus_old']:.2e}] "
+              f"(goal {goal}, up to rounding)")
     bound = {c: next(x["dropped_mass_bound"] for x in runs if x["case"] == c and x["engine"] == "new")
              for c in cases}
     print("dropped mass bound per row (new): " + ", ".join(f"{c} {b:.2e}" for c, b in bound.items()))

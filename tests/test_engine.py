@@ -11,8 +11,9 @@
   sliding (shift) axes, and with class mode and blocking forced on tiny grids.
 * Results do not depend on the number of threads (bit for bit).
 * Against the pinned engine of f9d8a91 (``benchmarks/_reference_engine.py``):
-  satisfaction values never rise, violation values (with the dropped mass
-  counted as violation) never fall, and they move by at most the dropped mass.
+  satisfaction values never rise, violation values (the operator counts each
+  engine's dropped mass as violation) never fall, and they move by at most the
+  dropped mass per step.
 """
 
 from __future__ import annotations
@@ -329,13 +330,6 @@ def test_quadrotor_slides_along_its_shift_axis():
 
 
 # ---------------------------------------------------------------------------- against the old engine
-class _ViolationCounted(Abstraction):
-    """The dropped mass counted as violation, as the worst-case-violation operator must."""
-
-    def expect(self, V, v_phi):
-        return super().expect(V, v_phi) + self.dropped_mass_bound
-
-
 ORDER_CASES = [
     ("quadrotor-reach", tiny_quadrotor, lambda: reach_avoid_spec(8, "satisfaction")),
     ("quadrotor-sequence", tiny_quadrotor, lambda: sequence_spec(6)),
@@ -353,8 +347,7 @@ ORDER_CASES = [
 def test_never_above_old_satisfaction_never_below_old_violation(name, make_ab, make_spec, tolerance):
     spec = make_spec()
     base = make_ab()
-    cls = _ViolationCounted if spec.problem == "violation" else Abstraction
-    ab = cls(base.game, base.grid, base.u_hat, base.w_hat, truncation_tolerance=tolerance)
+    ab = Abstraction(base.game, base.grid, base.u_hat, base.w_hat, truncation_tolerance=tolerance)
     old = reference_abstraction(ab)
     moved = 0.0
     for eps, delta in ((0.0, 0.0), (0.02, 0.001)):

@@ -13,13 +13,13 @@ from scipy.stats import norm
 
 from systems import quadrotor_game, random_abstraction, reach_avoid_spec, tiny_quadrotor
 
-from repro.abstraction import Abstraction, UniformGrid, _band_half_width, input_points
+from repro.abstraction import Abstraction, UniformGrid, band_truncation, input_points
 from repro.models import Box, Game
 from repro.product import band_transitions, estimate_entries, product_game, product_mdp
 
 
 def wide_noise_quadrotor() -> Abstraction:
-    """σ = 0.5 cells on 20 × 20 cells: the band (half width 5) is narrower than the grid."""
+    """σ = 0.5 cells on 20 × 20 cells: the band (half width 4) is narrower than the grid."""
     g = quadrotor_game()
     game = Game(A=g.A, B=g.B, C=g.C, D=g.D, E=[0, 0], F=[0, 0], R=np.eye(2) * 0.05, U=g.U, W=g.W,
                 name="wide")
@@ -41,8 +41,9 @@ def test_rows_match_dense_kernel(make, tolerance):
     np.testing.assert_allclose(T.exit, dense[..., -1].ravel(), rtol=1e-12, atol=1e-15)
     outside_kept = np.where(mask, 0.0, dense[..., :-1]).sum(axis=-1).ravel()
     np.testing.assert_allclose(T.dropped, outside_kept, rtol=1e-9, atol=1e-18)
-    if tolerance == 0:   # only the band tails (below Q(9) per side) are dropped
-        assert T.dropped.max() < 1e-15
+    if tolerance == 0:   # only the band tails are dropped, within the truncation rule's bound
+        rule = band_truncation(abstraction.grid, abstraction.sigma, abstraction.truncation_tolerance)
+        assert T.dropped.max() <= rule.bound(range(abstraction.grid.dim)) <= abstraction.truncation_tolerance
     assert T.probs.min() >= tolerance
     assert np.abs(T.row_sums() - 1).max() <= 1e-12
     # columns increase within a row
@@ -54,7 +55,7 @@ def test_band_rule_truncates_and_tail_is_bounded():
     """The band drops some in-region mass, at most Q(half·η/σ) per side and axis."""
     abstraction = wide_noise_quadrotor()
     T = band_transitions(abstraction)
-    half = [_band_half_width(float(s), float(e)) for s, e in zip(abstraction.sigma, abstraction.grid.eta)]
+    half = band_truncation(abstraction.grid, abstraction.sigma, abstraction.truncation_tolerance).half
     assert all(2 * h + 1 < n for h, n in zip(half, abstraction.grid.shape))
     assert T.dropped.max() > 0
     bound = sum(2 * norm.sf(h * e / s) for h, e, s in zip(half, abstraction.grid.eta, abstraction.sigma))

@@ -157,7 +157,7 @@ def test_violation_counts_the_dropped_tail_as_violation():
     ab = Abstraction(game, UniformGrid(Box([-1.0], [1.0]), [0.01]), input_points(Box([-0.1], [0.1]), 0.05, "u"),
                      np.zeros((1, 1)))
     bound = ab.dropped_mass_bound
-    assert 0 < bound < 1e-15                             # partial bands: something is dropped
+    assert 0 < bound <= ab.truncation_tolerance          # partial bands: something is dropped
     # a true bound: the exact in-region mass outside every band, from scratch
     kernel = ab.kernel
     step = kernel.steps[0]

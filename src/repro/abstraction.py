@@ -1109,24 +1109,6 @@ class GaussianGridKernel:
 
     # evaluation -------------------------------------------------------------
     @property
-    def dropped_mass_bound(self) -> float:
-        """An upper bound of the in-region mass a row loses to the band truncation.
-
-        Every dropped cell of axis k lies at least ``half_k·η_k`` from the mean, so a
-        side loses at most Q(half_k·η_k/σ_k); an axis whose band always spans all its
-        cells loses nothing; the union bound sums the axes.
-        """
-        total = 0.0
-        for step in self.steps:
-            k = step.axis
-            n = self.grid.shape[k]
-            half = _band_half_width(self.sigma[k], self.grid.eta[k])
-            covers = (2 * half + 1 >= n) if step.key is None else (half >= n - 1)
-            if not covers:
-                total += 2.0 * float(ndtr(-half * self.grid.eta[k] / self.sigma[k]))
-        return total
-
-    @property
     def band_entries(self) -> int:
         """Number of stored band probabilities (the operator's memory, in entries)."""
         return int(sum(level.probs.size for level in self.levels))
@@ -1404,11 +1386,6 @@ class Abstraction:
         """|X̂| including φ."""
         return self.grid.size + 1
 
-    @property
-    def dropped_mass_bound(self) -> float:
-        """Upper bound of the in-region probability a kernel row drops (see the kernel)."""
-        return self.kernel.dropped_mass_bound
-
     def means(self) -> np.ndarray:
         """Successor means for all (x̂, û, ŵ), shape ``(n_x, n_u, n_w, s)``."""
         return _mean_coordinates(self.game, self.centers, self.u_hat, self.w_hat)
@@ -1477,10 +1454,10 @@ def abstraction_from_config(game: Game, cfg: Mapping, u_prime: Box | None = None
     return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all)
 
 
-def band_widths(game: Game, grid: UniformGrid) -> tuple[int, ...]:
-    """Cells per band along each axis (the kernel's truncation rule), without building the kernel."""
-    sigma = independent_noise_sigma(game.R)
-    return tuple(min(2 * _band_half_width(sg, e) + 1, n) for sg, e, n in zip(sigma, grid.eta, grid.shape))
+def band_widths(game: Game, grid: UniformGrid,
+                tolerance: float = DROPPED_MASS_TOLERANCE) -> tuple[int, ...]:
+    """Cells per band along each axis (:func:`band_truncation`), without building the kernel."""
+    return tuple(int(w) for w in band_truncation(grid, independent_noise_sigma(game.R), tolerance).width)
 
 
 def abstraction_inputs(game: Game, cfg: Mapping, u_prime: Box | None = None

@@ -12,9 +12,9 @@ For every row (x̂, û, ŵ), with mean μ = f̂(x̂, û, ŵ) and per-axis noise 
 successor distribution is split into three parts that add up to one:
 
 * the *kept* cells: the product of the per-axis bands.  Along axis k the band is
-  the cells within ``abstraction._band_half_width(σ_k, η_k)`` cells of the cell
-  holding μ_k (the kernel's truncation rule, called here, not copied), cut to
-  the grid; a cell's probability is the product of its per-axis probabilities
+  the cells within ``half_k`` cells of the cell holding μ_k, cut to the grid, with
+  ``half_k`` from :func:`abstraction.band_truncation` (the kernel's truncation rule,
+  called here, not copied; its sliding mode); a cell's probability is the product of its per-axis probabilities
   (:func:`abstraction._cell_probabilities`, the kernel's formula).  Optionally,
   entries below a tolerance are dropped too;
 * the *exit* mass to φ: :func:`abstraction.outside_mass`, computed from the tails;
@@ -29,7 +29,8 @@ Exit and dropped mass are both *failure*: in a product they go to one absorbing
 sink, which is losing for robust satisfaction and violating (a goal state) for
 worst-case violation.  So the explicit value can only be more conservative than
 the exact one, and with the kernel's rule it differs from the engine by at most
-the dropped mass per step (about 1e-19 with the 9σ rule).
+the dropped mass per step (at most the abstraction's ``truncation_tolerance``,
+1e-12 per row by default).
 
 Products
 --------
@@ -54,7 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .abstraction import Abstraction, UniformGrid, _band_half_width, _cell_probabilities, outside_mass
+from .abstraction import Abstraction, UniformGrid, _cell_probabilities, band_truncation, outside_mass
 from .automata import Spec
 
 #: Rows of the transition table handled at once (bounds the temporary memory).
@@ -139,15 +140,14 @@ class _AxisBands:
     inside: np.ndarray   # (N,) in-region mass along the axis
 
 
-def _axis_bands(grid: UniformGrid, axis: int, mu: np.ndarray, sigma: float) -> _AxisBands:
+def _axis_bands(grid: UniformGrid, axis: int, mu: np.ndarray, sigma: float, half: int) -> _AxisBands:
     """The band of every mean along one axis, by the kernel's truncation rule.
 
-    The band is the cells within ``_band_half_width(σ, η)`` of the cell holding μ,
-    cut to the grid.  ``tail`` is the in-region mass on either side of it.
+    The band is the cells within ``half`` (:func:`band_truncation`) of the cell holding
+    μ, cut to the grid.  ``tail`` is the in-region mass on either side of it.
     """
     n, eta, lo = grid.shape[axis], float(grid.eta[axis]), float(grid.box.lo[axis])
     hi = float(grid.box.hi[axis])
-    half = _band_half_width(sigma, eta)
     centre = np.floor((mu - lo) / eta).astype(np.int64)
     cells = centre[:, None] + np.arange(-half, half + 1)[None, :]
     on_grid = (cells >= 0) & (cells < n)
@@ -210,12 +210,14 @@ def band_transitions(abstraction: Abstraction, tolerance: float = 0.0) -> BandTr
     BandTransitions
     """
     grid = abstraction.grid
+    half = band_truncation(grid, abstraction.sigma, abstraction.truncation_tolerance).half
     means = abstraction.means().reshape(-1, grid.dim)
     n_rows = means.shape[0]
     counts, cells, probs, dropped = [], [], [], []
     for a in range(0, n_rows, _ROW_CHUNK):
         block = means[a:a + _ROW_CHUNK]
-        axes = [_axis_bands(grid, k, block[:, k], float(abstraction.sigma[k])) for k in range(grid.dim)]
+        axes = [_axis_bands(grid, k, block[:, k], float(abstraction.sigma[k]), int(half[k]))
+                for k in range(grid.dim)]
         c, f, p, d = _combine(grid, axes, tolerance)
         counts.append(c)
         cells.append(f.astype(np.int32 if grid.size < 2**31 else np.int64))
@@ -237,10 +239,7 @@ def estimate_entries(abstraction: Abstraction, n_active: int) -> int:
     full product band and one sink entry; use it to refuse products too large to hold.
     """
     grid = abstraction.grid
-    width = 1
-    for k in range(grid.dim):
-        width *= min(2 * _band_half_width(float(abstraction.sigma[k]), float(grid.eta[k])) + 1,
-                     grid.shape[k])
+    width = int(np.prod(band_truncation(grid, abstraction.sigma, abstraction.truncation_tolerance).width))
     rows = grid.size * abstraction.u_hat.shape[0] * abstraction.w_hat.shape[0]
     return int(n_active) * rows * (width + 1)
 
