@@ -22,6 +22,7 @@ import numpy as np
 
 from .abstraction import Abstraction, abstraction_from_config, abstraction_inputs, band_widths
 from .automata import Spec
+from .dfa_ops import dfa_record, to_dot
 from .errors import ConfigError, InitialStateError, RelationError
 from .models import Box, Game
 from .reduction import Reduction, reduction_from_config
@@ -243,8 +244,13 @@ def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstractio
     if not ver.get("valid") and require_verified:
         margins = ver.get("margins", {})
         failed = ", ".join(f"{k} ({margins.get(k, float('nan')):.3g})" for k in ver.get("failed", []))
-        msg = (f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
-               + (" even after the repair scan of M and ε" if repair is not None else ""))
+        msg = f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
+        closest = (repair or {}).get("closest_attempt")
+        if repair is not None:
+            msg += " as printed, and no repair of printing size verifies"
+            if closest:
+                msg += (f" (closest: M changed by {closest['t']:.3g} with ε raised to {closest['epsilon']:.4g} "
+                        "still fails " + ", ".join(f"{k} ({v:.3g})" for k, v in closest["margins"].items()) + ")")
         if not bool(cfg.get("allow_unverified", False)):
             raise RelationError(msg + "; no guarantee can be given", key="relation",
                                 fix="fix the relation (or use relation=sdp); relation.allow_unverified=true "
@@ -358,7 +364,7 @@ def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec
     ReproError
         Naming the key (``validation.*``, ``executor.*``, ``resources.*``, the sizes' keys).
     """
-    from .resources import Budget, Sizes, check_memory, check_monte_carlo
+    from .resources import Budget, check_memory, check_monte_carlo
     from .validation import check_settings
 
     syn_cfg = cfg.get("synthesis") or {}
@@ -369,16 +375,35 @@ def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec
         check_settings(val_cfg, cfg.get("executor") or {}, game, spec, store_adversary=store)
     budget = Budget.from_config(cfg.get("resources"))
     grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)
-    dfa = spec.dfa
-    sizes = Sizes(cells=grid.size, inputs=u_hat.shape[0], adversary_inputs=w_hat.shape[0],
-                  state_dim=grid.dim, dfa_states=dfa.n_states,
-                  live_states=int((dfa.can_reach_accepting() & ~dfa.accepting_mask()).sum()),
-                  horizon=spec.horizon, band_widths=band_widths(reduction.game_r, grid),
-                  noise_dim=game.d, adversary_dim=game.p)
-    check_memory(sizes, budget, store_adversary=store, block_size=int(val_cfg.get("block_size", 1000)),
-                 with_monte_carlo=mc)
+    check_memory(run_sizes(reduction.game_r, grid, u_hat, w_hat, spec, game), budget, store_adversary=store,
+                 block_size=int(val_cfg.get("block_size", 1000)), with_monte_carlo=mc)
     if mc:
         check_monte_carlo(int(val_cfg.get("n_runs", 100_000)), spec.horizon, budget)
+
+
+def run_sizes(game_r: Game, grid, u_hat: np.ndarray, w_hat: np.ndarray, spec: Spec, game: Game):
+    """The sizes that drive a run's memory (:class:`repro.resources.Sizes`)."""
+    from .resources import Sizes
+
+    dfa = spec.dfa
+    return Sizes(cells=grid.size, inputs=u_hat.shape[0], adversary_inputs=w_hat.shape[0],
+                 state_dim=grid.dim, dfa_states=dfa.n_states,
+                 live_states=int((dfa.can_reach_accepting() & ~dfa.accepting_mask()).sum()),
+                 horizon=spec.horizon, band_widths=band_widths(game_r, grid), noise_dim=game.d,
+                 adversary_dim=game.p)
+
+
+def check_abstraction_memory(abstraction: Abstraction, spec: Spec, cfg: Mapping, *,
+                             with_monte_carlo: bool = False, game: Game | None = None) -> None:
+    """The memory check of :func:`check_before_work` for an abstraction that is already built."""
+    from .resources import Budget, check_memory
+
+    store = bool((cfg.get("synthesis") or {}).get("store_adversary", True))
+    sizes = run_sizes(abstraction.game, abstraction.grid, abstraction.u_hat, abstraction.w_hat, spec,
+                      game or abstraction.game)
+    check_memory(sizes, Budget.from_config(cfg.get("resources")), store_adversary=store,
+                 block_size=int((cfg.get("validation") or {}).get("block_size", 1000)),
+                 with_monte_carlo=with_monte_carlo)
 
 
 def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
@@ -592,7 +617,7 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
     sizes = {"states": abstraction.n_states, "inputs": int(abstraction.u_hat.shape[0]),
              "inputs_all": int(abstraction.u_hat_all.shape[0]),
              "adversary_inputs": int(abstraction.w_hat.shape[0]),
-             "dfa_states": spec.dfa.n_states, "horizon": spec.horizon,
+             "dfa_states": spec.dfa.n_states, "dfa_letters": len(spec.dfa.letters), "horizon": spec.horizon,
              "kernel_band_entries": abstraction.kernel.band_entries,
              "policy_entries": int(result.policy.size),
              "adversary_entries": 0 if result.adversary is None else int(result.adversary.size)}
@@ -628,6 +653,7 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
         "memory_gib": memory,
         "timings_s": {k: round(v, 4) for k, v in timer.seconds.items()},
         "relation": rel,
+        "dfa": dfa_record(spec),
     }
     if cert.paper is not None:
         record["guarantee_paper_operator"] = cert.paper.guarantee(float(cert.paper.V[init.q0_bar, init.cell]))
@@ -668,11 +694,23 @@ def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spe
             from .plots import plot_trajectories
             out.save_figure("trajectories.png", lambda path: plot_trajectories(
                 mc, spec, path, title=f"{results['experiment']}: {spec.name}"))
+        if "dfa" in results:
+            out.write("dfa.dot", to_dot(results["dfa"], spec.name).encode())
         out.write("results.json", json_bytes(results))
 
 
 def _json_default(obj: Any) -> Any:
     return json_default(obj)
+
+
+def dfa_summary_lines(results: Mapping) -> list[str]:
+    """The automaton's size (and its formula) for the run summary."""
+    dfa = results.get("dfa")
+    if not dfa:
+        return []
+    source = f", from the formula {dfa['formula']!r}" if dfa.get("formula") else ""
+    return [f"DFA: {len(dfa['states'])} states, {len(dfa['letters'])} letters"
+            f"{' (minimal)' if dfa.get('minimal') else ' (not minimal)'}, F = {dfa['accepts']}{source}"]
 
 
 def summary_lines(results: Mapping) -> list[str]:
@@ -693,6 +731,7 @@ def summary_lines(results: Mapping) -> list[str]:
                      f"M × {repair['M_scale']:.6g} + {repair['M_shift']:.3g}·I, "
                      f"ε {repair['epsilon_printed']:.6g} → {repair['epsilon']:.6g}")
     lines += [f"  note: {n}" for n in ver.get("notes") or []]
+    lines += dfa_summary_lines(results)
     lines.append(f"x0 = {results['x0']}, x̂0 = {np.round(results['x0_hat'], 6).tolist()}, q̄0 = {results['q0_bar']}")
     op = results.get("operator") or {}
     if results.get("guarantee") is None:
