@@ -30,9 +30,10 @@ def test_every_experiment_composes_validates_and_instantiates(name, compose_conf
         return
     game = Game.from_config(cfg.model)
     red = reduction_from_config(game, cfg.reduction)
-    spec = Spec.from_config(cfg.spec)
+    spec = Spec.from_config(cfg.spec, output_dim=game.q)
     ab = abstraction_from_config(red.game_r, cfg.abstraction)
     assert ab.grid.size > 0 and spec.horizon > 0 and game.s == np.size(cfg.initial.x0)
+    assert spec.labelling.q == game.q
 
 
 @pytest.mark.parametrize("override,key", [
