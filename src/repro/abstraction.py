@@ -24,6 +24,8 @@ must use the same rule.
 
 from __future__ import annotations
 
+import time
+
 import itertools
 from dataclasses import dataclass
 from typing import Mapping, Sequence
@@ -1392,8 +1394,9 @@ class Abstraction:
 
     @property
     def kernel(self) -> GaussianGridKernel:
-        """The factorised transition operator (built on first use)."""
+        """The factorised transition operator (built on first use; ``kernel_seconds`` times the build)."""
         if self._kernel is None:
+            t0 = time.perf_counter()
             by_axis, rests = _mean_parts_by_axis(self.game, self.centers, self.u_hat, self.w_hat)
             n_uw = self.u_hat.shape[0] * self.w_hat.shape[0]
             cell_index = np.indices(self.grid.shape).reshape(self.grid.dim, -1)
@@ -1402,7 +1405,13 @@ class Abstraction:
                 self.grid, by_axis.reshape(self.game.s, -1).T, self.sigma, shift=shift,
                 tolerance=self.truncation_tolerance,
                 factor_shape=(*self.grid.shape, self.u_hat.shape[0], self.w_hat.shape[0]))
+            self.kernel_seconds = time.perf_counter() - t0
         return self._kernel
+
+    @property
+    def kernel_built(self) -> bool:
+        """True once :attr:`kernel` has been built (a cached synthesis never builds it)."""
+        return self._kernel is not None
 
     @property
     def dropped_mass_bound(self) -> float:

@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterator, Mapping, TypeVar
 from .io import EntryError, entry_files, load_entry, save_entry
 
 T = TypeVar("T")
-VERSION = "2"  # bump when a cached stage changes its meaning
+VERSION = "3"  # bump when a cached stage changes its meaning
 
 
 def cache_dir(cfg: Mapping | None = None) -> Path:

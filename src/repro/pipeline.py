@@ -352,7 +352,6 @@ def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool
         # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
         abstraction = candidate if relation.R_r is None else \
             abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
-        _ = abstraction.kernel
     return Setup(game, reduction, spec, relation, abstraction, hits, repair)
 
 
@@ -618,7 +617,7 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
              "inputs_all": int(abstraction.u_hat_all.shape[0]),
              "adversary_inputs": int(abstraction.w_hat.shape[0]),
              "dfa_states": spec.dfa.n_states, "dfa_letters": len(spec.dfa.letters), "horizon": spec.horizon,
-             "kernel_band_entries": abstraction.kernel.band_entries,
+             "kernel_band_entries": int(result.meta.get("kernel_band_entries") or abstraction.kernel.band_entries),
              "policy_entries": int(result.policy.size),
              "adversary_entries": 0 if result.adversary is None else int(result.adversary.size)}
     memory = memory_gib(abstraction, spec)
@@ -651,7 +650,8 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
         "related_cells": init.related_cells,
         "sizes": sizes,
         "memory_gib": memory,
-        "timings_s": {k: round(v, 4) for k, v in timer.seconds.items()},
+        "timings_s": {**{k: round(v, 4) for k, v in timer.seconds.items()},
+                      "kernel": round(float(abstraction.kernel_seconds) if abstraction.kernel_built else 0.0, 4)},
         "relation": rel,
         "dfa": dfa_record(spec),
     }

@@ -338,4 +338,6 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
                            seconds=time.perf_counter() - t0,
                            meta={"live_states": [dfa.states[i] for i in live_idx],
                                  "dead_states": [dfa.states[i] for i in np.flatnonzero(dead)],
-                                 "dropped_mass_bound": tail})
+                                 "dropped_mass_bound": tail,
+                                 "kernel_band_entries": int(abstraction.kernel.band_entries),
+                                 "kernel_seconds": float(getattr(abstraction, "kernel_seconds", 0.0))})
