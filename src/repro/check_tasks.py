@@ -1,4 +1,4 @@
-"""The cross-check task ``task=game_check`` (issue 16).
+"""The cross-check tasks ``task=game_check`` (issue 16) and ``task=storm_check`` (the MDP case).
 
 ``python -m repro experiment=quadrotor_psi3 task=game_check 'abstraction.eta=[0.1,0.1]'``
 builds the run's setup (model, reduction, spec, relation, abstraction; the relation's
@@ -25,6 +25,10 @@ key                     meaning
 ======================  =====================================================================
 
 plus the experiment, spec, problem, ε, δ, the grid sizes and ``check.drop_below``.
+
+``python -m repro experiment=quadrotor_psi3 task=storm_check 'model.W={lo:[0.0],hi:[0.0]}'`` checks the
+MDP special case (Ŵ a single point, ε = 0, δ = 0) with Storm on the product MDP built sparsely
+from the band rule, and writes ``storm_check.json`` with the same keys (``solver`` is Storm).
 """
 
 from __future__ import annotations
@@ -76,13 +80,15 @@ def game_check_record(cfg: Mapping) -> dict[str, Any]:
 
 
 def verdict(record: Mapping[str, Any]) -> str:
-    """The one-line verdict printed by the task."""
+    """The one-line verdict printed by a check task."""
     word = "AGREE" if record["agree"] else "DISAGREE"
-    return (f"game_check {record['experiment']} ({record['spec']}, {record['problem']}, "
-            f"ε = {record['epsilon']:.4g}, δ = 0): {word}: {record['solver'].split(' (')[0]} and the engine "
-            f"differ by at most {record['max_abs_diff']:.2e} (tolerance {record['atol']:.0e}); game "
+    solver = record["solver"].split(" (")[0]
+    task, model = ("storm_check", "MDP") if solver.startswith("Storm") else ("game_check", "game")
+    return (f"{task} {record['experiment']} ({record['spec']}, {record['problem']}, "
+            f"ε = {record['epsilon']:.4g}, δ = 0): {word}: {solver} and the engine "
+            f"differ by at most {record['max_abs_diff']:.2e} (tolerance {record['atol']:.0e}); {model} "
             f"{record['states']} states, {record['choices']} choices, {record['transitions']} transitions, "
-            f"F<={record['horizon']}; engine {record['seconds_ours']:.2f} s, paynt {record['seconds_solver']:.2f} s")
+            f"F<={record['horizon']}; engine {record['seconds_ours']:.2f} s, {solver} {record['seconds_solver']:.2f} s")
 
 
 def run_game_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
@@ -93,5 +99,53 @@ def run_game_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
         with RunOutput(Path(out_dir)) as out:
             out.write("game_check.json", json_bytes(record))
     metrics = {f"game_check.{k}": float(record[k]) for k in
+               ("max_abs_diff", "seconds_ours", "seconds_solver", "states", "choices", "transitions")}
+    return {**record, "summary": [record["verdict"]], "metrics": metrics}
+
+
+def storm_check_record(cfg: Mapping) -> dict[str, Any]:
+    """Storm's bounded reachability on the product MDP against the engine at ε = 0, δ = 0."""
+    import stormpy
+
+    from .game_check import max_abs_diff
+    from .product import ProductValues
+    from .storm_check import storm_run
+    from .synthesis import synthesize
+
+    check_cfg = dict(cfg.get("check") or {})
+    atol = float(check_cfg.get("atol", DEFAULT_ATOL))
+    tolerance = float(check_cfg.get("drop_below", 0.0))
+    timer = Timer()
+    setup = build_setup(cfg, timer=timer, require_verified=False)
+    ab, spec = setup.abstraction, setup.spec
+    if ab.w_hat.shape[0] != 1:
+        raise ConfigError(f"the Storm check covers the MDP case only, the abstraction has |Ŵ| = {ab.w_hat.shape[0]}",
+                          key="abstraction.w", fix="give model.W={lo:[0.0],hi:[0.0]} and abstraction.w={lo:[0.0],hi:[0.0]} "
+                              "(Storm solves MDPs, not games)")
+    run = storm_run(ab, spec, tolerance=tolerance)
+    ours = synthesize(ab, spec, 0.0, 0.0, store_adversary=False, progress=False)
+    diff = max_abs_diff(run.values, ProductValues(ours.V, ours.V_phi))
+    record = {"experiment": str(cfg.get("name") or "custom"), "spec": spec.name, "problem": spec.problem,
+              "epsilon": 0.0, "delta": 0.0, "solver": f"Storm (stormpy {stormpy.__version__})",
+              "formula": f'{"Pmax" if spec.problem == "satisfaction" else "Pmin"}=? [F<={run.horizon} "goal"]',
+              "states": run.states, "choices": run.choices, "transitions": run.transitions, "horizon": run.horizon,
+              "max_abs_diff": diff, "seconds_ours": ours.seconds, "seconds_solver": run.seconds_solve,
+              "seconds_product": run.seconds_product, "seconds_storm_build": run.seconds_storm_build,
+              "drop_below": tolerance, "agree": bool(diff <= max(atol, 100 * tolerance)), "atol": atol,
+              "grid": {"cells": int(ab.grid.size), "shape": list(ab.grid.shape), "inputs": int(ab.u_hat.shape[0]),
+                       "adversary_inputs": 1, "dfa_states": spec.dfa.n_states},
+              "timings_s": {k: round(v, 4) for k, v in timer.seconds.items()}, "peak_rss_gib": peak_rss_gib()}
+    record["verdict"] = verdict(record)
+    return record
+
+
+def run_storm_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
+    """The ``storm_check`` task: write ``storm_check.json`` and return the run's record."""
+    cfg = _plain(cfg)
+    record = storm_check_record(cfg)
+    if out_dir is not None:
+        with RunOutput(Path(out_dir)) as out:
+            out.write("storm_check.json", json_bytes(record))
+    metrics = {f"storm_check.{k}": float(record[k]) for k in
                ("max_abs_diff", "seconds_ours", "seconds_solver", "states", "choices", "transitions")}
     return {**record, "summary": [record["verdict"]], "metrics": metrics}

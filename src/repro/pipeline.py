@@ -565,7 +565,7 @@ def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstr
 #: Experiments other than one synthesis run: ``task: <name>`` in the experiment config (or
 #: ``task=<name>`` on the command line), implemented by ``repro.comparisons.run_<name>(cfg,
 #: out_dir) -> dict``; ``game_check`` by :func:`repro.check_tasks.run_game_check`.
-TASKS = ("compare_grid_bound", "compare_haesaert", "paper", "game_check")
+TASKS = ("compare_grid_bound", "compare_haesaert", "paper", "game_check", "storm_check")
 
 
 def run_task(task: str, cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
@@ -574,11 +574,22 @@ def run_task(task: str, cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
         raise ConfigError(f"unknown task {task!r}", key="task", fix=f"use one of {['synthesis', *TASKS]}")
     if task == "paper":
         return run_paper(cfg, out_dir)
-    if task == "game_check":
-        from .check_tasks import run_game_check
-        return run_game_check(cfg, out_dir)
+    if task in ("game_check", "storm_check"):
+        from . import check_tasks
+        return getattr(check_tasks, f"run_{task}")(cfg, out_dir)
     from . import comparisons
     return getattr(comparisons, f"run_{task}")(cfg, out_dir)
+
+
+def paper_entry(entry: Any) -> tuple[str, str, list[str]]:
+    """An item of ``experiments``: an experiment name, or ``{name, experiment, overrides}``."""
+    if isinstance(entry, str):
+        return entry, entry, []
+    if isinstance(entry, Mapping) and entry.get("experiment"):
+        return (str(entry.get("name") or entry["experiment"]), str(entry["experiment"]),
+                [str(o) for o in entry.get("overrides") or []])
+    raise ConfigError(f"cannot read the experiment entry {entry!r}", key="experiments",
+                      fix="give an experiment name or {name: ..., experiment: ..., overrides: [...]}")
 
 
 def run_paper(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
@@ -587,8 +598,10 @@ def run_paper(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
 
     records: dict[str, dict[str, Any]] = {}
     base = Path(out_dir) if out_dir is not None else None
-    for name in cfg.get("experiments") or []:
-        sub = compose_experiment(str(name), list(cfg.get("overrides") or []))
+    for entry in cfg.get("experiments") or []:
+        name, experiment, extra = paper_entry(entry)
+        sub = compose_experiment(experiment, list(cfg.get("overrides") or []) + extra)
+        sub["name"] = name
         sub["tracking"] = dict(cfg.get("tracking") or {})
         sub_dir = None if base is None else base / str(name)
         with Tracker(sub, sub_dir or Path.cwd(), nested=True) as tracker:

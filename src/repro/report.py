@@ -210,6 +210,69 @@ def _dfa_section(records: Mapping[str, Mapping], figs: Path) -> list[str]:
     return md
 
 
+#: ARCH-COMP19 stochastic category, Table 10 (CS1BAS, the 4-D building): the published rows, for comparison.
+ARCH19_CS1BAS = [("FAUST²", "2940", "≥ 0.80"), ("StocHy", "0.43", "≥ 0.99"), ("SReachTools", "0.86–20.6", "—")]
+
+
+def _beyond_section(records: Mapping[str, Mapping]) -> list[str]:
+    """Beyond the paper: the ARCH-COMP19 CS1BAS benchmark beside the published rows of its Table 10."""
+    rec = records.get("arch_cs1bas")
+    if rec is None:
+        return []
+    r = rec["results"]
+    emp = r.get("empirical") or {}
+    t = r.get("timings_s") or {}
+    ours = f"{t.get('relation', 0) + t.get('synthesis', 0):.1f}"
+    rows = [f"| repro (this run, sound operator, P = I, δ = 0, ε = {r['epsilon']:.4g}) | {ours} | "
+            f"≥ {r['guarantee']:.4f} at x̂0 of x0 (best related x̂0: {r['guarantee_best']:.4f}) |"]
+    rows += [f"| {tool} (ARCH-COMP19, Table 10, their machine) | {sec} | {bound} |" for tool, sec, bound in ARCH19_CS1BAS]
+    lines = ["## Beyond the paper: ARCH-COMP19 CS1BAS (4-D building automation)", "",
+             f"Keep both zones in [19.5, 20.5]² for {r['sizes']['horizon']} steps from x0 = {r['x0']} "
+             f"(`experiment=arch_cs1bas`, {r['sizes']['states'] - 1} cells, |Û′| = {r['sizes']['inputs']}). "
+             "The published rows are a comparison, not targets: other machines, other abstractions, and the "
+             "tools' bounds mean different things (FAUST² and StocHy bound the abstraction error a priori, "
+             "SReachTools works on the Gaussian model without a grid).", "",
+             "| tool | seconds | lower bound on P(safe) |", "|---|---|---|", *rows, ""]
+    if emp:
+        lines += [f"Monte Carlo of the refined controller, {emp['n_runs']} runs: P_e = {100 * emp['p']:.3f} % "
+                  f"[{100 * emp['ci_low']:.3f}, {100 * emp['ci_high']:.3f}] (99 % CI), above the bound.", ""]
+    return lines
+
+
+def _cross_checks_section(records: Mapping[str, Mapping]) -> list[str]:
+    """Storm (MDP case) and paynt (game case) against the engine: sizes, max difference, both times."""
+    rows = []
+    for exp, rec in records.items():
+        r = rec["results"]
+        if "solver" not in r or "max_abs_diff" not in r:
+            continue
+        rows.append({"check": exp, "solver": r["solver"], "case": f"{r['spec']} ({r['problem']}), ε = {r['epsilon']:.4g}",
+                     "grid": "×".join(str(n) for n in (r.get("grid") or {}).get("shape", [])),
+                     "states": r["states"], "choices": r["choices"], "transitions": r["transitions"],
+                     "bound": f"F<={r['horizon']}", "max |diff|": r["max_abs_diff"],
+                     "ours (s)": r["seconds_ours"], "solver (s)": r["seconds_solver"]})
+    if not rows:
+        return []
+    return ["## Cross-checks of the engine", "",
+            "paynt solves the turn-based game of the robust operator (adversary and Q′_ε, δ = 0); Storm the MDP "
+            "special case (Ŵ = {0}, ε = δ = 0). Both products are built sparsely from the engine's own band rule "
+            "(README, \"Cross-checks\").", "", _md_table(pd.DataFrame(rows)), ""]
+
+
+def _scaling_section(out: Path) -> list[str]:
+    """The engine's scaling with dimension (benchmarks/bench_scaling.py), if it has been run."""
+    fig = out / "figures" / "scaling.png"
+    table = out / "scaling.md"
+    if not fig.exists():
+        return []
+    lines = ["## Scaling of the engine with dimension", "",
+             "`python benchmarks/bench_scaling.py`: time per Bellman step and peak memory of 2-D to 5-D linear "
+             "games against |X̂|·|Û′|·|Ŵ|.", "", "![scaling](figures/scaling.png)", ""]
+    if table.exists():
+        lines += [table.read_text().strip(), ""]
+    return lines
+
+
 def _copy(src: Path, dst: Path) -> Path | None:
     if not src.exists():
         return None
@@ -289,6 +352,9 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
 
     md += _relations_section(records)
     md += _soundness_section(records)
+    md += _beyond_section(records)
+    md += _cross_checks_section(records)
+    md += _scaling_section(out)
     md += ["## Memory: the paper's dense kernel against what we store", ""]
     mem = []
     for exp, rec in records.items():
