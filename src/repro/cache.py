@@ -11,7 +11,6 @@ The directory is ``cache.dir``, else ``$REPRO_CACHE_DIR``, else ``./.cache/repro
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import json
 import os
@@ -19,7 +18,9 @@ import pickle
 import tempfile
 import warnings
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, TypeVar
+from typing import Any, Callable, Mapping, TypeVar
+
+from .locks import file_lock  # noqa: F401 - re-exported: the cache's entry locks
 
 T = TypeVar("T")
 VERSION = "2"  # bump when a cached stage changes its meaning
@@ -75,18 +76,6 @@ def content_key(*parts: Any) -> str:
 
     text = json.dumps([VERSION, __version__, *(fingerprint(p) for p in parts)], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
-
-
-@contextlib.contextmanager
-def file_lock(path: Path) -> Iterator[None]:
-    """An exclusive advisory lock held on ``path`` (created if missing)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _load(path: Path) -> tuple[bool, Any]:

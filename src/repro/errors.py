@@ -68,3 +68,7 @@ class ConfigError(ReproError, ValueError):
 
 class MissingDependencyError(ReproError, ImportError):
     """An optional dependency a task needs is not installed."""
+
+
+class LockTimeout(ReproError, TimeoutError):
+    """A file lock still held by another process when the wait timed out (names the holder)."""
