@@ -46,6 +46,7 @@ from scipy.stats import beta
 
 from .controller import RefinedController, BlockSimulator
 from .errors import ConfigError, InitialStateError
+from .executors import check_executor  # noqa: F401 - the executor group's pre-work check
 
 #: Default number of realisations per stream block.
 BLOCK_SIZE = 1000
@@ -354,12 +355,18 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
 
 
 def _run_dask(sim, args, chunks, kw, *, client=None, address=None, n_workers=2):
-    """Run the chunks on a dask.distributed cluster with ``client.map``."""
+    """Run the chunks on a dask.distributed cluster with ``client.map``.
+
+    A remote ``address`` is checked and connected within
+    :data:`repro.executors.DASK_CONNECT_TIMEOUT_S` (:func:`repro.executors.connect_client`).
+    """
     from dask.distributed import Client, LocalCluster
+
+    from .executors import connect_client
     own_client = own_cluster = None
     if client is None:
         if address:
-            client = own_client = Client(address)
+            client = own_client = connect_client(str(address).strip())
         else:
             own_cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=False,
                                        protocol="tcp://", host="127.0.0.1",
