@@ -1,0 +1,385 @@
+"""Configs are data: refuse config files and overrides that would make Hydra run code.
+
+Hydra builds ``hydra.callbacks`` (any ``_target_``), applies ``hydra.job.env_set``
+and hands ``hydra.job_logging`` to :func:`logging.config.dictConfig` *before* the
+task function runs, so these are checked here, before Hydra starts
+(:func:`check_argv`, called by :func:`repro.__main__.main`).  Scanned are every
+YAML file under ``--config-dir`` (and ``--config-path``, and the folders of a
+``hydra.searchpath`` override) and every command-line override.  Refused, unless
+the environment variable :data:`ALLOW_ENV` is ``1``:
+
+- any ``_target_`` key (also nested, in lists, in override values);
+- ``hydra.callbacks``, ``hydra.job.env_set``, the ``class`` and ``()`` factories of
+  ``hydra.job_logging`` / ``hydra.hydra_logging``, ``hydra.launcher.setup`` (shell
+  lines of the submitit launcher), also when a file's ``# @package`` header or a
+  defaults entry's ``@package`` places a config there;
+- ``--experimental-rerun`` (it loads a pickle).
+
+The configs shipped in ``repro/conf`` and Hydra's own are not scanned (installed
+code).  The same scan refuses, with the file and line, a YAML file that does not
+parse, and names a ``--config-dir`` that does not exist.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+from .errors import ConfigError
+
+#: Set to ``1`` to let config files and overrides name code (callbacks, ``_target_``, env_set).
+ALLOW_ENV = "REPRO_ALLOW_CONFIG_CODE"
+
+_LOGGING = ("job_logging", "hydra_logging")
+
+
+class _Unparsed(str):
+    """The text after ``=`` of an override that Hydra's grammar does not parse."""
+
+
+@dataclass(frozen=True)
+class Finding:
+    """A key that would make Hydra run code, and where it was found."""
+
+    where: str      # a file (with line when known) or "override 'x=y'"
+    key: str        # the full dotted key
+    reason: str     # what Hydra would do with it
+
+    def describe(self) -> str:
+        """One line for the user's message."""
+        return f"{self.where}: {self.key} ({self.reason})"
+
+
+def code_reason(path: tuple[str, ...]) -> str | None:
+    """Why Hydra would run code for a config at the dotted ``path``, or None.
+
+    Parameters
+    ----------
+    path
+        The key's segments from the config root, e.g. ``("hydra", "callbacks", "x")``.
+    """
+    if "_target_" in path:
+        return "_target_ names a function that Hydra calls"
+    for i, seg in enumerate(path[:-1]):
+        if seg != "hydra":
+            continue
+        rest = path[i + 1:]
+        if rest[:1] == ("callbacks",):
+            return "Hydra builds and calls hydra.callbacks before the run"
+        if rest[:2] == ("job", "env_set"):
+            return "hydra.job.env_set sets environment variables (PYTHONPATH, LD_PRELOAD, ...) of the job"
+        if rest[:1] and rest[0] in _LOGGING and ({"class", "()"} & set(rest[1:])):
+            return "logging.config.dictConfig builds the classes and factories of Hydra's logging config"
+        if rest[:2] == ("launcher", "setup"):
+            return "the submitit launcher runs hydra.launcher.setup as shell commands"
+    return None
+
+
+def _segments(key: str) -> tuple[str, ...]:
+    return tuple(s for s in re.split(r"[./]", str(key)) if s)
+
+
+def _walk(node: Any, path: tuple[str, ...]) -> Iterator[tuple[str, ...]]:
+    """Every key path in a parsed YAML or override value (dicts, lists, Hydra sweeps)."""
+    yield path
+    text = getattr(node, "text", None)           # hydra's QuotedString
+    if isinstance(text, str):
+        return
+    items = getattr(node, "list", None)         # hydra's ChoiceSweep
+    if isinstance(items, list):
+        node = items
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _walk(v, path + _segments(getattr(k, "text", k)))
+    elif isinstance(node, (list, tuple)):
+        for i, v in enumerate(node):
+            yield from _walk(v, path + (str(i),))
+
+
+def _package_prefixes(rel: Path, text: str) -> list[tuple[str, ...]]:
+    """Where a config file's keys may land: its ``@package`` header, the root, its group.
+
+    All are checked (in this order), so that a header Hydra reads differently from
+    this scanner cannot hide a key.
+    """
+    group = tuple(rel.parent.parts)
+    out = []
+    for line in text.splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        m = re.match(r"^#\s*@package\s+(\S+)", line)
+        if m:
+            pkg = m.group(1)
+            pkg = pkg.replace("_global_", "").replace("_group_", ".".join(group))
+            out.append(_segments(pkg))
+        elif not line.startswith("#"):
+            break
+    return list(dict.fromkeys(out + [(), group]))
+
+
+def _defaults_packages(cfg: Any) -> Iterator[tuple[str, ...]]:
+    """The ``@package`` targets named by a config's defaults list (``- group@pkg: option``)."""
+    defaults = cfg.get("defaults") if isinstance(cfg, dict) else None
+    for entry in defaults if isinstance(defaults, list) else []:
+        names = entry.keys() if isinstance(entry, dict) else [entry]
+        for name in names:
+            if isinstance(name, str) and "@" in name:
+                yield _segments(name.split("@", 1)[1].replace("_global_", ""))
+
+
+def _line_of(text: str, key: str) -> int | None:
+    for i, line in enumerate(text.splitlines(), 1):
+        if re.search(rf"(^|[\s{{,'\"]){re.escape(key)}['\"]?\s*:", line):
+            return i
+    return None
+
+
+def _load_yaml(path: Path, text: str) -> Any:
+    """Parse a config file as Hydra does (OmegaConf's YAML loader), as plain containers."""
+    import yaml
+    from omegaconf import OmegaConf
+
+    try:
+        cfg = OmegaConf.load(path)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}, line {mark.line + 1}, column {mark.column + 1}" if mark else str(path)
+        problem = " ".join(str(getattr(exc, "problem", None) or exc).split())
+        context = getattr(exc, "context", None)
+        ctx_mark = getattr(exc, "context_mark", None)
+        if context and ctx_mark is not None:
+            problem += f" ({context} that starts at line {ctx_mark.line + 1})"
+        raise ConfigError(f"malformed YAML in {where}: {problem}", key=str(path),
+                          fix="correct the YAML syntax at that line") from None
+    except Exception as exc:  # noqa: BLE001 - anything else OmegaConf refuses (a top-level scalar, ...)
+        raise ConfigError(f"cannot read the config file {path}: {' '.join(str(exc).split())}",
+                          key=str(path), fix="a config file must hold a YAML mapping") from None
+    return OmegaConf.to_container(cfg, resolve=False)
+
+
+def scan_file(path: Path, root: Path) -> list[Finding]:
+    """The code-running keys of one YAML config file (``root``: the config folder it is in).
+
+    Raises
+    ------
+    ConfigError
+        When the file does not parse (naming the file and line).
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read the config file {path}: {exc}", key=str(path),
+                          fix="make it a readable UTF-8 YAML file, or remove it") from None
+    data = _load_yaml(path, text)
+    prefixes = _package_prefixes(path.relative_to(root), text)
+    prefixes += [p + d for p in prefixes for d in _defaults_packages(data)]
+    found: dict[tuple[str, ...], Finding] = {}      # by the key inside the file
+    for prefix in prefixes:
+        for keys in _walk(data, prefix):
+            reason = code_reason(keys)
+            inner = keys[len(prefix):] if keys[:len(prefix)] == prefix else keys
+            if reason is None or any(inner[:len(k)] == k for k in found):
+                continue
+            line = _line_of(text, keys[-1]) if inner else None
+            found[inner] = Finding(f"{path}, line {line}" if line else str(path), ".".join(keys), reason)
+    return list(found.values())
+
+
+def yaml_files(folder: Path) -> list[Path]:
+    """Every ``*.yaml`` file under ``folder`` (the files Hydra may load), sorted."""
+    return sorted(p for p in folder.rglob("*.yaml") if p.is_file())
+
+
+def scan_folder(folder: Path, flag: str) -> tuple[list[Finding], list[Path]]:
+    """Scan every YAML file of a config folder.
+
+    Returns
+    -------
+    findings, searchpath
+        The code-running keys, and the folders named by ``hydra.searchpath`` in its files.
+
+    Raises
+    ------
+    ConfigError
+        When the folder does not exist or is not a folder, or a file does not parse.
+    """
+    if not folder.exists():
+        raise ConfigError(f"the config folder {folder} does not exist", key=flag,
+                          fix=f"give {flag} an existing folder (relative paths start at {Path.cwd()})")
+    if not folder.is_dir():
+        raise ConfigError(f"{folder} is not a folder", key=flag, fix=f"give {flag} a folder of YAML configs")
+    findings, search = [], []
+    for path in yaml_files(folder):
+        findings += scan_file(path, folder)
+        search += _searchpath_in(path)
+    return findings, search
+
+
+def _searchpath_in(path: Path) -> list[Path]:
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    sp = ((cfg or {}).get("hydra") or {}).get("searchpath") if isinstance(cfg, dict) else None
+    return [p for p in (_search_folder(s) for s in (sp if isinstance(sp, list) else [])) if p]
+
+
+def _search_folder(entry: Any) -> Path | None:
+    """The folder of a search path entry (``file://``, or a plain path); None for ``pkg://``."""
+    entry = str(getattr(entry, "text", entry))
+    if entry.startswith("pkg://") or entry.startswith("structured://"):
+        return None
+    if entry.startswith("file://"):
+        entry = entry[len("file://"):]
+    return Path(entry).expanduser().resolve()
+
+
+def parse_overrides(overrides: list[str]) -> list[tuple[str, tuple[str, ...], Any]]:
+    """Each override as ``(text, key path, parsed value)`` (Hydra's override grammar).
+
+    A ``group@package=...`` override gives two entries (the group and the package
+    it places the option at).  An override that does not parse gives its key and
+    the raw text after ``=`` (Hydra refuses it later with its own message).
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    out = []
+    for text in overrides:
+        try:
+            ov = parser.parse_override(text)
+        except Exception:  # noqa: BLE001 - a bad override is Hydra's to refuse
+            key, _, raw = text.partition("=")
+            out.append((text, _segments(re.sub(r"^[+~]+", "", key).replace("@", ".")), _Unparsed(raw)))
+            continue
+        if ov.package:
+            out.append((text, _segments(ov.package.replace("_global_", "")), None))
+        out.append((text, _segments(ov.key_or_group), ov.value() if ov.value_type is not None else None))
+    return out
+
+
+def scan_overrides(overrides: list[str]) -> tuple[list[Finding], list[Path]]:
+    """The code-running keys of the command-line overrides, and their ``hydra.searchpath`` folders."""
+    findings: dict[str, Finding] = {}
+    search = []
+    for text, key, value in parse_overrides(overrides):
+        paths = list(_walk(value, key))
+        if isinstance(value, _Unparsed) and "_target_" in value:
+            paths.append(key + ("_target_",))
+        for keys in paths:
+            reason = code_reason(keys)
+            if reason is not None and text not in findings:
+                findings[text] = Finding(f"override {text!r}", ".".join(keys), reason)
+        if key == ("hydra", "searchpath"):
+            values = value if isinstance(value, list) else [value]
+            search += [p for p in (_search_folder(v) for v in values if v is not None) if p]
+    return list(findings.values()), search
+
+
+class _ArgvError(Exception):
+    pass
+
+
+def _raise(*_args: Any, **_kw: Any) -> None:
+    raise _ArgvError()
+
+
+def hydra_args(argv: list[str]) -> argparse.Namespace | None:
+    """argv parsed by Hydra's own argument parser, silently (None when Hydra would refuse it).
+
+    ``--version`` also gives None: Hydra prints it and exits.
+    """
+    from hydra._internal.utils import get_args_parser
+
+    parser = get_args_parser()
+    parser.exit = _raise               # type: ignore[method-assign]  # no usage text, no exit
+    parser.error = _raise              # type: ignore[method-assign]
+    parser._print_message = lambda *a, **k: None   # type: ignore[method-assign]
+    try:
+        args, _unknown = parser.parse_known_args(argv)
+    except _ArgvError:
+        return None
+    return args
+
+
+def _config_path_folder(value: str) -> Path | None:
+    """The folder of ``--config-path`` (relative to the package's ``__main__``), None for ``pkg://``."""
+    if value.startswith("pkg://"):
+        return None
+    if value.startswith("file://"):
+        value = value[len("file://"):]
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else (Path(__file__).parent / p).resolve()
+
+
+def findings_of(argv: list[str]) -> list[Finding]:
+    """Every code-running key of the config folders and overrides of a command line.
+
+    Raises
+    ------
+    ConfigError
+        A missing config folder, or a YAML file that does not parse.
+    """
+    args = hydra_args(argv)
+    if args is None:
+        return []
+    folders: list[tuple[Path, str]] = []
+    if args.config_dir:
+        folders.append((Path(args.config_dir).expanduser().resolve(), "--config-dir"))
+    if args.config_path and _config_path_folder(args.config_path):
+        folders.append((_config_path_folder(args.config_path), "--config-path"))
+    findings, search = scan_overrides(list(args.overrides or []))
+    folders += [(p, "hydra.searchpath") for p in search]
+    if args.experimental_rerun:
+        findings.append(Finding(f"--experimental-rerun {args.experimental_rerun}", "--experimental-rerun",
+                                "Hydra unpickles that file, which can run any code"))
+    seen: set[Path] = set()
+    while folders:
+        folder, flag = folders.pop(0)
+        if folder in seen:
+            continue
+        seen.add(folder)
+        more, sp = scan_folder(folder, flag)
+        findings += more
+        folders += [(p, "hydra.searchpath") for p in sp]
+    return findings
+
+
+def allowed(env: dict[str, str] | None = None) -> bool:
+    """True when the user opted in to config code (``REPRO_ALLOW_CONFIG_CODE=1``)."""
+    return (os.environ if env is None else env).get(ALLOW_ENV, "").strip().lower() in ("1", "true", "yes")
+
+
+def check_argv(argv: list[str], env: dict[str, str] | None = None) -> list[Finding]:
+    """Refuse a command line whose config files or overrides would make Hydra run code.
+
+    Returns
+    -------
+    list of Finding
+        What was allowed because of the opt-in (empty when nothing was found).
+
+    Raises
+    ------
+    ConfigError
+        Naming each file (and line) or override and key, unless :data:`ALLOW_ENV` is set;
+        also for a missing config folder or a YAML file that does not parse.
+    """
+    findings = findings_of(argv)
+    if not findings or allowed(env):
+        return findings
+    lines = "; ".join(f.describe() for f in findings[:10])
+    more = f" (and {len(findings) - 10} more)" if len(findings) > 10 else ""
+    raise ConfigError(
+        f"configs are data, but these keys would make Hydra run code: {lines}{more}",
+        key=findings[0].key,
+        fix=f"remove these keys; if you wrote them and trust them, run with {ALLOW_ENV}=1")
+
+
+def describe_allowed(findings: Iterable[Finding]) -> str:
+    """The notice printed when :data:`ALLOW_ENV` let code-running keys through."""
+    keys = ", ".join(sorted({f.key for f in findings}))
+    return f"{ALLOW_ENV}=1: Hydra may run code named by {keys}"
