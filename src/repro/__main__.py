@@ -1,17 +1,30 @@
 """Command line: ``python -m repro experiment=<name> [key=value ...]``.
 
 A Hydra application (``version_base="1.3"``) composing the config groups under
-``repro/conf``.  Before Hydra starts, the overrides are composed once and
-checked against the schemas (:mod:`repro.schemas`), so that an unknown key, a
-wrong type or a missing config is refused before any work.  Every
-:class:`~repro.errors.ReproError` ends the run with a one-paragraph message and
-exit status 2, without a traceback; the MLflow run is then marked FAILED.
+``repro/conf``.  Before Hydra starts, :func:`main`
+
+1. refuses config files and overrides that would make Hydra run code, YAML that
+   does not parse and config folders that do not exist (:mod:`repro.configguard`;
+   ``REPRO_ALLOW_CONFIG_CODE=1`` lets code through);
+2. composes the overrides once and checks them against the schemas
+   (:mod:`repro.schemas`), the executor (:func:`repro.validation.check_executor`)
+   and the run directory (:func:`check_output_dir`), so that an unknown key, a
+   wrong type, a missing config or an unusable folder is refused before any work.
+
+Every :class:`~repro.errors.ReproError` ends the run with a one-paragraph
+message and exit status 2, without a traceback; the MLflow run is then marked
+FAILED.  In a sweep (``-m``) a refused job is recorded as FAILED and the other
+jobs go on; the command then exits 2 naming the failed jobs.  SIGTERM and SIGINT
+mark the run KILLED and exit with 128 + the signal number.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import re
 import sys
+import tempfile
 from pathlib import Path
 
 import hydra
@@ -20,10 +33,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from .errors import ConfigError, ReproError
 
-#: Command-line flags after which the pre-check is skipped (Hydra handles them).
-_HYDRA_FLAGS = ("-m", "--multirun", "--help", "-h", "--hydra-help", "--cfg", "-c", "--info",
-                "--resolve", "--package", "-p", "--run", "-r", "--shell-completion", "-sc",
-                "--config-path", "-cp", "--config-name", "-cn", "--version", "--experimental-rerun")
+#: Environment variable naming the file where sweep jobs report how they ended (set by :func:`main`).
+SWEEP_REPORT_ENV = "REPRO_SWEEP_REPORT"
 
 
 def _fail(err: ReproError) -> None:
@@ -36,63 +47,202 @@ def _record_failure(argv: list[str], err: ReproError) -> None:
     if any(a in ("tracking=none", "tracking.enabled=false", "tracking.enabled=False") for a in argv):
         return
     try:
+        import warnings
+
         from .tracking import record_failure
-        record_failure(argv, err.describe())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            record_failure(argv, err.describe())
     except Exception:  # noqa: BLE001 - tracking must never hide the user's error
         pass
 
 
-def _config_dir_overrides(argv: list[str]) -> tuple[list[str], list[str]] | None:
-    """Split argv into overrides and a search-path override for ``--config-dir``.
+def guard_configs(argv: list[str]) -> None:
+    """Refuse config code, missing config folders and malformed YAML (exit 2), before Hydra starts."""
+    from .configguard import check_argv, describe_allowed
 
-    Returns None when argv holds a Hydra flag the pre-check does not handle.
+    try:
+        allowed = check_argv(argv)
+    except ReproError as err:
+        _record_failure(argv, err)
+        _fail(err)
+    if allowed:
+        print(f"repro: warning: {describe_allowed(allowed)}", file=sys.stderr)
+
+
+_QUOTED_KEY = (r"Could not override '([^']+)'", r"Could not append to config\. '([^']+)'",
+               r"'([^']+)' does not exist", r"Could not find '(?:/?([^']+)/)?[^'/]+'",
+               r"Could not load '(?:/?([^']+)/)?[^'/]+'", r"^(\S+) appears more than once")
+#: OmegaConf's detail lines (the key is named elsewhere in the message).
+_DETAIL = re.compile(r"^\s*(full_key:|object_type=|reference_type=)")
+
+
+def hydra_error(exc: BaseException) -> ConfigError:
+    """Hydra's or OmegaConf's composition error as one paragraph naming the key (hints kept)."""
+    text = str(exc).strip() or type(exc).__name__
+    text = text.split("Config search path:")[0]
+    lines, options = [], []
+    for line in text.splitlines():
+        if line.startswith("\t"):
+            options.append(line.strip())
+            continue
+        if options:
+            lines[-1] += " " + ", ".join(options)
+            options = []
+        if line.strip() and not _DETAIL.match(line):
+            lines.append(line.strip())
+    if options and lines:
+        lines[-1] += " " + ", ".join(options)
+    message = " ".join(lines)
+    key = getattr(exc.__cause__, "full_key", None) or getattr(exc, "full_key", None)
+    for pattern in _QUOTED_KEY:
+        m = re.search(pattern, message)
+        if m and m.group(1) and not key:
+            key = m.group(1).strip("/").replace("/", ".")
+    if not key:
+        m = re.search(r"'([^']+)'", re.sub(r"^In '[^']*':\s*", "", message))
+        key = m.group(1) if m else "overrides"
+    fix = "check the key names and values (python -m repro --help lists the groups)"
+    if "use +" in message:
+        fix = "check the spelling of the key; add a new key with +key=value only where its schema has it"
+    return ConfigError(message, key=str(key), fix=fix)
+
+
+def check_output_dir(path: str | Path, key: str) -> None:
+    """Check that the run (or sweep) directory can be created and written, before Hydra does.
+
+    The nearest existing folder on the way must be a folder in which a
+    directory can be created (tried with a temporary one, removed at once).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``key`` (``hydra.run.dir`` or ``hydra.sweep.dir``) and the folder at fault.
     """
-    overrides, extra = [], []
-    it = iter(argv)
-    for arg in it:
-        if arg in ("--config-dir", "-cd") or arg.startswith("--config-dir="):
-            value = arg.split("=", 1)[1] if "=" in arg else next(it, "")
-            extra.append(Path(value).resolve().as_uri())
-        elif arg.startswith("-"):
-            if arg.split("=", 1)[0] in _HYDRA_FLAGS:
-                return None
-            overrides.append(arg)
-        else:
-            overrides.append(arg)
-    return overrides, extra
+    target = Path(path).expanduser().absolute()
+    probe = target
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    fix = f"choose {key}=<a folder you can write>"
+    if not probe.is_dir():
+        raise ConfigError(f"cannot create the run directory {target}: {probe} is a file, not a folder",
+                          key=key, fix=fix)
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".repro-probe-", dir=probe))
+    except OSError as exc:
+        raise ConfigError(f"cannot create the run directory {target}: cannot write in {probe} "
+                          f"({exc.strerror or exc})", key=key, fix=fix) from None
+
+
+def _compose(overrides: list[str], search: list[str]):
+    from hydra import compose, initialize_config_module
+
+    if search:
+        overrides = overrides + [f"hydra.searchpath=[{','.join(search)}]"]
+    with initialize_config_module("repro.conf", version_base="1.3"):
+        return compose("config", overrides=overrides, return_hydra_config=True)
+
+
+def _skip_precheck(args) -> bool:
+    """Flags after which Hydra shows something instead of running (or reruns): no pre-check."""
+    return bool(args.help or args.hydra_help or args.cfg or args.info or args.shell_completion
+                or args.experimental_rerun or args.config_path or args.config_name or args.package)
 
 
 def precheck(argv: list[str]) -> None:
-    """Compose the config of a single run and validate it; exit 2 on a user error."""
-    split = _config_dir_overrides(argv)
-    if split is None:
-        return
-    overrides, search = split
-    from hydra import compose, initialize_config_module
+    """Compose the config of a single run and validate it; exit 2 on a user error.
+
+    A sweep (``-m``) only has its sweep directory checked here; its jobs are
+    validated one by one (a refused job does not stop the others).
+    """
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
+    from .configguard import hydra_args
     from .schemas import validate
+    from .validation import check_executor
 
-    if search:
-        overrides = overrides + [f"hydra.searchpath=[{','.join(search)}]"]
+    args = hydra_args(argv)
+    if args is None or _skip_precheck(args):
+        return
+    overrides = list(args.overrides or [])
+    search = [Path(args.config_dir).expanduser().resolve().as_uri()] if args.config_dir else []
     try:
-        with initialize_config_module("repro.conf", version_base="1.3"):
-            cfg = compose("config", overrides=overrides)
+        if args.multirun:
+            _check_sweep_dir(overrides, search)
+            return
+        cfg = _compose(overrides, search)
         validate(cfg)
+        check_executor(cfg.get("executor"))
+        check_output_dir(cfg.hydra.run.dir, "hydra.run.dir")
     except ReproError as err:
         _record_failure(argv, err)
         _fail(err)
     except (HydraException, OmegaConfBaseException) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        quoted = re.search(r"'([^']+)'", first)
-        err = ConfigError(first, key=quoted.group(1) if quoted else "overrides",
-                          fix="check the key names and values (python -m repro --help lists the groups)")
+        err = hydra_error(exc)
         _record_failure(argv, err)
         _fail(err)
     finally:
         GlobalHydra.instance().clear()
+
+
+def _check_sweep_dir(overrides: list[str], search: list[str]) -> None:
+    """Check ``hydra.sweep.dir`` of a sweep (composed without the swept overrides)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    try:
+        fixed = [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
+        sweep_dir = _compose(fixed, search).hydra.sweep.dir
+    except Exception:  # noqa: BLE001 - the jobs report their own composition errors
+        return
+    check_output_dir(sweep_dir, "hydra.sweep.dir")
+
+
+def _job_report(ok: bool, err: ReproError | None = None) -> None:
+    """Append how this sweep job ended to the file named by :data:`SWEEP_REPORT_ENV`."""
+    path = os.environ.get(SWEEP_REPORT_ENV)
+    if not path:
+        return
+    hc = HydraConfig.get()
+    line = json.dumps({"num": int(hc.job.num), "overrides": list(hc.overrides.task), "ok": ok,
+                       "message": err.describe() if err is not None else None}) + "\n"
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+        try:
+            os.write(fd, line.encode())
+        finally:
+            os.close(fd)
+    except OSError:
+        pass
+
+
+def _open_sweep_report() -> Path | None:
+    """Create the sweep report file (per-user directory) and name it in the environment."""
+    from .locks import user_lock_dir
+
+    try:
+        fd, name = tempfile.mkstemp(prefix="sweep-", suffix=".jsonl", dir=user_lock_dir())
+    except OSError:
+        return None
+    os.close(fd)
+    os.environ[SWEEP_REPORT_ENV] = name
+    return Path(name)
+
+
+def sweep_outcome(path: Path) -> str | None:
+    """The error message of a sweep whose jobs were refused (None if none was)."""
+    try:
+        rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    except (OSError, ValueError):
+        return None
+    failed = sorted((r for r in rows if not r.get("ok")), key=lambda r: r["num"])
+    if not failed:
+        return None
+    jobs = "; ".join(f"job #{r['num']} ({' '.join(r['overrides'])}): {r['message']}" for r in failed)
+    return (f"{len(failed)} of {len(rows)} sweep jobs were refused (each is a FAILED run in MLflow; "
+            f"the others ran): {jobs}")
 
 
 def _sweep_dir() -> Path | None:
@@ -102,39 +252,93 @@ def _sweep_dir() -> Path | None:
     return Path(hc.sweep.dir) if hc.mode == RunMode.MULTIRUN else None
 
 
-@hydra.main(version_base="1.3", config_path="conf", config_name="config")
-def app(cfg: DictConfig) -> None:
-    """Run one composed experiment, track it and print its summary."""
-    from .pipeline import run_experiment, summary_lines
+def _container(cfg: DictConfig) -> tuple[dict, ReproError | None]:
+    """The config as a plain dict, resolved if it can be (else unresolved, with the error)."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        return OmegaConf.to_container(cfg, resolve=True), None
+    except OmegaConfBaseException as exc:
+        return OmegaConf.to_container(cfg, resolve=False), hydra_error(exc)
+
+
+def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
+    """Validate and run one composed experiment inside its MLflow run; returns its results."""
+    from .pipeline import run_experiment
     from .schemas import validate
     from .tracking import Tracker, finish_sweep_parent
 
-    out = Path(HydraConfig.get().runtime.output_dir)
-    sweep = _sweep_dir()
-    plain = OmegaConf.to_container(cfg, resolve=True)
+    plain, problem = _container(cfg)
     try:
-        validate(cfg)
         with Tracker(plain, out, sweep) as tracker:
+            if problem is not None:
+                raise problem
+            validate(cfg)
             results = run_experiment(plain, out)
             tracker.log_results(results)
-    except ReproError as err:
+    finally:
         if sweep is not None:
             finish_sweep_parent(sweep, plain)
-        _fail(err)
+    return results
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def app(cfg: DictConfig) -> None:
+    """Run one composed experiment, track it and print its summary (a refused sweep job returns)."""
+    from .interrupts import raise_on_signals
+
+    out = Path(HydraConfig.get().runtime.output_dir)
+    sweep = _sweep_dir()
+    with raise_on_signals():
+        try:
+            results = run_tracked(cfg, out, sweep)
+        except ReproError as err:
+            if sweep is None:
+                _fail(err)
+            print(f"repro: error: job #{HydraConfig.get().job.num}: {err.describe()}", file=sys.stderr)
+            _job_report(False, err)
+            return
+    from .pipeline import summary_lines
+
     if sweep is not None:
-        finish_sweep_parent(sweep, plain)
+        _job_report(True)
     for line in (summary_lines(results) if "guarantee" in results else results.get("summary", [])):
         print(line)
     print(f"results: {out}")
 
 
+def _interrupted(exc: BaseException) -> None:
+    from .interrupts import Terminated, interruption_message
+
+    print(f"repro: {interruption_message(exc)}; its MLflow run is marked KILLED", file=sys.stderr)
+    sys.exit(exc.exit_status if isinstance(exc, Terminated) else 130)
+
+
 def main() -> None:
     """Console entry point (``repro``)."""
+    from .configguard import hydra_args
+    from .interrupts import Terminated
     from .schemas import register
+    from .tracking import DRIVER_PID_ENV
 
+    argv = sys.argv[1:]
+    guard_configs(argv)
     register()
-    precheck(sys.argv[1:])
-    app()
+    precheck(argv)
+    args = hydra_args(argv)
+    report = _open_sweep_report() if args is not None and args.multirun else None
+    os.environ[DRIVER_PID_ENV] = str(os.getpid())
+    try:
+        app()
+    except (Terminated, KeyboardInterrupt) as exc:
+        _interrupted(exc)
+    finally:
+        message = sweep_outcome(report) if report is not None else None
+        if report is not None:
+            report.unlink(missing_ok=True)
+    if message:
+        print(f"repro: error: {message}", file=sys.stderr)
+        sys.exit(2)
 
 
 if __name__ == "__main__":
