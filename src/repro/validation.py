@@ -292,7 +292,7 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     """
     t_start = time.perf_counter()
     if x0 is None:
-        raise InitialStateError("monte_carlo needs the initial state x0", key="validation.x0")
+        raise InitialStateError("monte_carlo needs the initial state x0", key="initial.x0")
     n_runs = int(n_runs)
     if n_runs < 1:
         raise ConfigError(f"n_runs must be positive, got {n_runs}", key="validation.n_runs")
@@ -303,7 +303,7 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     x0 = np.ascontiguousarray(x0, float).reshape(game.s)
     cell0 = ctrl.initial_cell(x0) if x0_hat_cell is None else int(x0_hat_cell)
     if cell0 < 0 or cell0 >= abstraction.grid.size:
-        raise InitialStateError(f"x̂0 cell {cell0} is not a cell of the grid", key="validation.x0_hat")
+        raise InitialStateError(f"x̂0 cell {cell0} is not a cell of the grid", key="initial.x0_hat")
     sim = ctrl.simulator(adversary)
     H = int(spec.horizon)
     n_blocks = math.ceil(n_runs / block_size)
