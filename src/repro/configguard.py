@@ -13,7 +13,9 @@ the environment variable :data:`ALLOW_ENV` is ``1``:
   ``hydra.job_logging`` / ``hydra.hydra_logging``, ``hydra.launcher.setup`` (shell
   lines of the submitit launcher), also when a file's ``# @package`` header or a
   defaults entry's ``@package`` places a config there;
-- ``--experimental-rerun`` (it loads a pickle).
+- ``--experimental-rerun`` (it loads a pickle);
+- a config option with a ``..`` path segment, in an override (``experiment=../../x``) or a
+  defaults list: Hydra would load a file outside the scanned folders.
 
 The configs shipped in ``repro/conf`` and Hydra's own are not scanned (installed
 code).  The same scan refuses, with the file and line, a YAML file that does not
@@ -79,6 +81,19 @@ def code_reason(path: tuple[str, ...]) -> str | None:
     return None
 
 
+_OUTSIDE = "a '..' in a config option loads a file outside the config folders, which is not scanned"
+_DOTDOT = re.compile(r"(^|[/\\])\.\.([/\\]|$)")
+
+
+def _leaves_folders(value: Any) -> bool:
+    """Whether a config option (or a list or sweep of them) has a ``..`` path segment."""
+    value = value.list if isinstance(getattr(value, "list", None), list) else value
+    if isinstance(value, (list, tuple)):
+        return any(_leaves_folders(v) for v in value)
+    text = getattr(value, "text", value)
+    return isinstance(text, str) and bool(_DOTDOT.search(text))
+
+
 def _segments(key: str) -> tuple[str, ...]:
     return tuple(s for s in re.split(r"[./]", str(key)) if s)
 
@@ -101,7 +116,7 @@ def _walk(node: Any, path: tuple[str, ...]) -> Iterator[tuple[str, ...]]:
 
 
 def _package_prefixes(rel: Path, text: str) -> list[tuple[str, ...]]:
-    """Where a config file's keys may land: its ``@package`` header, the root, its group.
+    """Where a config file's keys may land: its ``@package`` header (else its group), the root.
 
     All are checked (in this order), so that a header Hydra reads differently from
     this scanner cannot hide a key.
@@ -119,7 +134,7 @@ def _package_prefixes(rel: Path, text: str) -> list[tuple[str, ...]]:
             out.append(_segments(pkg))
         elif not line.startswith("#"):
             break
-    return list(dict.fromkeys(out + [(), group]))
+    return list(dict.fromkeys((out or [group]) + [(), group]))
 
 
 def _defaults_packages(cfg: Any) -> Iterator[tuple[str, ...]]:
@@ -130,6 +145,16 @@ def _defaults_packages(cfg: Any) -> Iterator[tuple[str, ...]]:
         for name in names:
             if isinstance(name, str) and "@" in name:
                 yield _segments(name.split("@", 1)[1].replace("_global_", ""))
+
+
+def _defaults_outside(cfg: Any) -> list[str]:
+    """The defaults entries of a config that name a config through ``..``."""
+    defaults = cfg.get("defaults") if isinstance(cfg, dict) else None
+    out = []
+    for entry in defaults if isinstance(defaults, list) else []:
+        items = entry.items() if isinstance(entry, dict) else [(entry, None)]
+        out += [str(k) for k, v in items if _leaves_folders(k) or _leaves_folders(v)]
+    return out
 
 
 def _line_of(text: str, key: str) -> int | None:
@@ -187,7 +212,8 @@ def scan_file(path: Path, root: Path) -> list[Finding]:
                 continue
             line = _line_of(text, keys[-1]) if inner else None
             found[inner] = Finding(f"{path}, line {line}" if line else str(path), ".".join(keys), reason)
-    return list(found.values())
+    outside = [Finding(str(path), f"defaults: {entry}", _OUTSIDE) for entry in _defaults_outside(data)]
+    return list(found.values()) + outside
 
 
 def yaml_files(folder: Path) -> list[Path]:
@@ -274,6 +300,8 @@ def scan_overrides(overrides: list[str]) -> tuple[list[Finding], list[Path]]:
             reason = code_reason(keys)
             if reason is not None and text not in findings:
                 findings[text] = Finding(f"override {text!r}", ".".join(keys), reason)
+        if len(key) and "." not in text.split("=", 1)[0] and _leaves_folders(value):
+            findings.setdefault(text, Finding(f"override {text!r}", "/".join(key), _OUTSIDE))
         if key == ("hydra", "searchpath"):
             values = value if isinstance(value, list) else [value]
             search += [p for p in (_search_folder(v) for v in values if v is not None) if p]
