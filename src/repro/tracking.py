@@ -56,14 +56,18 @@ def tracking_off(reason: str, uri: str | None = None) -> None:
 
 
 def _fault(exc: BaseException) -> str:
-    """A store fault in one line: the deepest cause (``OperationalError: attempt to write ...``)."""
+    """A store fault in one line: a ReproError's message, else the deepest cause of the
+    exception (``OperationalError: attempt to write a readonly database``)."""
     seen = {id(exc)}
-    while (exc.__cause__ or exc.__context__) is not None and id(exc.__cause__ or exc.__context__) not in seen:
-        exc = exc.__cause__ or exc.__context__
+    while not hasattr(exc, "describe"):
+        nxt = exc.__cause__ or (None if exc.__suppress_context__ else exc.__context__)
+        if nxt is None or id(nxt) in seen:
+            break
+        exc = nxt
         seen.add(id(exc))
     text = " ".join(str(getattr(exc, "describe", lambda: str(exc))()).split())
     text = re.split(r" \[SQL: | \(Background on this error", text)[0]
-    return f"{type(exc).__name__}: {text[:300]}"
+    return f"{type(exc).__name__}: {text[:400]}"
 
 
 def quiet_mlflow() -> None:
