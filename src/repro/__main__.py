@@ -307,17 +307,19 @@ def app(cfg: DictConfig) -> None:
     print(f"results: {out}")
 
 
-def _interrupted(exc: BaseException) -> None:
+def _interrupted(exc: BaseException, sweep: bool = False) -> None:
     from .interrupts import Terminated, interruption_message
 
-    print(f"repro: {interruption_message(exc)}; its MLflow run is marked KILLED", file=sys.stderr)
+    where = ("the jobs' MLflow runs are marked KILLED (a job whose worker was killed: the next time "
+             "a run opens the store on this host)") if sweep else "its MLflow run is marked KILLED"
+    print(f"repro: {interruption_message(exc)}; {where}", file=sys.stderr)
     sys.exit(exc.exit_status if isinstance(exc, Terminated) else 130)
 
 
 def main() -> None:
     """Console entry point (``repro``)."""
     from .configguard import hydra_args
-    from .interrupts import Terminated
+    from .interrupts import Terminated, raise_on_signals
     from .schemas import register
     from .tracking import DRIVER_PID_ENV
 
@@ -329,9 +331,10 @@ def main() -> None:
     report = _open_sweep_report() if args is not None and args.multirun else None
     os.environ[DRIVER_PID_ENV] = str(os.getpid())
     try:
-        app()
+        with raise_on_signals():      # a sweep's driver too: its launcher then stops the jobs
+            app()
     except (Terminated, KeyboardInterrupt) as exc:
-        _interrupted(exc)
+        _interrupted(exc, sweep=report is not None)
     finally:
         message = sweep_outcome(report) if report is not None else None
         if report is not None:
