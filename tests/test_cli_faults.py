@@ -188,6 +188,8 @@ def _cases(tmp: Path) -> dict:
         "missing config dir": (["--config-dir", str(tmp / "nope"), "experiment=x", "tracking=none"],
                                ["--config-dir", str(tmp / "nope")]),
         "run dir through a file": (psi3 + [f"hydra.run.dir={afile}/run"], ["hydra.run.dir", f"{afile} is a file"]),
+        "run dir through a file, after ${hydra:}": (psi3 + [f"hydra.run.dir={afile}/${{hydra:job.name}}"],
+                                                    ["hydra.run.dir", f"{afile} is a file"]),
         "run dir in a read-only place": (psi3 + ["hydra.run.dir=/proc/repro-test/run"], ["hydra.run.dir", "/proc"]),
         "sweep dir through a file": (["-m"] + psi3 + [f"hydra.sweep.dir={afile}/sweep"], ["hydra.sweep.dir"]),
         "Hydra's +key hint kept": (psi3 + ["model.gain=3"], ["[model.gain]", "use +model.gain=3"]),
@@ -204,7 +206,7 @@ def _cases(tmp: Path) -> dict:
 
 CASE_NAMES = [
     "override plants a callback", "option escapes the config folders", "override sets the job's environment", "malformed YAML", "missing config dir",
-    "run dir through a file", "run dir in a read-only place", "sweep dir through a file", "Hydra's +key hint kept",
+    "run dir through a file", "run dir through a file, after ${hydra:}", "run dir in a read-only place", "sweep dir through a file", "Hydra's +key hint kept",
     "unknown option names its group", "Dask address malformed", "Dask address closed port",
     "Dask address not a scheduler"]
 
@@ -227,6 +229,19 @@ def test_refused_with_a_clear_message(case, tmp_path, http_listener):
     assert_refused(proc, *needles)
     assert time.monotonic() - t0 < 120
     assert not (tmp_path / "planted").exists()
+
+
+def test_run_dir_is_checked_as_far_as_it_resolves(tmp_path):
+    from hydra.core.global_hydra import GlobalHydra
+
+    from repro.__main__ import _compose, _resolved_or_none
+
+    try:
+        cfg = _compose([f"hydra.run.dir={tmp_path}/a/${{hydra:job.name}}/b", "hydra.sweep.dir=s/${now:%Y}"], [])
+    finally:
+        GlobalHydra.instance().clear()
+    assert _resolved_or_none(cfg, "hydra.run.dir") == f"{tmp_path}/a/"
+    assert re.fullmatch(r"s/\d{4}", _resolved_or_none(cfg, "hydra.sweep.dir"))
 
 
 def test_every_literal_key_in_a_message_is_a_config_key():

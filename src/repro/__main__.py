@@ -175,7 +175,9 @@ def precheck(argv: list[str]) -> None:
         cfg = _compose(overrides, search)
         validate(cfg)
         check_executor(cfg.get("executor"))
-        check_output_dir(cfg.hydra.run.dir, "hydra.run.dir")
+        run_dir = _resolved_or_none(cfg, "hydra.run.dir")
+        if run_dir is not None:
+            check_output_dir(run_dir, "hydra.run.dir")
     except ReproError as err:
         _record_failure(argv, err)
         _fail(err)
@@ -187,6 +189,21 @@ def precheck(argv: list[str]) -> None:
         GlobalHydra.instance().clear()
 
 
+def _resolved_or_none(cfg, key: str) -> str | None:
+    """``cfg[key]`` resolved; when it needs what only a running Hydra has (``${hydra:...}``),
+    the folder before its first interpolation.  None if it is not set."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        value = OmegaConf.select(cfg, key, throw_on_missing=True)
+    except (OmegaConfBaseException, ValueError):
+        parent, _, leaf = key.rpartition(".")
+        raw = str(OmegaConf.to_container(OmegaConf.select(cfg, parent), resolve=False).get(leaf, ""))
+        head = raw.split("${", 1)[0]
+        return head if head.endswith("/") else str(Path(head).parent)
+    return None if value is None else str(value)
+
+
 def _check_sweep_dir(overrides: list[str], search: list[str]) -> None:
     """Check ``hydra.sweep.dir`` of a sweep (composed without the swept overrides)."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -194,10 +211,11 @@ def _check_sweep_dir(overrides: list[str], search: list[str]) -> None:
     parser = OverridesParser.create()
     try:
         fixed = [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
-        sweep_dir = _compose(fixed, search).hydra.sweep.dir
+        sweep_dir = _resolved_or_none(_compose(fixed, search), "hydra.sweep.dir")
     except Exception:  # noqa: BLE001 - the jobs report their own composition errors
         return
-    check_output_dir(sweep_dir, "hydra.sweep.dir")
+    if sweep_dir is not None:
+        check_output_dir(sweep_dir, "hydra.sweep.dir")
 
 
 def _job_report(ok: bool, err: ReproError | None = None) -> None:
