@@ -259,8 +259,8 @@ def sweep_outcome(path: Path) -> str | None:
     if not failed:
         return None
     jobs = "; ".join(f"job #{r['num']} ({' '.join(r['overrides'])}): {r['message']}" for r in failed)
-    return (f"{len(failed)} of {len(rows)} sweep jobs were refused (each is a FAILED run in MLflow; "
-            f"the others ran): {jobs}")
+    return (f"{len(failed)} of {len(rows)} sweep jobs were refused (each a FAILED run in MLflow when "
+            f"tracking is on; the others ran): {jobs}")
 
 
 def _sweep_dir() -> Path | None:
