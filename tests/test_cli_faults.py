@@ -159,6 +159,15 @@ def test_searchpath_override_and_rerun_are_scanned(tmp_path):
     assert [f.key for f in findings_of(["--experimental-rerun", "old/config.pickle"])] == ["--experimental-rerun"]
 
 
+def test_symlinked_folders_are_followed(tmp_path):
+    planted_experiment(tmp_path / "real", tmp_path / "x")
+    (tmp_path / "user").mkdir()
+    (tmp_path / "user" / "experiment").symlink_to(tmp_path / "real" / "experiment")
+    (tmp_path / "user" / "loop").symlink_to(tmp_path / "user")          # a cycle is walked once
+    found = findings_of(["--config-dir", str(tmp_path / "user")])
+    assert [(f.key, Path(f.where.split(",")[0]).name) for f in found] == [("hydra.callbacks", "planted.yaml")]
+
+
 def test_shipped_and_example_configs_are_clean():
     assert findings_of(["--config-dir", str(ROOT / "examples" / "user_config")]) == []
     assert findings_of(["--config-dir", str(CONF)]) == []

@@ -217,8 +217,19 @@ def scan_file(path: Path, root: Path) -> list[Finding]:
 
 
 def yaml_files(folder: Path) -> list[Path]:
-    """Every ``*.yaml`` file under ``folder`` (the files Hydra may load), sorted."""
-    return sorted(p for p in folder.rglob("*.yaml") if p.is_file())
+    """Every ``*.yaml`` file under ``folder`` (the files Hydra may load), sorted.
+
+    Symlinked folders are followed, as Hydra follows them (each real folder once).
+    """
+    out, seen = [], set()
+    for here, dirs, files in os.walk(folder, followlinks=True):
+        real = os.path.realpath(here)
+        if real in seen:
+            dirs[:] = []
+            continue
+        seen.add(real)
+        out += [Path(here) / f for f in files if f.endswith(".yaml") and (Path(here) / f).is_file()]
+    return sorted(out)
 
 
 def scan_folder(folder: Path, flag: str) -> tuple[list[Finding], list[Path]]:
