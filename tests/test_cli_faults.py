@@ -294,21 +294,21 @@ def test_sweep_records_a_refused_job_and_runs_the_others(tmp_path):
 
 # --------------------------------------------------------------------------- tracking faults
 
-def _wait_for_running(uri: str, proc, limit: float = 300.0) -> str:
-    import mlflow
+def _wait_for_running(db: Path, proc, limit: float = 300.0) -> str:
+    """The id of the first RUNNING run in ``db``, read with sqlite alone (read-only): an MLflow
+    client here would race the run to create the store's schema."""
+    import sqlite3
 
-    mlflow.set_tracking_uri(uri)
     deadline = time.monotonic() + limit
     while time.monotonic() < deadline and proc.poll() is None:
-        if Path(uri[len("sqlite:///"):]).exists():
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    runs = mlflow.search_runs(experiment_names=["repro"])
-                except Exception:  # noqa: BLE001 - the store is being created
-                    runs = None
-            if runs is not None and len(runs) and (runs["status"] == "RUNNING").any():
-                return runs[runs["status"] == "RUNNING"].iloc[0]["run_id"]
+        if db.exists():
+            try:
+                with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1) as con:
+                    row = con.execute("SELECT run_uuid FROM runs WHERE status = 'RUNNING'").fetchone()
+            except sqlite3.Error:
+                row = None
+            if row:
+                return row[0]
         time.sleep(0.5)
     raise AssertionError(f"no RUNNING run (exit {proc.poll()})")
 
@@ -323,16 +323,16 @@ def test_sigterm_marks_the_run_killed(tmp_path):
                              "spec.horizon=3000", "validation.n_runs=10000000", f"hydra.run.dir={tmp_path / 'run'}"],
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        run_id = _wait_for_running(env["MLFLOW_TRACKING_URI"], proc)
+        run_id = _wait_for_running(tmp_path / "mlflow.db", proc)
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    except (AssertionError, subprocess.TimeoutExpired) as exc:
+        proc.kill()
+        raise AssertionError(f"{exc}; stderr: {proc.communicate()[1][-3000:]}") from None
     assert proc.returncode == 128 + signal.SIGTERM, err[-3000:]
     assert "SIGTERM" in err and "Traceback" not in err
+    mlflow.set_tracking_uri(env["MLFLOW_TRACKING_URI"])
     run = mlflow.tracking.MlflowClient().get_run(run_id)
     assert run.info.status == "KILLED"
     assert "SIGTERM" in run.data.tags["error"]
