@@ -328,8 +328,13 @@ def test_sigterm_marks_the_run_killed(tmp_path):
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=120)
     except (AssertionError, subprocess.TimeoutExpired) as exc:
-        proc.kill()
-        raise AssertionError(f"{exc}; stderr: {proc.communicate()[1][-3000:]}") from None
+        proc.terminate()                  # SIGKILL would leave its loky workers computing
+        try:
+            err = proc.communicate(timeout=30)[1]
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            err = proc.communicate()[1]
+        raise AssertionError(f"{exc}; stderr: {err[-3000:]}") from None
     assert proc.returncode == 128 + signal.SIGTERM, err[-3000:]
     assert "SIGTERM" in err and "Traceback" not in err
     mlflow.set_tracking_uri(env["MLFLOW_TRACKING_URI"])
