@@ -7,6 +7,17 @@ import math
 import numpy as np
 
 
+def _finish(fig, path):
+    """Write the figure to ``path`` (PNG) and close it, or return it open when ``path`` is None."""
+    if path is None:
+        return fig
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, format="png")
+    plt.close(fig)
+    return str(path)
+
+
 def _letter_intervals(spec, y_lo: float, y_hi: float):
     """(letter name, [(lo, hi), ...]) for scalar labellings, intervals clipped to the plot range."""
     out = []
@@ -46,10 +57,12 @@ def plot_trajectories(result, spec, path, *, dt: float | None = None, title: str
     y = np.asarray(result.samples["y"])
     if y.ndim != 3 or y.shape[0] == 0:
         raise ValueError("the result holds no sample trajectories")
+    if y.shape[2] == 2 and spec.labelling.q == 2:
+        return plot_phase(result, spec, path, title=title)
     y = y[..., output_index]
     t = np.arange(y.shape[1]) * (dt if dt else 1.0)
     finite = [v for _, rs in zip(spec.labelling.letters, spec.labelling.regions) for r in rs
-              for v in (r.sides[0].lo, r.sides[0].hi) if math.isfinite(v)]
+              for v in (r.sides[output_index].lo, r.sides[output_index].hi) if math.isfinite(v)]
     lo = min([float(y.min())] + finite)
     hi = max([float(y.max())] + finite)
     pad = 0.08 * (hi - lo or 1.0)
@@ -72,6 +85,155 @@ def plot_trajectories(result, spec, path, *, dt: float | None = None, title: str
                  f"P_e = {100 * s['p']:.2f} % ({s['adversary']})", fontsize=9)
     ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     fig.tight_layout()
-    fig.savefig(path, format="png")
-    plt.close(fig)
-    return str(path)
+    return _finish(fig, path)
+
+
+def plot_phase(result, spec, path, *, title: str | None = None) -> str:
+    """A phase plot of 2-D outputs: sample trajectories in the (y1, y2) plane, the letters' boxes shaded.
+
+    The letter of φ (the outside) and the ``else`` letter are left white; starts are dots.
+    """
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    y = np.asarray(result.samples["y"])
+    finite = np.array([[v for v in (r.sides[k].lo, r.sides[k].hi) if math.isfinite(v)]
+                       for k in range(2) for rs in spec.labelling.regions for r in rs], dtype=object)
+    los = [min([float(y[..., k].min())] + [v for f in finite[k::2] for v in f]) for k in range(2)]
+    his = [max([float(y[..., k].max())] + [v for f in finite[k::2] for v in f]) for k in range(2)]
+    pads = [0.08 * (h - lo or 1.0) for lo, h in zip(los, his)]
+    lim = [(lo - p, h + p) for lo, h, p in zip(los, his, pads)]
+    fig, ax = plt.subplots(figsize=(5.2, 4.6), dpi=150)
+    colours = plt.get_cmap("Pastel1").colors
+    for i, (name, regions) in enumerate(zip(spec.labelling.letters, spec.labelling.regions)):
+        if i == spec.phi_letter or i == spec.labelling.rest:
+            continue
+        for j, reg in enumerate(regions):
+            (a0, b0), (a1, b1) = [(max(sd.lo, l[0]), min(sd.hi, l[1])) for sd, l in zip(reg.sides, lim)]
+            if b0 > a0 and b1 > a1:
+                ax.add_patch(Rectangle((a0, a1), b0 - a0, b1 - a1, color=colours[i % len(colours)], alpha=0.6,
+                                       lw=0, label=name if j == 0 else None))
+    for traj in y:
+        ax.plot(traj[:, 0], traj[:, 1], color="tab:blue", lw=0.5, alpha=0.5)
+    ax.plot(y[:, 0, 0], y[:, 0, 1], "o", color="k", ms=2)
+    ax.set_xlim(*lim[0])
+    ax.set_ylim(*lim[1])
+    ax.set_xlabel("output y₁")
+    ax.set_ylabel("output y₂")
+    s = result.summary()
+    ax.set_title(title or f"{spec.name}: {y.shape[0]} of {s['n_runs']} runs, "
+                 f"P_e = {100 * s['p']:.2f} % ({s['adversary']})", fontsize=9)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_values(V: np.ndarray, states, centers, path=None):
+    """Heatmaps (2-D grids) or curves (1-D) of V_H per DFA state; states constant on the grid are skipped.
+
+    Returns the figure (and writes a PNG when ``path`` is given).  Grids of more than two
+    axes show the slice through the middle cell of the later axes.
+    """
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    V = np.asarray(V)
+    states = [str(q) for q in states]
+    show = [i for i in range(len(states)) if not np.all(V[i] == V[i].flat[0])] or list(range(len(states)))
+    if V.ndim > 3:
+        V = V[(slice(None), slice(None), slice(None)) + tuple(n // 2 for n in V.shape[3:])]
+    fig, axes = plt.subplots(1, len(show), figsize=(3.2 * len(show), 3.0), squeeze=False, sharey=True,
+                             constrained_layout=True)
+    im = None
+    for ax, i in zip(axes[0], show):
+        if V.ndim == 3:
+            c0, c1 = centers[0], centers[1]
+            im = ax.imshow(V[i].T, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
+                           extent=[c0[0], c0[-1], c1[0], c1[-1]])
+            ax.set_xlabel("x̂₁")
+            if ax is axes[0][0]:
+                ax.set_ylabel("x̂₂")
+        else:
+            ax.plot(centers[0], V[i])
+            ax.set_ylim(-0.02, 1.02)
+            ax.set_xlabel("x̂")
+        ax.set_title(f"V_H(·, {states[i]})", fontsize=9)
+    if im is not None:
+        fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+def dfa_layout(record) -> dict[str, tuple[float, float]]:
+    """Positions of a DFA's states on a circle, q0 on the left, then clockwise in breadth-first order.
+
+    On a circle a straight or slightly bent edge never crosses a third state.
+    """
+    order = [record["initial"]]
+    for src in order:
+        for dst in record["transitions"][src].values():
+            if dst not in order:
+                order.append(dst)
+    order += [s for s in record["states"] if s not in order]
+    n = len(order)
+    radius = max(1.0, n / 4.0)
+    return {s: (round(radius * math.cos(math.pi - 2 * math.pi * k / n), 9),
+                round(radius * math.sin(math.pi - 2 * math.pi * k / n), 9)) for k, s in enumerate(order)}
+
+
+def draw_dfa(record, path, *, title: str | None = None) -> str:
+    """Draw a DFA (a :func:`repro.dfa_ops.dfa_record`) as PNG with networkx and matplotlib.
+
+    Accepting states have a double ring, the initial state an incoming arrow; each edge is
+    labelled with its letters.  No graphviz binary is needed.
+    """
+    import matplotlib
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    import networkx as nx
+
+    from .dfa_ops import edge_labels
+
+    edges = edge_labels(record)
+    graph = nx.DiGraph()
+    graph.add_nodes_from(record["states"])
+    graph.add_edges_from(edges)
+    pos = dfa_layout(record)
+    reach_x = max(abs(x) for x, _ in pos.values()) + 0.8
+    reach_y = max(abs(y) for _, y in pos.values()) + 0.8
+    fig, ax = plt.subplots(figsize=(1.0 + 2.4 * reach_x, 1.4 + 2.4 * reach_y), dpi=130)
+    accepting = set(record["accepting"])
+    nx.draw_networkx_nodes(graph, pos, ax=ax, node_size=900, node_color="white", edgecolors="black")
+    nx.draw_networkx_nodes(graph, pos, nodelist=[s for s in record["states"] if s in accepting], ax=ax,
+                           node_size=600, node_color="white", edgecolors="black")
+    nx.draw_networkx_labels(graph, pos, ax=ax, font_size=10)
+    n_letters = len(record["letters"])
+    labels = {e: "any" if len(v) == n_letters else ", ".join(v) for e, v in edges.items()}
+    loops = [e for e in edges if e[0] == e[1]]
+    arcs = [e for e in edges if e[0] != e[1]]
+    style = "arc3,rad=0.12"        # reversed edges bend to opposite sides
+    nx.draw_networkx_edges(graph, pos, edgelist=arcs, ax=ax, node_size=900, arrows=True, arrowsize=14,
+                           connectionstyle=style)
+    nx.draw_networkx_edge_labels(graph, pos, edge_labels={e: labels[e] for e in arcs}, ax=ax, font_size=7,
+                                 node_size=900, connectionstyle=style, rotate=False, label_pos=0.4,
+                                 bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.85})
+    nx.draw_networkx_edges(graph, pos, edgelist=loops, ax=ax, node_size=900, arrows=True, arrowsize=12)
+    for src, _ in loops:
+        x, y = pos[src]
+        ax.annotate(labels[(src, src)], xy=(x, y), xytext=(0, 34), textcoords="offset points", ha="center",
+                    va="bottom", fontsize=7)
+    x0, y0 = pos[record["initial"]]
+    ax.annotate("", xy=(x0 - 0.1, y0), xytext=(x0 - 0.4, y0),
+                arrowprops={"arrowstyle": "-|>", "color": "black"})
+    ax.set_title(title or (record.get("formula") or ""), fontsize=9)
+    ax.set_xlim(-reach_x, reach_x)
+    ax.set_ylim(-reach_y, reach_y)
+    ax.set_axis_off()
+    fig.tight_layout()
+    return _finish(fig, path)

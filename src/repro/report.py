@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import math
 import shutil
 import subprocess
@@ -28,7 +27,11 @@ import pandas as pd
 import yaml
 from scipy.stats import norm
 
+from .io import read_run
+
 PACKAGE_CLAIMS = Path(__file__).parent / "data" / "claims.yaml"
+#: DFAs with more states are listed in the report (with their DOT file) but not drawn.
+MAX_DRAWN_STATES = 30
 
 
 def claims_path() -> Path:
@@ -114,34 +117,13 @@ def _heatmaps(run_dir: Path, name: str, out: Path) -> Path | None:
     vals = run_dir / "values.npz"
     if not vals.exists():
         return None
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import plot_values
 
-    data = np.load(vals)
-    V, Q = data["V"], [str(q) for q in data["Q"]]
-    show = [i for i in range(len(Q)) if not (np.all(V[i] == V[i].flat[0]))] or list(range(len(Q)))
-    fig, axes = plt.subplots(1, len(show), figsize=(3.2 * len(show), 3.0), squeeze=False,
-                             sharey=True, constrained_layout=True)
-    for ax, i in zip(axes[0], show):
-        if V.ndim == 3:
-            c0, c1 = data["centers_0"], data["centers_1"]
-            im = ax.imshow(V[i].T, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis",
-                           extent=[c0[0], c0[-1], c1[0], c1[-1]])
-            ax.set_xlabel("x̂₁")
-            if ax is axes[0][0]:
-                ax.set_ylabel("x̂₂")
-        else:
-            ax.plot(data["centers_0"], V[i])
-            ax.set_ylim(-0.02, 1.02)
-            ax.set_xlabel("x̂")
-            im = None
-        ax.set_title(f"V_H(·, {Q[i]})", fontsize=9)
-    if V.ndim == 3 and im is not None:
-        fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    with np.load(vals, allow_pickle=False) as data:
+        V, Q = data["V"], [str(q) for q in data["Q"]]
+        centers = [data[f"centers_{k}"] for k in range(V.ndim - 1)]
     path = out / f"{name}_values.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_values(V, Q, centers, path)
     return path
 
 
@@ -198,6 +180,34 @@ def _soundness_section(records: Mapping[str, Mapping]) -> list[str]:
         lines.append(f"| Monte Carlo, {emp['n_runs']} runs | {100 * emp['p']:.3f} % "
                      f"[{100 * emp['ci_low']:.3f}, {100 * emp['ci_high']:.3f}] (99 % CI) |")
     return lines + [""]
+
+
+def _dfa_section(records: Mapping[str, Mapping], figs: Path) -> list[str]:
+    """Each experiment's automaton: its size, formula, DOT text and a drawing (networkx + matplotlib)."""
+    from .dfa_ops import to_dot
+    from .plots import draw_dfa
+
+    md: list[str] = []
+    for exp, rec in records.items():
+        dfa = rec["results"].get("dfa")
+        if not dfa:
+            continue
+        if not md:
+            md = ["## Specifications: the DFAs", ""]
+        spec = rec["results"].get("spec", exp)
+        (figs / f"{exp}_dfa.dot").write_text(to_dot(dfa, str(spec)))
+        formula = f", from the formula `{dfa['formula']}`" if dfa.get("formula") else ""
+        md += [f"### {exp}: {spec}", "",
+               f"{len(dfa['states'])} states{' (minimal)' if dfa.get('minimal') else ''}, "
+               f"{len(dfa['letters'])} letters, F = {dfa['accepts']}{formula} "
+               f"([DOT](figures/{exp}_dfa.dot)).", ""]
+        if len(dfa["states"]) <= MAX_DRAWN_STATES:
+            png = draw_dfa(dfa, figs / f"{exp}_dfa.png",
+                           title=f"{spec}: {dfa.get('formula') or 'hand-written DFA'}")
+            md += [f"![{exp} DFA](figures/{Path(png).name})", ""]
+        else:
+            md += ["(Too many states to draw legibly; the DOT file has them all.)", ""]
+    return md
 
 
 def _copy(src: Path, dst: Path) -> Path | None:
@@ -293,6 +303,7 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
     if mem:
         md += [_md_table(pd.DataFrame(mem)), ""]
 
+    md += _dfa_section(records, figs)
     md += ["## Figures", ""]
     for exp, rec in records.items():
         run_dir = Path(rec["run_dir"]) if rec.get("run_dir") else None
@@ -370,9 +381,9 @@ def records_from_mlflow(experiments: list[str], tracking: Mapping | None = None)
         if not (run_dir / "results.json").exists():
             run_dir = Path(tempfile.mkdtemp(prefix=f"repro-{name}-"))
             client.download_artifacts(run.info.run_id, "", str(run_dir))
-        if (run_dir / "results.json").exists():
-            records[name] = {"results": json.loads((run_dir / "results.json").read_text()),
-                             "run_dir": str(run_dir), "run_id": run.info.run_id}
+        results = read_run(run_dir)          # a set without a valid manifest is ignored
+        if results is not None:
+            records[name] = {"results": results, "run_dir": str(run_dir), "run_id": run.info.run_id}
     return records
 
 

@@ -41,6 +41,7 @@ class ModelSchema:
     E: Any = None
     F: Any = None
     R: Any = None
+    c: Any = None          # affine term of x⁺ = Ax + Bu + Eφ(Fx) + Dw + Rς + c (null: 0)
     nonlinearity: str = "zero"
     slope_bounds: Optional[List[float]] = None
     U: BoxSchema = field(default_factory=BoxSchema)
@@ -55,6 +56,7 @@ class ReductionSchema:
     E_r: Any = None
     D_r: Any = None
     R_r: Any = None
+    c_r: Any = None
     U_r: Optional[BoxSchema] = None
     W_r: Optional[BoxSchema] = None
 
@@ -72,6 +74,8 @@ class SpecSchema:
     phi_letter: Optional[str] = None
     transitions: Dict[str, Any] = field(default_factory=dict)
     output_dim: Optional[int] = None   # deprecated: the output dimension is taken from C
+    atoms: Dict[str, Any] = field(default_factory=dict)   # with formula: {name: region | [region, …]}
+    formula: Optional[str] = None      # LTLf over the atoms (repro.ltlf) instead of states/labels/transitions
 
 
 @dataclass
@@ -158,6 +162,12 @@ class CheckSchema:
 
 
 @dataclass
+class ResourcesSchema:
+    max_memory_gib: Optional[float] = None   # null: 70 % of the RAM available when the run starts
+    max_mc_steps: float = 1e10               # Monte Carlo budget: n_runs × H realisation-steps
+
+
+@dataclass
 class InitialSchema:
     x0: Any = None
     x0_hat: Any = None
@@ -167,7 +177,7 @@ GROUPS: dict[str, type] = {
     "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema,
     "abstraction": AbstractionSchema, "relation": RelationSchema, "synthesis": SynthesisSchema,
     "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "check": CheckSchema,
+    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "resources": ResourcesSchema, "check": CheckSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
 TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report", "overrides", "unreduced"}

@@ -17,34 +17,23 @@ task (chunk) is a run of whole blocks, so the results are bit-identical
 whatever the chunk size, the number of workers or the backend (loky, dask);
 they change only with ``seed``, ``n_runs`` and ``block_size``.
 
-Player II strategies (``adversary``)
-------------------------------------
-``uniform``     w(k) i.i.d. uniform in W (the paper's setting);
-``lo``, ``hi``  constant w = W.lo, resp. W.hi;
-``extremes``    constant extremes, alternating by realisation: even realisations
-                play W.lo, odd ones W.hi (the summary also reports each half);
-``worst_case``  the abstract λ* table: w(k) = Ŵ[λ*_k(x̂, q, û)] (held while x̂ = φ);
-``greedy``      one-step risk maximisation (scalar outputs): among Ŵ and the
-                vertices of W, the w maximising P{L(C x(k+1)) leads to a bad DFA
-                state | x(k), u(k)} under the Gaussian noise (bad = F for
-                violation, states from which F is unreachable for satisfaction);
-                ties, e.g. when every risk underflows, go to the w whose predicted
-                output is nearest to the bad set.
-A game without adversary (W = {0}) ignores the strategy.
+Player II's strategies (``adversary``: uniform, lo, hi, extremes, worst_case, greedy) are
+described in :mod:`repro.adversaries`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import time
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from scipy.stats import beta
 
-from .controller import RefinedController, BlockSimulator
+from .controller import ADVERSARY_CODES, BlockSimulator, RefinedController
 from .errors import ConfigError, InitialStateError
 from .executors import check_executor  # noqa: F401 - the executor group's pre-work check
 
@@ -57,6 +46,54 @@ N_SAMPLES = 100
 #: The keys of :meth:`MonteCarloResult.summary` (a public contract: results.json ``empirical``).
 SUMMARY_KEYS = ("p", "ci_low", "ci_high", "n_runs", "adversary", "breaches_per_step",
                 "input_faults", "step_latency_ms")
+
+
+#: The Monte Carlo executors.
+EXECUTORS = ("loky", "threads", "serial", "dask")
+
+
+def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adversary: bool = True) -> None:
+    """The ``validation`` and ``executor`` settings, checked before any synthesis.
+
+    Raises
+    ------
+    ConfigError
+        Naming the key: counts that are not positive integers, an unknown adversary or
+        executor, ``worst_case`` without the λ* table.
+    """
+    def integer(key: str, value, least: int) -> int:
+        try:
+            number = int(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} = {value!r} is not an integer", key=key) from None
+        if number != float(value) or number < least:
+            raise ConfigError(f"{key} = {value!r} must be an integer ≥ {least}", key=key)
+        return number
+
+    integer("validation.n_runs", val_cfg.get("n_runs", 100_000), 1)
+    integer("validation.block_size", val_cfg.get("block_size", BLOCK_SIZE), 1)
+    integer("validation.n_samples", val_cfg.get("n_samples", N_SAMPLES), 0)
+    integer("validation.latency_steps", val_cfg.get("latency_steps", 1000), 0)
+    integer("validation.seed", val_cfg.get("seed", 0), 0)
+    if val_cfg.get("chunk_size") is not None:
+        integer("validation.chunk_size", val_cfg["chunk_size"], 1)
+    adversary = str(val_cfg.get("adversary", "uniform"))
+    if adversary not in ADVERSARY_CODES:
+        raise ConfigError(f"unknown adversary {adversary!r}", key="validation.adversary",
+                          fix=f"use one of {sorted(set(ADVERSARY_CODES) - {'none'})}")
+    if adversary == "worst_case" and not store_adversary:
+        raise ConfigError("the worst_case adversary plays the synthesis' λ* table, which is not stored",
+                          key="validation.adversary", fix="set synthesis.store_adversary=true or pick another adversary")
+    backend = str(ex_cfg.get("backend", "loky")).lower()
+    if backend not in EXECUTORS:
+        raise ConfigError(f"unknown executor {backend!r}", key="executor.backend", fix=f"use one of {list(EXECUTORS)}")
+    if ex_cfg.get("n_jobs") is not None:
+        try:
+            int(ex_cfg["n_jobs"])
+        except (TypeError, ValueError):
+            raise ConfigError(f"executor.n_jobs = {ex_cfg['n_jobs']!r} is not an integer", key="executor.n_jobs") from None
+    if backend == "dask":
+        integer("executor.n_workers", ex_cfg.get("n_workers", 2), 1)
 
 
 def clopper_pearson(k: int, n: int, level: float = 0.99) -> tuple[float, float]:
@@ -74,16 +111,92 @@ def block_streams(seed: int, block: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(block),))))
 
 
+def _block_digest(r) -> str:
+    """SHA-256 of a block's per-realisation outcomes (first hit time, faults, first φ time)."""
+    h = hashlib.sha256()
+    for a in (r.hit_time, r.faults, r.phi_time):
+        h.update(np.ascontiguousarray(a, dtype=np.int64).tobytes())
+    return h.hexdigest()
+
+
+@dataclass
+class BlockStats:
+    """The counts of a run of stream blocks: what leaves a worker (bounded memory, any ``n_runs``).
+
+    ``hit_hist[k]`` / ``phi_hist[k]``: realisations that first reached F / left the region at
+    step k ≤ H (last bin: never); ``hits_parity``/``runs_parity``: by even/odd global index;
+    faults; breach counts per step; one outcome digest per block; the kept sample trajectories.
+    :meth:`of` builds the statistics of one block, :meth:`concat` merges them (in block order).
+    """
+
+    blocks: list[int]
+    hit_hist: np.ndarray
+    phi_hist: np.ndarray
+    hits_parity: np.ndarray
+    runs_parity: np.ndarray
+    faults_total: int
+    faulty: int
+    breach: np.ndarray
+    new: np.ndarray
+    rel: np.ndarray
+    digests: list[tuple[int, str]]
+    keep: dict[str, list]
+    seconds: float = 0.0
+
+    @classmethod
+    def of(cls, block: int, first: int, r, horizon: int) -> "BlockStats":
+        """The statistics of one simulated block ``r`` (a :class:`~repro.controller.BlockResult`)."""
+        nb = r.hit_time.shape[0]
+        parity = (first + np.arange(nb)) % 2
+        keep = {"y": [], "u": [], "cell": [], "q": []}
+        if r.keep_y.shape[0]:
+            keep = {"y": [r.keep_y], "u": [r.keep_u], "cell": [r.keep_cell], "q": [r.keep_q]}
+        return cls(blocks=[int(block)],
+                   hit_hist=np.bincount(np.where(r.hit_time >= 0, r.hit_time, horizon + 1), minlength=horizon + 2),
+                   phi_hist=np.bincount(np.where(r.phi_time >= 0, r.phi_time, horizon + 1), minlength=horizon + 2),
+                   hits_parity=np.bincount(parity[r.hit_time >= 0], minlength=2),
+                   runs_parity=np.bincount(parity, minlength=2),
+                   faults_total=int(r.faults.sum(dtype=np.int64)), faulty=int(np.count_nonzero(r.faults)),
+                   breach=r.breach_count.copy(), new=r.new_breach.copy(), rel=r.related_count.copy(),
+                   digests=[(int(block), _block_digest(r))], keep=keep)
+
+    @classmethod
+    def concat(cls, parts: Sequence["BlockStats"]) -> "BlockStats":
+        """Merge statistics of disjoint runs of blocks (sorted by their first block)."""
+        parts = sorted(parts, key=lambda p: p.blocks[0])
+        return cls(blocks=[b for p in parts for b in p.blocks],
+                   hit_hist=sum(p.hit_hist for p in parts), phi_hist=sum(p.phi_hist for p in parts),
+                   hits_parity=sum(p.hits_parity for p in parts), runs_parity=sum(p.runs_parity for p in parts),
+                   faults_total=int(sum(p.faults_total for p in parts)), faulty=int(sum(p.faulty for p in parts)),
+                   breach=sum(p.breach for p in parts), new=sum(p.new for p in parts), rel=sum(p.rel for p in parts),
+                   digests=sorted(d for p in parts for d in p.digests),
+                   keep={k: [a for p in parts for a in p.keep[k]] for k in ("y", "u", "cell", "q")},
+                   seconds=float(sum(p.seconds for p in parts)))
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 over the per-block digests in block order."""
+        return hashlib.sha256("".join(d for _, d in sorted(self.digests)).encode()).hexdigest()
+
+
+def _block_digest(r) -> str:
+    """SHA-256 of a block's per-realisation outcomes (first hit time, faults, first φ time)."""
+    h = hashlib.sha256()
+    for a in (r.hit_time, r.faults, r.phi_time):
+        h.update(np.ascontiguousarray(a, dtype=np.int64).tobytes())
+    return h.hexdigest()
+
+
 def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence[int], n_runs: int,
-               block_size: int, horizon: int, seed: int, n_keep: int) -> dict[str, Any]:
-    """Run the stream blocks ``blocks`` and return their merged statistics."""
+               block_size: int, horizon: int, seed: int, n_keep: int) -> BlockStats:
+    """Run the stream blocks ``blocks`` and return their merged :class:`BlockStats`.
+
+    Only counts leave a block, so a chunk's memory is bounded by one block whatever
+    ``n_runs`` is; the kept sample trajectories are the first ``n_keep`` realisations.
+    """
     s, m, p, d, qd = sim.dims
-    hit, faults, phi = [], [], []
-    breach = np.zeros(horizon + 1, np.int64)
-    new = np.zeros(horizon, np.int64)
-    rel = np.zeros(horizon, np.int64)
-    keep: dict[str, list] = {"y": [], "u": [], "cell": [], "q": []}
     t0 = time.perf_counter()
+    stats = []
     for b in blocks:
         first = b * block_size
         nb = min(block_size, n_runs - first)
@@ -91,38 +204,34 @@ def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence
         noise = rng.standard_normal((horizon, nb, d))
         w_unif = rng.random((horizon, nb, p)) if sim.mode == 1 else None
         r = sim.run(x0, cell0, noise, w_unif, first_index=first, n_keep=n_keep)
-        hit.append(r.hit_time.astype(np.int32))
-        faults.append(r.faults.astype(np.int32))
-        phi.append(r.phi_time.astype(np.int32))
-        breach += r.breach_count
-        new += r.new_breach
-        rel += r.related_count
-        if r.keep_y.shape[0]:
-            keep["y"].append(r.keep_y)
-            keep["u"].append(r.keep_u)
-            keep["cell"].append(r.keep_cell)
-            keep["q"].append(r.keep_q)
-    return dict(blocks=list(blocks), hit=np.concatenate(hit), faults=np.concatenate(faults),
-                phi=np.concatenate(phi), breach=breach, new=new, rel=rel, keep=keep,
-                seconds=time.perf_counter() - t0)
+        stats.append(BlockStats.of(b, first, r, horizon))
+    out = BlockStats.concat(stats)
+    out.seconds = time.perf_counter() - t0
+    return out
 
 
 @dataclass
 class MonteCarloResult:
-    """Outcome of :func:`monte_carlo`.
+    """Outcome of :func:`monte_carlo`: counts, never one entry per realisation.
 
     Attributes
     ----------
-    hit_time
-        Per realisation, the first k ≤ H with q(k) ∈ F, or −1 (shape (N,)).
-    faults
-        Per realisation, the number of steps with u ∉ U.
-    phi_time
-        Per realisation, the first k with x̂(k) = φ, or −1.
+    hit_histogram
+        ``[k]`` for k ≤ H: realisations whose DFA run first reached F at step k; ``[H + 1]``:
+        realisations that never did (shape (H + 2,)).
+    phi_histogram
+        The same for the first time x̂ left the region (φ).
+    hits_by_parity, runs_by_parity
+        Hits and realisations with even / odd global index (the two halves of ``extremes``).
+    faults_total, realisations_with_faults
+        Control steps with u ∉ U, and realisations with at least one.
     breach_count
         Per time k, realisations with (x(k), x̂(k)) ∉ R (shape (H+1,)).
     new_breach, related_count
         Per transition k → k+1, realisations that start related and end unrelated / start related.
+    outcome_digest
+        SHA-256 over the per-block digests of every realisation's outcome, in block order: equal
+        digests mean bit-identical outcomes (whatever the chunking, workers or backend).
     samples
         The first ``N_SAMPLES`` trajectories: ``y`` (n, H+1, q), ``u`` (n, H, m), ``cell`` and ``q`` (n, H+1).
     """
@@ -135,23 +244,28 @@ class MonteCarloResult:
     block_size: int
     epsilon: float
     delta: float
-    hit_time: np.ndarray
-    faults: np.ndarray
-    phi_time: np.ndarray
+    hit_histogram: np.ndarray
+    phi_histogram: np.ndarray
+    hits_by_parity: np.ndarray
+    runs_by_parity: np.ndarray
+    faults_total: int
+    realisations_with_faults: int
     breach_count: np.ndarray
     new_breach: np.ndarray
     related_count: np.ndarray
+    outcome_digest: str
     samples: dict[str, np.ndarray]
     step_latency_ms: float | None = None
     wall_seconds: float = 0.0
     executor: str = "loky"
     n_jobs: int = 1
     meta: dict[str, Any] = field(default_factory=dict)
+    _spec: Any = field(default=None, repr=False, compare=False)
 
     @property
     def hits(self) -> int:
         """Realisations whose DFA run reached F within H steps."""
-        return int(np.count_nonzero(self.hit_time >= 0))
+        return int(self.hit_histogram[:-1].sum())
 
     @property
     def successes(self) -> int:
@@ -166,6 +280,42 @@ class MonteCarloResult:
     def interval(self, level: float = 0.99) -> tuple[float, float]:
         """Clopper–Pearson interval of P_e."""
         return clopper_pearson(self.successes, self.n_runs, level)
+
+    @property
+    def ci_low(self) -> float:
+        """Lower end of the 99 % Clopper–Pearson interval of P_e."""
+        return self.interval()[0]
+
+    @property
+    def ci_high(self) -> float:
+        """Upper end of the 99 % Clopper–Pearson interval of P_e."""
+        return self.interval()[1]
+
+    def to_pandas(self):
+        """Per time step k: realisations first reaching F, first leaving the region, unrelated (x, x̂).
+
+        A ``pandas.DataFrame`` indexed by k = 0..H with columns ``first_hit``, ``first_exit``,
+        ``unrelated`` and ``still_undecided`` (realisations that have not reached F by k);
+        ``.attrs`` holds the summary.
+        """
+        import pandas as pd
+
+        H = self.horizon
+        first_hit = self.hit_histogram[:H + 1]
+        df = pd.DataFrame({"first_hit": first_hit, "first_exit": self.phi_histogram[:H + 1],
+                           "unrelated": self.breach_count,
+                           "still_undecided": self.n_runs - np.cumsum(first_hit)},
+                          index=pd.RangeIndex(H + 1, name="k"))
+        df.attrs.update(self.summary())
+        return df
+
+    def plot(self, path=None, **kw):
+        """The kept sample output trajectories (a phase plot for 2-D outputs); returns the figure."""
+        from .plots import plot_trajectories
+
+        if self._spec is None:
+            raise ValueError("this result does not know its property; use repro.plots.plot_trajectories")
+        return plot_trajectories(self, self._spec, path, **kw)
 
     @property
     def breaches_per_step(self) -> float:
@@ -186,7 +336,7 @@ class MonteCarloResult:
     @property
     def input_faults(self) -> int:
         """Control steps (over all realisations) whose input left U."""
-        return int(self.faults.sum(dtype=np.int64))
+        return int(self.faults_total)
 
     def summary(self) -> dict[str, Any]:
         """``{p, ci_low, ci_high, n_runs, adversary, breaches_per_step, input_faults, step_latency_ms}``."""
@@ -200,16 +350,15 @@ class MonteCarloResult:
         """More than the contract: δ, breach fraction, φ entries, realisations with faults, timing."""
         out = {"delta": self.delta, "epsilon": self.epsilon, "breach_fraction": self.breach_fraction,
                "related_at_start": bool(self.breach_count[0] == 0),
-               "realisations_with_faults": int(np.count_nonzero(self.faults)),
-               "realisations_reaching_phi": int(np.count_nonzero(self.phi_time >= 0)),
+               "realisations_with_faults": int(self.realisations_with_faults),
+               "realisations_reaching_phi": int(self.phi_histogram[:-1].sum()),
                "seed": self.seed, "block_size": self.block_size, "horizon": self.horizon,
                "wall_seconds": self.wall_seconds, "executor": self.executor, "n_jobs": self.n_jobs,
-               **self.meta}
+               "outcome_digest": self.outcome_digest, **self.meta}
         if self.adversary == "extremes":
-            idx = np.arange(self.n_runs)
-            for name, sel in (("lo", idx % 2 == 0), ("hi", idx % 2 == 1)):
-                n = int(sel.sum())
-                h = int(np.count_nonzero(self.hit_time[sel] >= 0))
+            for name, i in (("lo", 0), ("hi", 1)):
+                n = int(self.runs_by_parity[i])
+                h = int(self.hits_by_parity[i])
                 k = h if self.problem == "satisfaction" else n - h
                 out[f"p_{name}"] = k / n if n else None
         return out
@@ -319,7 +468,7 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
 
     from tqdm.auto import tqdm
 
-    from .synthesis import progress_enabled
+    from .progress import progress_enabled
     bar = dict(total=len(chunks), desc=f"Monte Carlo {n_runs} runs", disable=not progress_enabled(), leave=False)
     if backend in ("serial",) or (backend in ("loky", "threads") and workers == 1):
         parts = [_run_chunk(sim, *args, c, **kw) for c in tqdm(chunks, **bar)]
@@ -333,21 +482,18 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     else:
         raise ConfigError(f"unknown executor {executor!r}", key="executor.backend",
                           fix="use loky, threads, serial or dask")
-    parts = sorted(parts, key=lambda r: r["blocks"][0])
-
-    keep = {k: [a for part in parts for a in part["keep"][k]] for k in ("y", "u", "cell", "q")}
-    samples = {k: (np.concatenate(v) if v else np.zeros((0,))) for k, v in keep.items()}
+    st = BlockStats.concat(parts)
+    samples = {k: (np.concatenate(v) if v else np.zeros((0,))) for k, v in st.keep.items()}
     res = MonteCarloResult(
         problem=spec.problem, adversary=adversary, n_runs=n_runs, horizon=H, seed=int(seed),
         block_size=block_size, epsilon=float(relation.epsilon), delta=float(relation.delta),
-        hit_time=np.concatenate([p["hit"] for p in parts]),
-        faults=np.concatenate([p["faults"] for p in parts]),
-        phi_time=np.concatenate([p["phi"] for p in parts]),
-        breach_count=sum(p["breach"] for p in parts), new_breach=sum(p["new"] for p in parts),
-        related_count=sum(p["rel"] for p in parts), samples=samples,
-        executor=backend, n_jobs=workers,
+        hit_histogram=st.hit_hist, phi_histogram=st.phi_hist, hits_by_parity=st.hits_parity,
+        runs_by_parity=st.runs_parity, faults_total=st.faults_total, realisations_with_faults=st.faulty,
+        breach_count=st.breach, new_breach=st.new, related_count=st.rel, outcome_digest=st.digest,
+        samples=samples,
+        executor=backend, n_jobs=workers, _spec=spec,
         meta={"x0": x0.tolist(), "x0_hat_cell": cell0, "n_chunks": len(chunks),
-              "simulation_seconds": float(sum(p["seconds"] for p in parts))})
+              "simulation_seconds": st.seconds})
     if latency_steps:
         res.step_latency_ms = measure_latency(ctrl, x0, cell0, steps=latency_steps, seed=seed)
     res.wall_seconds = time.perf_counter() - t_start
