@@ -320,7 +320,7 @@ def test_sigterm_marks_the_run_killed(tmp_path):
     (tmp_path / "user" / "experiment").mkdir(parents=True)
     (tmp_path / "user" / "experiment" / "ce.yaml").write_text(COUNTEREXAMPLE)
     proc = subprocess.Popen([sys.executable, "-m", "repro", "--config-dir", str(tmp_path / "user"), "experiment=ce",
-                             "spec.horizon=3000", "validation.n_runs=10000000", f"hydra.run.dir={tmp_path / 'run'}"],
+                             "spec.horizon=3000", "validation.n_runs=1000000", f"hydra.run.dir={tmp_path / 'run'}"],
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         run_id = _wait_for_running(tmp_path / "mlflow.db", proc)
