@@ -26,7 +26,7 @@ from .io import EntryError, entry_files, load_entry, save_entry
 from .locks import file_lock  # noqa: F401 - re-exported: the cache's entry locks
 
 T = TypeVar("T")
-VERSION = "2"  # bump when a cached stage changes its meaning
+VERSION = "3"  # bump when a cached stage changes its meaning
 
 
 def cache_dir(cfg: Mapping | None = None) -> Path:

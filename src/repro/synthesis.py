@@ -245,6 +245,17 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     -------
     SynthesisResult
 
+    Examples
+    --------
+    The counterexample to Assumption 5.2 (``experiment=counterexample_assumption_5_2``):
+
+    >>> from repro.testing import counterexample
+    >>> game, reduction, relation, abstraction, spec = counterexample()
+    >>> cell = int(abstraction.grid.locate([0.0])[0])
+    >>> round(float(synthesize(abstraction, spec, relation.epsilon, relation.delta, operator="paper").V[0, cell]), 4)
+    0.1842
+    >>> float(synthesize(abstraction, spec, relation.epsilon, relation.delta).V[0, cell])
+    0.0
     """
     check_operator(operator)
     if not 0.0 <= float(delta) < 1.0:
@@ -327,4 +338,6 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
                            seconds=time.perf_counter() - t0,
                            meta={"live_states": [dfa.states[i] for i in live_idx],
                                  "dead_states": [dfa.states[i] for i in np.flatnonzero(dead)],
-                                 "dropped_mass_bound": tail})
+                                 "dropped_mass_bound": tail,
+                                 "kernel_band_entries": int(abstraction.kernel.band_entries),
+                                 "kernel_seconds": float(getattr(abstraction, "kernel_seconds", 0.0))})
