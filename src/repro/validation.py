@@ -35,6 +35,7 @@ from scipy.stats import beta
 
 from .controller import ADVERSARY_CODES, BlockSimulator, RefinedController
 from .errors import ConfigError, InitialStateError
+from .executors import check_executor  # noqa: F401 - the executor group's pre-work check
 
 #: Default number of realisations per stream block.
 BLOCK_SIZE = 1000
@@ -450,7 +451,7 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     """
     t_start = time.perf_counter()
     if x0 is None:
-        raise InitialStateError("monte_carlo needs the initial state x0", key="validation.x0")
+        raise InitialStateError("monte_carlo needs the initial state x0", key="initial.x0")
     n_runs = int(n_runs)
     if n_runs < 1:
         raise ConfigError(f"n_runs must be positive, got {n_runs}", key="validation.n_runs")
@@ -461,7 +462,7 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
     x0 = np.ascontiguousarray(x0, float).reshape(game.s)
     cell0 = ctrl.initial_cell(x0) if x0_hat_cell is None else int(x0_hat_cell)
     if cell0 < 0 or cell0 >= abstraction.grid.size:
-        raise InitialStateError(f"x̂0 cell {cell0} is not a cell of the grid", key="validation.x0_hat")
+        raise InitialStateError(f"x̂0 cell {cell0} is not a cell of the grid", key="initial.x0_hat")
     sim = ctrl.simulator(adversary)
     H = int(spec.horizon)
     n_blocks = math.ceil(n_runs / block_size)
@@ -510,12 +511,18 @@ def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=Non
 
 
 def _run_dask(sim, args, chunks, kw, *, client=None, address=None, n_workers=2):
-    """Run the chunks on a dask.distributed cluster with ``client.map``."""
+    """Run the chunks on a dask.distributed cluster with ``client.map``.
+
+    A remote ``address`` is checked and connected within
+    :data:`repro.executors.DASK_CONNECT_TIMEOUT_S` (:func:`repro.executors.connect_client`).
+    """
     from dask.distributed import Client, LocalCluster
+
+    from .executors import connect_client
     own_client = own_cluster = None
     if client is None:
         if address:
-            client = own_client = Client(address)
+            client = own_client = connect_client(str(address).strip())
         else:
             own_cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=False,
                                        protocol="tcp://", host="127.0.0.1",
