@@ -1460,7 +1460,9 @@ def abstraction_from_config(game: Game, cfg: Mapping, u_prime: Box | None = None
     ``u`` and ``w`` default to the game's boxes.  ``u_prime`` restricts Û to Û′.
     """
     grid, u_hat, w_hat, u_all = abstraction_inputs(game, cfg, u_prime)
-    return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all)
+    tol = cfg.get("truncation_tolerance")
+    return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all,
+                       truncation_tolerance=DROPPED_MASS_TOLERANCE if tol is None else float(tol))
 
 
 def band_widths(game: Game, grid: UniformGrid,

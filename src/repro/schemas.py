@@ -84,6 +84,7 @@ class AbstractionSchema:
     eta: Any = None   # a number (same on every axis) or one per axis
     u: Optional[InputGridSchema] = None
     w: Optional[InputGridSchema] = None
+    truncation_tolerance: Optional[float] = None   # null: the kernel's default (1e-12 dropped per row)
 
 
 @dataclass

@@ -270,10 +270,10 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
         policy = np.asarray(policy)
         if policy.shape != (H, nq, n_x):
             raise DimensionError(f"the policy to evaluate has shape {policy.shape}, expected "
-                                 f"{(H, nq, n_x)}", key="synthesis.policy")
+                                 f"{(H, nq, n_x)}", key="synthesis")
         if policy.size and (policy.min() < 0 or policy.max() >= n_u):
             raise DimensionError(f"the policy to evaluate has input indices outside [0, {n_u})",
-                                 key="synthesis.policy")
+                                 key="synthesis")
 
     y_hat = abstraction.game.output(abstraction.centers)
     nbh = spec.neighbourhood(y_hat, epsilon)            # (n_x, q, q')

@@ -35,7 +35,7 @@ from scipy.stats import beta
 
 from .controller import ADVERSARY_CODES, BlockSimulator, RefinedController
 from .errors import ConfigError, InitialStateError
-from .executors import check_executor  # noqa: F401 - the executor group's pre-work check
+from .executors import check_executor
 
 #: Default number of realisations per stream block.
 BLOCK_SIZE = 1000
@@ -46,10 +46,6 @@ N_SAMPLES = 100
 #: The keys of :meth:`MonteCarloResult.summary` (a public contract: results.json ``empirical``).
 SUMMARY_KEYS = ("p", "ci_low", "ci_high", "n_runs", "adversary", "breaches_per_step",
                 "input_faults", "step_latency_ms")
-
-
-#: The Monte Carlo executors.
-EXECUTORS = ("loky", "threads", "serial", "dask")
 
 
 def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adversary: bool = True) -> None:
@@ -84,16 +80,7 @@ def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adver
     if adversary == "worst_case" and not store_adversary:
         raise ConfigError("the worst_case adversary plays the synthesis' λ* table, which is not stored",
                           key="validation.adversary", fix="set synthesis.store_adversary=true or pick another adversary")
-    backend = str(ex_cfg.get("backend", "loky")).lower()
-    if backend not in EXECUTORS:
-        raise ConfigError(f"unknown executor {backend!r}", key="executor.backend", fix=f"use one of {list(EXECUTORS)}")
-    if ex_cfg.get("n_jobs") is not None:
-        try:
-            int(ex_cfg["n_jobs"])
-        except (TypeError, ValueError):
-            raise ConfigError(f"executor.n_jobs = {ex_cfg['n_jobs']!r} is not an integer", key="executor.n_jobs") from None
-    if backend == "dask":
-        integer("executor.n_workers", ex_cfg.get("n_workers", 2), 1)
+    check_executor(ex_cfg)
 
 
 def clopper_pearson(k: int, n: int, level: float = 0.99) -> tuple[float, float]:
