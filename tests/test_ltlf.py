@@ -14,10 +14,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ltlf_reference import accepts, holds
-from repro.automata import DFA, Interval, Region, Spec
+from repro.automata import DFA, Interval, Region
 from repro.dfa_ops import (equivalence, extension_violations, is_minimal, minimise, refinement, region_text,
                            to_dot, dfa_record)
 from repro.errors import SpecError
+from repro.specs import spec_from_config
 from repro.ltlf import (Always, And, Atom, Const, Eventually, Iff, Implies, Next, Not, Or, Release, Until,
                         WeakNext, letters_of_atoms, merge_boxes, nnf, parse, parse_atoms, translate)
 
@@ -192,7 +193,7 @@ def test_merging_boxes_keeps_the_union():
 def _spec(formula, problem="satisfaction", atoms=None, q=1, **extra):
     cfg = dict(name="t", problem=problem, horizon=10, formula=formula,
                atoms=atoms if atoms is not None else {"goal": "[-0.3, 0.3]", "safe": "[-0.8, 0.8]"}, **extra)
-    return Spec.from_config(cfg, output_dim=q)
+    return spec_from_config(cfg, output_dim=q)
 
 
 def test_reach_avoid_spec_of_the_issue():
@@ -215,7 +216,7 @@ def test_omegaconf_blocks_are_read_like_plain_ones():
 
     cfg = dict(name="t", problem="satisfaction", horizon=4, formula="F goal",
                atoms={"goal": ["[-0.3, -0.1]", "[0.1, 0.3]"]})
-    spec = Spec.from_config(OmegaConf.create(cfg), output_dim=1)
+    spec = spec_from_config(OmegaConf.create(cfg), output_dim=1)
     assert spec.dfa.n_states == 2
     assert [region_text(r) for r in spec.labelling.regions[0]] == ["[-0.3, -0.1]", "[0.1, 0.3]"]
 
@@ -326,7 +327,7 @@ def test_equivalence_finds_a_shortest_counterexample():
 
 def test_refinement_is_the_common_partition():
     a = _spec("safe U goal").labelling
-    b = Spec.from_config(dict(name="h", problem="satisfaction", horizon=3, states=["q0"], initial="q0",
+    b = spec_from_config(dict(name="h", problem="satisfaction", horizon=3, states=["q0"], initial="q0",
                               accepting=[], labels={"lo": "(-inf, 0)", "hi": "[0, inf)"},
                               transitions={"q0": "q0"})).labelling
     pairs = {(a.letters[i], b.letters[j]) for i, j in refinement(a, b)}

@@ -42,13 +42,13 @@ def test_bad_formula_exits_2_with_the_key(override, key, message, tmp_path):
 
 
 def test_report_draws_each_dfa(tmp_path):
-    from repro.automata import Spec
     from repro.dfa_ops import dfa_record
+    from repro.specs import spec_from_config
     from repro.report import build_report
 
-    small = Spec.from_config(dict(name="reach_avoid", problem="satisfaction", horizon=5, formula="safe U goal",
+    small = spec_from_config(dict(name="reach_avoid", problem="satisfaction", horizon=5, formula="safe U goal",
                                   atoms={"goal": "[-0.3, 0.3]", "safe": "[-0.8, 0.8]"}))
-    large = Spec.from_config(dict(name="big", problem="satisfaction", horizon=5, formula="F[40,40] goal",
+    large = spec_from_config(dict(name="big", problem="satisfaction", horizon=5, formula="F[40,40] goal",
                                   atoms={"goal": "[-0.3, 0.3]"}))
     records = {name: {"results": {"spec": s.name, "dfa": dfa_record(s)}, "run_dir": None}
                for name, s in (("small", small), ("large", large))}

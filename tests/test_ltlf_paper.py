@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from repro.automata import Spec
 from repro.dfa_ops import equivalence
+from repro.specs import spec_from_config
 from repro.pipeline import build_setup, run_experiment
 from repro.synthesis import synthesize
 
@@ -46,8 +46,8 @@ def test_formula_is_language_equivalent_to_the_hand_written_dfa(name, compose_co
     form_cfg = _cfg(compose_config, name, True)
     assert "formula" in form_cfg["spec"] and "formula" not in hand_cfg["spec"]
     q = np.atleast_2d(np.asarray(hand_cfg["model"]["C"], float)).shape[0]
-    hand = Spec.from_config(hand_cfg["spec"], output_dim=q)
-    form = Spec.from_config(form_cfg["spec"], output_dim=q)
+    hand = spec_from_config(hand_cfg["spec"], output_dim=q)
+    form = spec_from_config(form_cfg["spec"], output_dim=q)
     assert form.dfa.n_states == CASES[name][1]
     assert (form.problem, form.horizon) == (hand.problem, hand.horizon)
     res = equivalence(hand, form)
@@ -68,7 +68,7 @@ def _initial_values(setup, spec, result) -> np.ndarray:
 def _same_values(compose_config, name: str, extra) -> float:
     hand_cfg = _cfg(compose_config, name, False, extra)
     setup = build_setup(hand_cfg)
-    form = Spec.from_config(_cfg(compose_config, name, True, extra)["spec"], output_dim=setup.game.q)
+    form = spec_from_config(_cfg(compose_config, name, True, extra)["spec"], output_dim=setup.game.q)
     rel = setup.relation
     out = []
     for spec in (setup.spec, form):

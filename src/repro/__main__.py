@@ -282,7 +282,7 @@ def _container(cfg: DictConfig) -> tuple[dict, ReproError | None]:
 
 def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
     """Validate and run one composed experiment inside its MLflow run; returns its results."""
-    from .pipeline import run_experiment
+    from .runner import run as run_experiment
     from .schemas import validate
     from .tracking import Tracker, finish_sweep_parent
 
@@ -316,7 +316,7 @@ def app(cfg: DictConfig) -> None:
             print(f"repro: error: job #{HydraConfig.get().job.num}: {err.describe()}", file=sys.stderr)
             _job_report(False, err)
             return
-    from .pipeline import summary_lines
+    from .experiment import summary_lines
 
     if sweep is not None:
         _job_report(True)

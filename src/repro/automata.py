@@ -394,6 +394,24 @@ class DFA:
         return cls(tuple(states), state(cfg["initial"], "spec.initial"), tuple(letters), table, accepting)
 
 
+def check_problem(cfg: Mapping) -> str:
+    """``spec.problem``: ``satisfaction`` or ``violation``."""
+    problem = str(cfg.get("problem", "satisfaction"))
+    if problem not in ("satisfaction", "violation"):
+        raise SpecError(f"unknown problem {problem!r}", key="spec.problem",
+                        fix="use 'satisfaction' or 'violation'")
+    return problem
+
+
+def output_dimension(cfg: Mapping, output_dim: int | None) -> int:
+    """The output dimension q: the model's (``output_dim``), checked against a deprecated ``spec.output_dim``."""
+    given = cfg.get("output_dim")
+    if output_dim is not None and given is not None and int(given) != int(output_dim):
+        raise SpecError(f"spec.output_dim = {given} but the model's C has {output_dim} rows",
+                        key="spec.output_dim", fix="drop spec.output_dim: it is taken from C")
+    return int(output_dim if output_dim is not None else (given if given is not None else 1))
+
+
 @dataclass(frozen=True)
 class Spec:
     """A property (A, H): DFA, labelling, horizon, problem kind and φ's letter.
@@ -472,18 +490,11 @@ class Spec:
         >>> spec.neighbourhood([[20.45, 20.0]], 0.1)[0, 0].tolist()        # Q'_ε from "ok": both
         [True, True]
         """
-        problem = str(cfg.get("problem", "satisfaction"))
-        if problem not in ("satisfaction", "violation"):
-            raise SpecError(f"unknown problem {problem!r}", key="spec.problem",
-                            fix="use 'satisfaction' or 'violation'")
-        given = cfg.get("output_dim")
-        if output_dim is not None and given is not None and int(given) != int(output_dim):
-            raise SpecError(f"spec.output_dim = {given} but the model's C has {output_dim} rows",
-                            key="spec.output_dim", fix="drop spec.output_dim: it is taken from C")
-        q = int(output_dim if output_dim is not None else (given if given is not None else 1))
+        problem = check_problem(cfg)
+        q = output_dimension(cfg, output_dim)
         if cfg.get("formula") is not None:
-            from .ltlf import spec_from_formula
-            return spec_from_formula(cfg, q, problem)
+            raise SpecError("a spec with a formula is translated by repro.specs.spec_from_config",
+                            key="spec.formula", fix="call repro.specs.spec_from_config(cfg, output_dim)")
         labelling = Labelling.from_config(cfg["labels"], q)
         dfa_cfg = dict(cfg)
         dfa_cfg["letters"] = list(labelling.letters)

@@ -39,7 +39,7 @@ from typing import Any, Mapping
 from .errors import ConfigError
 from .game_check import DEFAULT_ATOL, check_game, require_paynt
 from .io import RunOutput, json_bytes
-from .pipeline import Timer, _plain, build_setup, peak_rss_gib
+from .setup import Timer, _plain, build_setup, peak_rss_gib
 
 
 def _refuse_delta(delta: float) -> None:

@@ -47,8 +47,8 @@ from .baselines.grid_bound import grid_bound
 from .baselines.haesaert import haesaert_operator
 from .errors import ConfigError, InitialStateError
 from .io import RunOutput, json_bytes
-from .pipeline import (Setup, Timer, _plain, build_setup, compose_experiment, initial_state,
-                       monte_carlo_validation, peak_rss_gib)
+from .config import compose_experiment
+from .setup import (Setup, Timer, _plain, build_setup, initial_state, monte_carlo_validation, peak_rss_gib)
 from .relation import Relation
 from .synthesis import synthesize
 

@@ -8,7 +8,7 @@
     mc = solution.simulate(x0=[-0.48, 0.45], n_runs=10_000, adversary="worst_case", seed=0)
     mc.p, mc.ci_low, mc.ci_high
 
-Everything goes through the same stages as the command line (:mod:`repro.pipeline`): the
+Everything goes through the same stages as the command line (:mod:`repro.setup`): the
 relation is verified (a published one repaired), the memory is estimated before any
 allocation, the certificate is the sound operator's, the cache holds data only.  From
 Python the cache lives in the per-user cache directory (``platformdirs``), or wherever
@@ -92,7 +92,7 @@ class Problem:
     _setup: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
-        from .pipeline import Setup, verified_relation
+        from .setup import Setup, verified_relation
 
         if self._setup is not None:
             return
@@ -116,7 +116,7 @@ class Problem:
             For a bad config (exit 2 on the command line), before any heavy work.
         """
         from .config import compose_experiment
-        from .pipeline import build_setup, initial_points
+        from .setup import build_setup, initial_points
 
         cfg = compose_experiment(name, list(overrides))
         setup = build_setup(cfg)
@@ -145,7 +145,7 @@ class Problem:
 
         Cached by content: the same problem is solved once.
         """
-        from .pipeline import check_abstraction_memory, synthesis_stage
+        from .setup import check_abstraction_memory, synthesis_stage
 
         syn = dict(self.settings.get("synthesis") or {})
         if operator is not None:
@@ -188,7 +188,7 @@ class Solution:
         return self.result.policy
 
     def _initial(self, x0, x0_hat=None):
-        from .pipeline import initial_state
+        from .setup import initial_state
 
         p = self.problem
         x0 = np.atleast_1d(np.asarray(x0, dtype=float))
@@ -276,7 +276,7 @@ def run(name: str, overrides: Sequence[str] = (), *, out_dir: str | Path | None 
     MLflow as configured.  ``run(...).results`` is the content of results.json.
     """
     from .config import compose_experiment
-    from .pipeline import run_experiment
+    from .experiment import run_experiment
     from .tracking import Tracker
 
     cfg = compose_experiment(name, list(overrides))

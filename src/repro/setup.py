@@ -1,0 +1,509 @@
+"""The stages of a run up to the synthesis, and what they share with the tasks.
+
+    model ─► reduction ─► spec ─► checks before work (settings, memory, budgets)
+          ─► relation (published and repaired, or Algorithm 1; verified at zero tolerance)
+          ─► abstraction ─► synthesis with its sound certificate ─► initial state
+
+Every stage is a plain function call on the values of the previous ones (:func:`build_setup`,
+:func:`synthesis_stage`, :func:`initial_state`); :mod:`repro.experiment` composes them into a
+run, :mod:`repro.problem` into the Python API.
+"""
+
+from __future__ import annotations
+
+import resource
+import time
+import warnings
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+from .abstraction import Abstraction, abstraction_from_config, abstraction_inputs, band_widths
+from .automata import Spec
+from .cache import cached, content_key
+from .config import plain_config
+from .errors import ConfigError, InitialStateError, RelationError
+from .models import Box, Game
+from .reduction import Reduction, reduction_from_config
+from .specs import spec_from_config
+from .relation import Relation, relation_from_config
+from .synthesis import SynthesisResult, synthesize
+
+GIB = 2.0 ** 30
+BYTES_PER_ENTRY = 4  # the paper stores single-precision floats
+
+
+_plain = plain_config
+
+
+@dataclass
+class Timer:
+    """Wall time per stage, in seconds."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the enclosed block under ``name``."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+
+@dataclass
+class InitialState:
+    """The abstract initial state of a run and the guarantees at it."""
+
+    x0: np.ndarray
+    cell: int
+    x0_hat: np.ndarray
+    q0_bar: int
+    value: float
+    projection_cell: int
+    projection_value: float | None
+    best_cell: int
+    best_value: float
+    related_cells: int
+
+
+def initial_points(init_cfg: Mapping) -> tuple[np.ndarray, np.ndarray | None]:
+    """``initial.x0`` and ``initial.x0_hat`` as arrays (numbers only, each blamed on its own key)."""
+    if init_cfg.get("x0") is None:
+        raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
+    out = []
+    for key in ("x0", "x0_hat"):
+        value = init_cfg.get(key)
+        if value is None:
+            out.append(None)
+            continue
+        try:
+            out.append(np.atleast_1d(np.asarray(value, dtype=float)))
+        except (TypeError, ValueError):
+            raise InitialStateError(f"initial.{key} = {value!r} is not a list of numbers",
+                                    key=f"initial.{key}") from None
+    return out[0], out[1]
+
+
+def project_initial(x0: np.ndarray, reduction: Reduction, relation: Relation) -> np.ndarray:
+    """(PᵀMP)⁻¹PᵀM x0: the x̂ minimising ‖x0 − P x̂‖_M (Remark 4.2)."""
+    P, M = reduction.P, relation.M
+    return np.linalg.solve(P.T @ M @ P, P.T @ M @ x0)
+
+
+@dataclass(frozen=True)
+class InitialCells:
+    """Where a run starts, before any value is known: x̂0's cell, q̄0 and the related cells."""
+
+    x0: np.ndarray
+    cell: int
+    q0_bar: int
+    projection_cell: int
+    related: np.ndarray
+
+
+def initial_cells(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
+                  reduction: Reduction, relation: Relation, spec: Spec) -> InitialCells:
+    """Check the initial state and locate x̂0 (cheap: call it before the synthesis).
+
+    x̂0 is the cell of Π_x((PᵀMP)⁻¹PᵀM x0), or the cell of ``x0_hat`` when it is pinned;
+    q̄0 = τ(q0, L(h(x0))); every cell whose centre x̂ satisfies ‖x0 − P x̂‖_M ≤ ε is related.
+
+    Raises
+    ------
+    InitialStateError
+        If x0 or x0_hat has the wrong dimension or a non-finite coordinate, or the chosen
+        x̂0 is outside the region or not related to x0 (‖x0 − P x̂0‖_M > ε).
+    """
+    if x0.shape != (game.s,):
+        raise InitialStateError(f"x0 has {x0.size} coordinates, the model has {game.s} states",
+                                key="initial.x0")
+    if not np.all(np.isfinite(x0)):
+        raise InitialStateError(f"x0 = {x0.tolist()} has a non-finite coordinate", key="initial.x0")
+    if x0_hat is not None:
+        x0_hat = np.asarray(x0_hat, float)
+        if x0_hat.shape != (abstraction.grid.dim,) or not np.all(np.isfinite(x0_hat)):
+            raise InitialStateError(f"x0_hat = {x0_hat.tolist()} is not a point of the abstract state space "
+                                    f"(dimension {abstraction.grid.dim})", key="initial.x0_hat",
+                                    fix=f"give {abstraction.grid.dim} finite coordinates, or null for Π_x")
+    grid, centers = abstraction.grid, abstraction.centers
+    proj = project_initial(x0, reduction, relation)
+    proj_cell = int(grid.locate(proj)[0])
+    chosen = proj if x0_hat is None else x0_hat
+    key = "initial.x0" if x0_hat is None else "initial.x0_hat"
+    cell = int(grid.locate(chosen)[0])
+    if cell < 0:
+        raise InitialStateError(f"the abstract initial state {np.round(chosen, 6).tolist()} lies "
+                                "outside the region of interest", key=key,
+                                fix="pick x0 inside the region abstraction.region (mapped by P)")
+    dist = relation.distance(x0[None, :], centers @ reduction.P.T)
+    related = dist <= relation.epsilon
+    if not related[cell]:
+        raise InitialStateError(
+            f"x0 is not related to the abstract state {centers[cell].tolist()}: "
+            f"‖x0 − P x̂0‖_M = {dist[cell]:.4g} > ε = {relation.epsilon:.4g}", key=key,
+            fix="choose x0_hat in a cell whose centre is within ε of x0 (or null for Π_x)")
+    letter = spec.labelling.label(game.output(x0)[None, :] if spec.labelling.q > 1
+                                  else game.output(x0))[0]
+    q0_bar = int(spec.dfa.delta[spec.dfa.initial, letter])
+    return InitialCells(x0, cell, q0_bar, proj_cell, related)
+
+
+def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
+                  reduction: Reduction, relation: Relation, spec: Spec,
+                  result: SynthesisResult) -> InitialState:
+    """Choose x̂0, compute q̄0 = τ(q0, L(h(x0))) and the guarantees (see :func:`initial_cells`).
+
+    The best guarantee is taken over every related cell: all of them are sound starts.
+    """
+    at = initial_cells(x0, x0_hat, game, abstraction, reduction, relation, spec)
+    values = result.V[at.q0_bar]
+    candidates = np.flatnonzero(at.related)
+    pick = np.argmax if result.problem == "satisfaction" else np.argmin
+    best = int(candidates[pick(values[candidates])])
+    proj = at.projection_cell
+    return InitialState(
+        x0=x0, cell=at.cell, x0_hat=abstraction.centers[at.cell], q0_bar=at.q0_bar,
+        value=float(values[at.cell]), projection_cell=proj,
+        projection_value=float(values[proj]) if proj >= 0 and at.related[proj] else None,
+        best_cell=best, best_value=float(values[best]), related_cells=int(at.related.sum()))
+
+
+def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, Any]:
+    """The arrays and settings the verifier checks a relation against (one home)."""
+    return dict(eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
+                w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
+                M_tilde=cfg.get("M_tilde", 1.0),
+                eps_tilde=None if cfg.get("eps_tilde") is None else float(cfg["eps_tilde"]),
+                chi2_radius=str(cfg.get("chi2_radius", "sqrt")))
+
+
+def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
+                   solver: str | None = None) -> Relation:
+    """The relation of the run: published (``M`` given, not yet verified) or found by Algorithm 1.
+
+    ``solver`` is the ``solver`` group's choice; ``relation.solver`` overrides it.
+    """
+    if cfg.get("M") is not None:
+        return relation_from_config(cfg, game, reduction.game_r.m)
+    if cfg.get("eps_range") is None:
+        raise ConfigError("a relation config needs either M (published) or eps_range (Algorithm 1)",
+                          key="relation", fix="use relation=paper_* or relation=sdp")
+    from .relation import find_relation
+    kw = relation_verify_kwargs(cfg, abstraction)
+    return find_relation(
+        game, reduction, eta=kw["eta"], u_prime_points=kw["u_prime_points"],
+        w_hat_points=kw["w_hat_points"], x_hat_points=kw["x_hat_points"],
+        M_tilde=kw["M_tilde"], eps_tilde=kw["eps_tilde"],
+        delta=float(cfg["delta"]), eps_range=list(cfg["eps_range"]),
+        solver=str(cfg.get("solver") or solver or "CLARABEL"), chi2_radius=kw["chi2_radius"],
+        kappa_grid=cfg.get("kappa_grid"), n_kappa=int(cfg.get("n_kappa", 20)),
+        n_refine=int(cfg.get("n_refine", 10)), eps_tol=float(cfg.get("eps_tol", 1e-3)),
+        R_r=cfg.get("R_r", "optimal"),
+        u_prime=None if cfg.get("u_prime") is None else Box.from_config(cfg["u_prime"], "relation.u_prime"))
+
+
+def is_published(relation: Relation) -> bool:
+    """A relation printed in the paper (``source: paper_*``), repaired before use if needed."""
+    return str(relation.source).startswith("paper_")
+
+
+def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
+                      relation: Relation, require_verified: bool = True
+                      ) -> tuple[Relation, dict[str, Any] | None]:
+    """Verify a relation at zero tolerance; repair a published one that fails as printed.
+
+    Returns the relation to use (its ``verification`` is that relation's) and the repair
+    record (None when the relation is not a published one).
+
+    Raises
+    ------
+    RelationError
+        When the relation does not verify (after repair for a published one) and
+        ``relation.allow_unverified`` is not set: with the failed conditions and margins.
+        ``require_verified=False`` (tasks that check the engine and certify nothing, such as
+        ``game_check``) records the verdict and goes on without a warning.
+    """
+    from .relation import repair_relation, verify_relation
+
+    kw = relation_verify_kwargs(cfg, abstraction)
+
+    def verify(rel: Relation) -> dict[str, Any]:
+        return verify_relation(game, reduction, rel, **kw)
+
+    repair = None
+    if is_published(relation):
+        relation, repair = repair_relation(relation, verify)
+    elif relation.verification is None:
+        relation = replace(relation, verification=verify(relation))
+    ver = relation.verification or {}
+    if not ver.get("valid") and require_verified:
+        margins = ver.get("margins", {})
+        failed = ", ".join(f"{k} ({margins.get(k, float('nan')):.3g})" for k in ver.get("failed", []))
+        msg = f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
+        closest = (repair or {}).get("closest_attempt")
+        if repair is not None:
+            msg += " as printed, and no repair of printing size verifies"
+            if closest:
+                msg += (f" (closest: M changed by {closest['t']:.3g} with ε raised to {closest['epsilon']:.4g} "
+                        "still fails " + ", ".join(f"{k} ({v:.3g})" for k, v in closest["margins"].items()) + ")")
+        if not bool(cfg.get("allow_unverified", False)):
+            raise RelationError(msg + "; no guarantee can be given", key="relation",
+                                fix="fix the relation (or use relation=sdp); relation.allow_unverified=true "
+                                    "runs anyway and reports value_unverified instead of a guarantee")
+        warnings.warn(msg + ": relation.allow_unverified=true, so the run reports value_unverified "
+                      "and no guarantee", UserWarning, stacklevel=2)
+    return relation, repair
+
+
+def peak_rss_gib() -> float:
+    """Peak resident memory of this process so far, in GiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / GIB
+
+
+def memory_gib(abstraction: Abstraction, spec: Spec) -> dict[str, float]:
+    """Dense kernel and policy memory as the paper counts them (4 bytes per entry)."""
+    policy_entries = abstraction.n_states * spec.dfa.n_states * spec.horizon
+    return {"dense_kernel": abstraction.dense_kernel_entries() * BYTES_PER_ENTRY / GIB,
+            "policy": policy_entries * BYTES_PER_ENTRY / GIB}
+
+
+def unreduced_sizes(cfg: Mapping) -> dict[str, int]:
+    """Grid sizes of the abstraction built without reduction (``unreduced`` block)."""
+    def count(box: Mapping, eta) -> int:
+        lo, hi = np.asarray(box["lo"], float), np.asarray(box["hi"], float)
+        return int(np.prod(np.rint((hi - lo) / np.broadcast_to(np.asarray(eta, float), lo.shape))))
+    return {"states": count(cfg["region"], cfg["eta"]) + 1, "inputs": count(cfg["u"], cfg["u"]["eta"]),
+            "adversary_inputs": count(cfg["w"], cfg["w"]["eta"])}
+
+
+def unreduced_memory_gib(cfg: Mapping) -> float:
+    """Dense kernel memory without reduction, |X̂|²·|Û|·|Ŵ| at 4 bytes (Section 6.1)."""
+    n = unreduced_sizes(cfg)
+    return n["states"] ** 2 * n["inputs"] * n["adversary_inputs"] * BYTES_PER_ENTRY / GIB
+
+
+@dataclass
+class Setup:
+    """Game, reduction, property, verified relation and abstraction of one run.
+
+    ``repair`` is the repair record of a published relation (None otherwise);
+    ``verified`` tells whether the relation verifies at zero tolerance (only
+    ``relation.allow_unverified`` lets an unverified one through).
+    """
+
+    game: Game
+    reduction: Reduction
+    spec: Spec
+    relation: Relation
+    abstraction: Abstraction
+    cache_hits: dict[str, bool] = field(default_factory=dict)
+    repair: dict[str, Any] | None = None
+
+    @property
+    def verified(self) -> bool:
+        """The relation verifies at zero tolerance."""
+        return bool((self.relation.verification or {}).get("valid"))
+
+
+def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool = True) -> Setup:
+    """The stages up to the abstraction: model, reduction, spec, relation, abstraction.
+
+    The relation is the published one (verified at zero tolerance, repaired if it fails
+    as printed) or Algorithm 1's (cached by content, verified); R̂_r follows the relation
+    (eq. (4.17)) and the abstraction is built on the reduced game with it.  Stages are
+    timed under ``model``, ``relation`` and ``abstraction``.  ``require_verified=False``: see
+    :func:`verified_relation`.
+    """
+    from .cache import fingerprint
+
+    timer = timer or Timer()
+    with timer.stage("model"):
+        game = Game.from_config(cfg["model"])
+        reduction = reduction_from_config(game, cfg.get("reduction"))
+        spec = spec_from_config(cfg["spec"], output_dim=game.q)
+    rel_cfg = cfg["relation"]
+    u_prime = None if rel_cfg.get("u_prime") is None else \
+        Box.from_config(rel_cfg["u_prime"], "relation.u_prime", dim=reduction.game_r.m)
+    check_before_work(cfg, game, reduction, spec, u_prime)
+    hits: dict[str, bool] = {}
+    with timer.stage("relation"):
+        candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        if rel_cfg.get("M") is not None:
+            relation = build_relation(rel_cfg, game, reduction, candidate)
+        else:  # Algorithm 1: cached by the content of everything it reads
+            search = {k: v for k, v in rel_cfg.items() if k not in ("allow_unverified",)}
+            key = content_key("relation", fingerprint(game), fingerprint(reduction),
+                              fingerprint(candidate.grid), candidate.u_hat, candidate.w_hat, search,
+                              cfg.get("solver"))
+            solver = (cfg.get("solver") or {}).get("name")
+            relation, hits["relation"] = cached(
+                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver),
+                dict(cfg.get("cache") or {}), kind="Relation")
+        if relation.R_r is not None:
+            reduction = reduction.with_R_r(relation.R_r)
+        relation, repair = verified_relation(rel_cfg, game, reduction, candidate, relation, require_verified)
+    warn_label_gaps(spec, candidate)
+    with timer.stage("abstraction"):
+        # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
+        abstraction = candidate if relation.R_r is None else \
+            abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+    return Setup(game, reduction, spec, relation, abstraction, hits, repair)
+
+
+def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec, u_prime: Box | None) -> None:
+    """Every check that needs no heavy work: Monte Carlo settings, memory and work budgets.
+
+    Raises
+    ------
+    ReproError
+        Naming the key (``validation.*``, ``executor.*``, ``resources.*``, the sizes' keys).
+    """
+    from .resources import Budget, check_memory, check_monte_carlo
+    from .validation import check_settings
+
+    syn_cfg = cfg.get("synthesis") or {}
+    val_cfg = cfg.get("validation") or {}
+    mc = bool(val_cfg.get("enabled", False)) and str(cfg.get("task") or "synthesis") != "game_check"
+    store = bool(syn_cfg.get("store_adversary", True))
+    if mc:
+        check_settings(val_cfg, cfg.get("executor") or {}, game, spec, store_adversary=store)
+    budget = Budget.from_config(cfg.get("resources"))
+    grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)
+    check_memory(run_sizes(reduction.game_r, grid, u_hat, w_hat, spec, game), budget, store_adversary=store,
+                 block_size=int(val_cfg.get("block_size", 1000)), with_monte_carlo=mc)
+    if mc:
+        check_monte_carlo(int(val_cfg.get("n_runs", 100_000)), spec.horizon, budget)
+
+
+def run_sizes(game_r: Game, grid, u_hat: np.ndarray, w_hat: np.ndarray, spec: Spec, game: Game):
+    """The sizes that drive a run's memory (:class:`repro.resources.Sizes`)."""
+    from .resources import Sizes
+
+    dfa = spec.dfa
+    return Sizes(cells=grid.size, inputs=u_hat.shape[0], adversary_inputs=w_hat.shape[0],
+                 state_dim=grid.dim, dfa_states=dfa.n_states,
+                 live_states=int((dfa.can_reach_accepting() & ~dfa.accepting_mask()).sum()),
+                 horizon=spec.horizon, band_widths=band_widths(game_r, grid), noise_dim=game.d,
+                 adversary_dim=game.p)
+
+
+def check_abstraction_memory(abstraction: Abstraction, spec: Spec, cfg: Mapping, *,
+                             with_monte_carlo: bool = False, game: Game | None = None) -> None:
+    """The memory check of :func:`check_before_work` for an abstraction that is already built."""
+    from .resources import Budget, check_memory
+
+    store = bool((cfg.get("synthesis") or {}).get("store_adversary", True))
+    sizes = run_sizes(abstraction.game, abstraction.grid, abstraction.u_hat, abstraction.w_hat, spec,
+                      game or abstraction.game)
+    check_memory(sizes, Budget.from_config(cfg.get("resources")), store_adversary=store,
+                 block_size=int((cfg.get("validation") or {}).get("block_size", 1000)),
+                 with_monte_carlo=with_monte_carlo)
+
+
+def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding box of the outputs ĥ(x̂) = Ĉ_r x̂ over the region of interest (interval arithmetic)."""
+    C = abstraction.game.C
+    box = abstraction.grid.box
+    lo = np.minimum(C * box.lo, C * box.hi).sum(axis=1)
+    hi = np.maximum(C * box.lo, C * box.hi).sum(axis=1)
+    return lo, hi
+
+
+def warn_label_gaps(spec: Spec, abstraction: Abstraction) -> None:
+    """Warn when ``else`` absorbs a bounded gap between the other letters inside the region."""
+    gaps = spec.labelling.gaps(*output_range(abstraction))
+    if gaps:
+        name = spec.labelling.letters[spec.labelling.rest]
+        warnings.warn(f"[spec.labels] the letter {name!r} (else) also labels the bounded set(s) "
+                      f"{', '.join(gaps)} between the other letters, inside the outputs the region "
+                      "can produce; if that is not intended, give those outputs a letter",
+                      UserWarning, stacklevel=2)
+
+
+@dataclass
+class Certificate:
+    """The synthesis results of a run.
+
+    Attributes
+    ----------
+    result
+        The run's operator (``synthesis.operator``): its policy and adversary drive the
+        controller, ``values.npz``, ``policy.npz`` and the Monte Carlo.
+    sound
+        The sound operator's values *for that policy*: ``result`` itself when the run's
+        operator is sound or δ = 0 (the two operators then coincide), else the sound
+        evaluation of the paper operator's policy.  ``guarantee`` comes from here.
+    paper
+        The paper operator's values (eqs. (5.9)/(5.17)) when δ > 0, else None:
+        ``guarantee_paper_operator``, valid under Assumption 5.2 only.
+    """
+
+    result: SynthesisResult
+    sound: SynthesisResult
+    paper: SynthesisResult | None
+
+
+def synthesis_stage(setup: Setup, syn_cfg: Mapping, cache_cfg: Mapping,
+                    hits: dict[str, bool] | None = None) -> Certificate:
+    """Synthesise with ``synthesis.operator`` and compute the sound certificate (cached by content)."""
+    from .cache import fingerprint
+    from .synthesis import check_operator
+
+    operator = check_operator(str(syn_cfg.get("operator", "sound")))
+    store = bool(syn_cfg.get("store_adversary", True))
+    ab, spec, rel = setup.abstraction, setup.spec, setup.relation
+    hits = {} if hits is None else hits
+    base = (fingerprint(ab), fingerprint(spec), float(rel.epsilon), float(rel.delta))
+
+    def run(op: str, keep: bool, policy: np.ndarray | None = None, tag: str = "synthesis") -> SynthesisResult:
+        key = content_key("synthesis", *base, op, keep, policy)
+        res, hit = cached("synthesis", key,
+                          lambda: synthesize(ab, spec, rel.epsilon, rel.delta, operator=op, policy=policy,
+                                             store_adversary=keep), dict(cache_cfg), kind="SynthesisResult")
+        hits[tag] = hit
+        return res
+
+    result = run(operator, store)
+    if rel.delta == 0:
+        return Certificate(result, result, None)
+    if operator == "sound":
+        return Certificate(result, result, run("paper", False, tag="synthesis_paper_operator"))
+    return Certificate(result, run("sound", False, result.policy, tag="synthesis_sound_certificate"), result)
+
+
+def empirical_record(mc, guarantee: float | None) -> dict[str, Any]:
+    """The ``empirical`` block: the Monte Carlo summary, checked against the guarantee.
+
+    A 99 % interval of P_e entirely below a certified lower bound contradicts it: that
+    is a bug report, never noise, so it is flagged and warned about.
+    """
+    out = mc.summary()
+    contradicts = guarantee is not None and out["ci_high"] < float(guarantee)
+    out["contradicts_guarantee"] = bool(contradicts)
+    if contradicts:
+        warnings.warn(f"the Monte Carlo's 99 % interval [{out['ci_low']:.6f}, {out['ci_high']:.6f}] of P_e "
+                      f"lies below the guarantee {guarantee:.6f}: the certificate or the simulation is "
+                      "wrong; please report it", RuntimeWarning, stacklevel=2)
+    return out
+
+
+def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
+             relation: Relation, result: SynthesisResult, init: InitialState):
+    """Monte Carlo validation of the refined controller (``validation`` and ``executor`` groups)."""
+    from .validation import monte_carlo
+
+    val = cfg.get("validation") or {}
+    ex = cfg.get("executor") or {}
+    return monte_carlo(
+        game, abstraction, spec, relation, result, reduction, init.x0, init.cell,
+        n_runs=int(val.get("n_runs", 100_000)), adversary=str(val.get("adversary", "uniform")),
+        seed=int(val.get("seed", 0)), executor=str(ex.get("backend", "loky")),
+        n_jobs=ex.get("n_jobs", -1), chunk_size=val.get("chunk_size"), address=ex.get("address"),
+        block_size=int(val.get("block_size", 1000)), n_samples=int(val.get("n_samples", 100)),
+        n_workers=int(ex.get("n_workers", 2)), latency_steps=int(val.get("latency_steps", 1000)))
+
+
