@@ -150,3 +150,35 @@ def brute_force_operator(abstraction: Abstraction, spec: Spec, eps: float, delta
                 policy[q, i] = best_u
         V = Vn
     return V, policy, per_input
+
+
+# ---------------------------------------------------------------------------- partial bands (issue 12)
+# Grids with many cells per noise σ: the successor mass of a row covers a few cells of a
+# long axis, so the factorised operator keeps bands narrower than the axis (and truncates).
+def partial_band_1d() -> Abstraction:
+    """1-D sin game, 200 cells of 0.01 and σ = 0.004: a row spans ~10 of 200 cells."""
+    g = Game(A=[[0.8]], B=[[0.5]], C=[[1.0]], D=[[0.3]], E=[[0.3]], F=[[0.7]], R=[[0.004]],
+             U=Box([-1.0], [1.0]), W=Box([-0.5], [0.5]), nonlinearity="sin", name="partial1d")
+    return Abstraction(g, UniformGrid(Box([-1.0], [1.0]), [0.01]),
+                       input_points(Box([-1.0], [1.0]), 0.5, "u"), input_points(Box([-0.5], [0.5]), 0.5, "w"))
+
+
+def partial_band_2d(seed: int = 3, nonlinear: bool = False) -> Abstraction:
+    """Dense random A on 40 × 30 cells with σ ≈ 0.3 η per axis."""
+    rng = np.random.default_rng(seed)
+    g = Game(A=rng.normal(size=(2, 2)) * 0.4, B=rng.normal(size=(2, 1)) * 0.5, C=np.eye(1, 2),
+             D=rng.normal(size=(2, 1)) * 0.3, E=rng.normal(size=2) * 0.3 if nonlinear else np.zeros(2),
+             F=rng.normal(size=2) * 0.5 if nonlinear else np.zeros(2), R=np.diag([0.015, 0.02]),
+             U=Box([-1.0], [1.0]), W=Box([-0.5], [0.5]), nonlinearity="sin" if nonlinear else "zero",
+             name="partial2d")
+    return Abstraction(g, UniformGrid(Box([-1.0, -1.0], [1.0, 1.0]), [0.05, 2 / 30]),
+                       input_points(Box([-1.0], [1.0]), 1.0, "u"), input_points(Box([-0.5], [0.5]), 0.5, "w"))
+
+
+def partial_band_shift() -> Abstraction:
+    """The quadrotor's dynamics (both axes shift axes) with R = 0.004 I on 30 × 30 cells of 0.02."""
+    q = quadrotor_game()
+    g = Game(A=q.A, B=q.B, C=q.C, D=q.D, E=q.E, F=q.F, R=np.eye(2) * 0.004, U=q.U, W=q.W,
+             name="partial_shift")
+    return Abstraction(g, UniformGrid(Box([-0.3, -0.3], [0.3, 0.3]), [0.02, 0.02]),
+                       input_points(Box([-0.12], [0.12]), 0.12, "u"), input_points(Box([-0.6], [0.6]), 0.6, "w"))
