@@ -182,3 +182,33 @@ def partial_band_shift() -> Abstraction:
              name="partial_shift")
     return Abstraction(g, UniformGrid(Box([-0.3, -0.3], [0.3, 0.3]), [0.02, 0.02]),
                        input_points(Box([-0.12], [0.12]), 0.12, "u"), input_points(Box([-0.6], [0.6]), 0.6, "w"))
+
+
+def stay_spec(bound: float, horizon: int) -> Spec:
+    """Worst-case violation of "stay in [-bound, bound]" (ψ1 in miniature)."""
+    return Spec.from_config(dict(
+        name="stay", problem="violation", horizon=horizon, states=["q0", "q1"], initial="q0",
+        accepting=["q1"], labels={"p1": f"[-{bound}, {bound}]", "p2": "else"}, phi_letter="p2",
+        transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
+
+
+def reach_spec(target: float, safe: float, horizon: int) -> Spec:
+    """Robust satisfaction of "reach [-target, target] within [-safe, safe]" (ψ2 in miniature)."""
+    return Spec.from_config(dict(
+        name="reach", problem="satisfaction", horizon=horizon, states=["q0", "q1", "q2"],
+        initial="q0", accepting=["q1"],
+        labels={"p1": [f"[-{safe}, -{target})", f"({target}, {safe}]"], "p2": f"[-{target}, {target}]",
+                "p3": "else"},
+        phi_letter="p3", transitions={"q0": {"p1": "q0", "p2": "q1", "p3": "q2"}, "q1": "q1", "q2": "q2"}))
+
+
+def twice_spec(inner: float, outer: float, horizon: int) -> Spec:
+    """:func:`sequence_spec` with its labels at ±inner and ±outer."""
+    return Spec.from_config(dict(
+        name="twice", problem="satisfaction", horizon=horizon, states=["a", "b", "acc", "trap"],
+        initial="a", accepting=["acc"],
+        labels={"in": f"[-{inner}, {inner}]", "mid": [f"[-{outer}, -{inner})", f"({inner}, {outer}]"],
+                "out": "else"},
+        phi_letter="out",
+        transitions={"a": {"in": "b", "mid": "a", "out": "trap"}, "b": {"in": "acc", "mid": "a", "out": "trap"},
+                     "acc": "acc", "trap": "trap"}))
