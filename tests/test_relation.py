@@ -27,6 +27,10 @@ QUAD_PUBLISHED = dict(M=[[1.7699, 0.5494], [0.5494, 0.3920]], K=[[-0.4294, -0.27
                       u_prime={"lo": [-0.12], "hi": [0.12]}, source="paper_quadrotor")
 
 
+#: ε found by Algorithm 1 for the running example at δ = 10⁻³ (full digits, see test_running_example_search)
+RUNNING_EPS = {"sqrt": 0.03662119061969248, "literal": 0.0410880992175313}
+
+
 def abs_kwargs(case):
     return {k: case[k] for k in ABS_KEYS}
 
@@ -215,7 +219,11 @@ def test_running_example_search(running):
     rel = find_relation(running["game"], running["reduction"], delta=1e-3, eps_range=[0.01, 2.0],
                         **abs_kwargs(running))
     assert rel.verification["valid"] and rel.epsilon <= 0.1509
-    assert rel.epsilon == pytest.approx(0.0386, abs=2e-3)
+    # Pinned to what Algorithm 1 gives (fixed κ grid and refinement, bisection, Clarabel; the
+    # README's 0.03662).  The old pin, 0.0386 ± 2e-3, predates the κ refinement and admitted any
+    # ε in [0.0366, 0.0406], i.e. a search 10 % worse.  1e-6 leaves room for solver round-off
+    # only; the verifier (below) is the independent check that the relation holds.
+    assert rel.epsilon == pytest.approx(RUNNING_EPS["sqrt"], abs=1e-6)
     assert rel.L is not None and rel.L.shape == (3, 3) and rel.R_r.shape == (1, 1)
     red = running["reduction"].with_R_r(rel.R_r)
     assert verify_relation(running["game"], red, rel, **abs_kwargs(running))["valid"]
@@ -322,6 +330,7 @@ def test_running_example_literal_reading(running):
     rel = find_relation(running["game"], running["reduction"], delta=1e-3, eps_range=[0.01, 2.0],
                         chi2_radius="literal", **abs_kwargs(running))
     assert rel.verification["valid"] and rel.verification["chi2_radius"] == "literal"
-    assert 0.0386 < rel.epsilon < 0.1509
+    assert rel.epsilon == pytest.approx(RUNNING_EPS["literal"], abs=1e-6)        # pinned, as above
+    assert RUNNING_EPS["sqrt"] < rel.epsilon < 0.1509        # larger than the sqrt reading's, below the paper's
     g = rel.search["gamma"]
     assert g["gamma2"] > 0 and np.isfinite(g["total"])
