@@ -43,10 +43,10 @@ NOTES_E_GLOBAL_PSI1 = "5.88e+05"
 # eta_1 (we get 4355.47 -> 4.355e3 and 4.13273 -> 4.133).  No single constant
 # reconciles it with the psi1/psi3 rows (eta_1 of psi2 is exactly 8.4 times
 # eta_1 of psi1 and 8.4/26.25 times eta_1 of psi3, whose printed digits pin it
-# to [4.13264, 4.13296]), so these two are recorded as known mismatches.
-PSI2_MISMATCH = pytest.mark.xfail(
-    strict=True, reason="paper's psi2 row is one unit off in its last digit (see comment)"
-)
+# to [4.13264, 4.13296]), so these two are recorded as known mismatches: our
+# own digits are asserted, and that they differ from the print.
+OURS_E = {"psi2": "4.355e+03"}
+OURS_ETA_1E6 = {"psi2": (4.133, 5.166)}
 
 
 @pytest.fixture(scope="module")
@@ -55,11 +55,10 @@ def table():
 
 
 # ---- reproduction -----------------------------------------------------------
-@pytest.mark.parametrize(
-    "name", ["psi1", pytest.param("psi2", marks=PSI2_MISMATCH), "psi3"]
-)
+@pytest.mark.parametrize("name", ["psi1", "psi2", "psi3"])
 def test_e_reproduces_paper(table, name):
-    assert f"{table[name].e:.3e}" == PAPER_E[name]
+    assert f"{table[name].e:.3e}" == OURS_E.get(name, PAPER_E[name])
+    assert (f"{table[name].e:.3e}" == PAPER_E[name]) == (name not in OURS_E)
 
 
 @pytest.mark.parametrize("name", ["psi1", "psi2", "psi3"])
@@ -67,11 +66,11 @@ def test_eta2_reproduces_paper(table, name):
     assert round(table[name].eta_required[1] * 1e6, 3) == PAPER_ETA_1E6[name][1]
 
 
-@pytest.mark.parametrize(
-    "name", ["psi1", pytest.param("psi2", marks=PSI2_MISMATCH), "psi3"]
-)
+@pytest.mark.parametrize("name", ["psi1", "psi2", "psi3"])
 def test_eta1_reproduces_paper(table, name):
-    assert round(table[name].eta_required[0] * 1e6, 3) == PAPER_ETA_1E6[name][0]
+    ours = OURS_ETA_1E6.get(name, PAPER_ETA_1E6[name])[0]
+    assert round(table[name].eta_required[0] * 1e6, 3) == ours
+    assert (ours == PAPER_ETA_1E6[name][0]) == (name not in OURS_ETA_1E6)
 
 
 @pytest.mark.parametrize("name", ["psi1", "psi2", "psi3"])
@@ -83,16 +82,43 @@ def test_global_lipschitz_psi1_reproduces_notes(table):
     assert f"{table['psi1'].e_global:.2e}" == NOTES_E_GLOBAL_PSI1
 
 
-def test_table_is_consistent_with_functions(table):
-    for name, (lengths, horizon) in PROPS.items():
-        row = table[name]
-        assert row.e == per_dimension_bound(A_QUAD, SIGMA_QUAD, lengths, ETA_QUAD, horizon)
-        assert row.e_global == global_lipschitz_bound(
-            A_QUAD, SIGMA_QUAD, lengths, ETA_QUAD, horizon
-        )
-        eta = required_eta(A_QUAD, SIGMA_QUAD, lengths, horizon)
-        assert row.eta_required == tuple(eta)
-        assert row.memory_gib_required == dense_kernel_memory_gib(lengths, eta, N_INPUTS)
+#: the table at full digits, from the formulas of NOTES.md written out in notes_row (below)
+FULL_DIGITS = {
+    "psi1": dict(e=35860.06137373704, e_global=587886.3957395004,
+                 eta=(4.919918278717256e-07, 6.437276252527249e-07), memory=2.183822696080855e19),
+    "psi2": dict(e=4355.4730413445795, e_global=104979.7135249108,
+                 eta=(4.132731354122494e-06, 5.165914192653117e-06), memory=2.2067602832604932e16),
+    "psi3": dict(e=1345.3572283264366, e_global=24635.2394405124,
+                 eta=(1.2914785481632794e-05, 1.7511573534417345e-05), memory=67683369911699.445),
+}
+
+
+def notes_row(lengths, horizon):
+    """e, the global bound, the required η and its memory by the formulas of NOTES.md, by loops."""
+    n = 2
+    H = [[abs(A_QUAD[i, j]) * np.exp(-0.5) / (np.sqrt(2 * np.pi) * SIGMA_QUAD[i] ** 2) * lengths[i]
+          for j in range(n)] for i in range(n)]
+    e = horizon * sum(H[i][j] * ETA_QUAD[j] for i in range(n) for j in range(n))
+    eta = tuple(1.0 / (n * horizon * sum(H[i][j] for i in range(n))) for j in range(n))
+    cells = (lengths[0] / eta[0]) * (lengths[1] / eta[1])
+    memory = cells ** 2 * N_INPUTS * 4 / 2 ** 30
+    # Abate et al. (2010): e = N · h · L(X) · ‖η‖, h = ‖A‖₂ e^{-1/2} / ((2π) σ_min σ_1 σ_2)
+    h = np.linalg.svd(A_QUAD, compute_uv=False)[0] * np.exp(-0.5) / (
+        2 * np.pi * SIGMA_QUAD.min() * SIGMA_QUAD.prod())
+    e_global = horizon * h * lengths[0] * lengths[1] * np.hypot(*ETA_QUAD)
+    return dict(e=e, e_global=e_global, eta=eta, memory=memory)
+
+
+@pytest.mark.parametrize("name", ["psi1", "psi2", "psi3"])
+def test_table_against_formulas_written_out(table, name):
+    lengths, horizon = PROPS[name]
+    want = notes_row(lengths, horizon)
+    row = table[name]
+    for key, got in (("e", row.e), ("e_global", row.e_global), ("memory", row.memory_gib_required)):
+        assert got == pytest.approx(want[key], rel=1e-12), key
+        assert got == pytest.approx(FULL_DIGITS[name][key], rel=1e-12), key
+    np.testing.assert_allclose(row.eta_required, want["eta"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(row.eta_required, FULL_DIGITS[name]["eta"], rtol=1e-12, atol=0)
 
 
 # ---- properties of the per-dimension bound ---------------------------------
