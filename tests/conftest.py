@@ -1,14 +1,67 @@
-"""Shared fixtures: composing the package's Hydra configs."""
+"""Shared fixtures: composing the package's Hydra configs; the CI settings.
+
+When the environment variable ``CI`` is set (``.ci/run`` sets it):
+
+* hypothesis is derandomised (profile ``ci``: examples derived from each test, no example
+  database), so a CI run is reproducible;
+* every test extra of ``pyproject.toml`` and every optional module a test imports with
+  ``importorskip`` must be installed: a missing one fails the run instead of silently
+  skipping, e.g., the Storm cross-check (the only engine check independent of ours).
+"""
 
 from __future__ import annotations
 
+import importlib
+import importlib.metadata
+import os
+import re
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
 from hydra import compose, initialize_config_module
+from hypothesis import settings
 
 sys.path.insert(0, str(Path(__file__).parent))  # the shared reference systems
+
+ROOT = Path(__file__).resolve().parents[1]
+#: modules some tests import with ``pytest.importorskip``
+OPTIONAL_MODULES = ("stormpy", "dask.distributed")
+
+settings.register_profile("ci", derandomize=True, database=None)
+
+
+def extra_requirements() -> list[str]:
+    """Distribution names of the ``test`` extra of pyproject.toml."""
+    with open(ROOT / "pyproject.toml", "rb") as fh:
+        reqs = tomllib.load(fh)["project"]["optional-dependencies"]["test"]
+    return [re.split(r"[\s<>=!~;\[]", r, maxsplit=1)[0] for r in reqs]
+
+
+def missing_test_dependencies() -> list[str]:
+    missing = []
+    for name in extra_requirements():
+        try:
+            importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            missing.append(name)
+    for mod in OPTIONAL_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ImportError as exc:
+            missing.append(f"{mod} ({exc})")
+    return missing
+
+
+def pytest_configure(config):
+    if os.environ.get("CI"):
+        settings.load_profile("ci")
+        missing = missing_test_dependencies()
+        if missing:
+            raise pytest.UsageError(
+                f"CI: test dependencies missing: {missing}; install them with pip install -e '.[test]' "
+                "(without them tests would be skipped silently)")
 
 
 @pytest.fixture(autouse=True, scope="session")

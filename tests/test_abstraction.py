@@ -7,7 +7,8 @@ from repro.abstraction import Abstraction, GaussianGridKernel, UniformGrid, inpu
 from repro.errors import GridError, NoiseError, DimensionError
 from repro.models import Box, Game
 
-from systems import quadrotor_game, random_abstraction, tiny_quadrotor
+from reference import ref_means, ref_phi_mass, ref_sigma
+from systems import partial_band_1d, quadrotor_game, random_abstraction, tiny_quadrotor
 
 
 def dense_expectation(ab: Abstraction, V: np.ndarray, v_phi: np.ndarray) -> np.ndarray:
@@ -46,16 +47,20 @@ def test_quadrotor_uses_the_shift_structure():
 
 
 def test_rows_are_probability_distributions():
-    for ab in (tiny_quadrotor(), random_abstraction(4, 2, nonlinear=True)):
+    for ab in (tiny_quadrotor(), random_abstraction(4, 2, nonlinear=True), partial_band_1d()):
         T = ab.dense_kernel()
         assert np.all(T >= 0) and np.all(np.isfinite(T))
         np.testing.assert_allclose(T.sum(-1), 1.0, atol=1e-12)
         # the operator applied to V ≡ 1 (cells and φ) is 1: tail mass accounted to φ
         ones = ab.expect(np.ones((1, ab.grid.size)), np.ones(1))
         np.testing.assert_allclose(ones, 1.0, atol=1e-12)
-        # and the φ mass alone equals the dense φ column
+        # the φ mass, of the dense kernel and of the fast path, is 1 − Π_k P{lo_k ≤ μ_k + σ_k ς ≤ hi_k}
+        # from scipy.stats.norm at the means written out (tests/reference.py)
+        want = ref_phi_mass(ab.grid, ref_means(ab.game, ab.centers, ab.u_hat, ab.w_hat), ref_sigma(ab.game))
+        assert want.max() > 0.05 and want.min() < 0.01          # some rows leave the region, some barely
+        np.testing.assert_allclose(T[..., -1], want, atol=1e-13, rtol=0)
         phi = ab.expect(np.zeros((1, ab.grid.size)), np.ones(1))[0]
-        np.testing.assert_allclose(phi, T[..., -1], atol=1e-13)
+        np.testing.assert_allclose(phi, want, atol=1e-12, rtol=0)
 
 
 def test_far_outside_mass_goes_to_phi():

@@ -21,6 +21,8 @@ from repro.abstraction import abstraction_from_config
 from repro.models import Game
 from repro.pipeline import run_experiment
 
+from reference import ref_means, ref_phi_mass, ref_row, ref_sigma
+
 #: the content cache is off so that every run recomputes the relation check and the synthesis
 BASE = ["experiment=quadrotor_psi3", "spec.horizon=4", "validation.n_runs=3000", "cache.enabled=false"]
 #: results.json entries that measure the machine (or the cache), not the computation
@@ -132,8 +134,22 @@ def test_full_size_psi1_rows_are_distributions(compose_config):
     assert np.abs(total - 1.0).max() <= 1e-12
     phi = ab.expect(np.zeros((1, n)), np.ones(1))
     assert np.all((phi >= 0.0) & (phi <= 1.0))
-    np.testing.assert_array_equal(phi.ravel(), kernel.phi_mass)
+    # the φ mass of every mean against 1 − Π_k P{lo_k ≤ μ_k + σ_k ς ≤ hi_k} (scipy.stats.norm at
+    # the means written out: tests/reference.py)
+    means = ref_means(game, ab.centers, ab.u_hat, ab.w_hat)
+    np.testing.assert_allclose(phi[0], ref_phi_mass(ab.grid, means, ref_sigma(game)), atol=1e-12, rtol=0)
     inside = ab.expect(np.ones((1, n)), np.zeros(1))
     assert np.all(inside >= -1e-15) and np.all(inside <= 1.0 + 1e-12)
     # some successors do leave the region (the check is not vacuous)
     assert phi.max() > 0.1
+    # full rows of T̂ at 300 random (x̂, û, ŵ), from scratch, against expect on a random V: the
+    # paper's grid has bands much narrower than its axes (σ = η = 0.02 on 70 × 50 cells)
+    rng = np.random.default_rng(1200)
+    V = rng.random((1, n))
+    v_phi = rng.random(1)
+    got = ab.expect(V, v_phi)[0]
+    sigma = ref_sigma(game)
+    for flat in rng.choice(got.size, size=300, replace=False):
+        i, iu, iw = np.unravel_index(flat, got.shape)
+        row = ref_row(ab.grid, means[i, iu, iw], sigma)
+        assert got[i, iu, iw] == pytest.approx(row[:-1] @ V[0] + row[-1] * v_phi[0], abs=1e-10)

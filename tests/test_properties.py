@@ -6,8 +6,11 @@ random reach-avoid / stay / two-visit specification, so each example costs
 milliseconds.  What is checked:
 
 * ``test_values_are_probabilities``: V_H and V_H(φ) are finite and in [0, 1].
-* ``test_expect_is_monotone_and_affine``: the transition operator
-  Σ_x̂' V(x̂') T̂(x̂'|·) is monotone in (V, V(φ)), maps 1 to 1 and is additive.
+* ``test_expect_is_monotone``: the transition operator Σ_x̂' V(x̂') T̂(x̂'|·) is
+  monotone in (V, V(φ)) and maps 1 to 1.
+* ``test_expect_matches_reference``: it equals the from-scratch kernel of
+  ``reference.py`` applied to V, on coarse grids and on fine grids with small noise
+  (bands much narrower than the axes).
 * ``test_saddle_is_monotone``: the Stackelberg saddle max_û min_ŵ (and
   min_û max_ŵ) is monotone in its table.  With the previous property this is
   the monotonicity of one operator step in V.
@@ -25,12 +28,13 @@ milliseconds.  What is checked:
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from reference import ref_kernel_of
 from repro.abstraction import Abstraction, UniformGrid, input_points
 from repro.automata import Spec
+from repro.baselines import haesaert
 from repro.models import Box, Game
 from repro.synthesis import _saddle, synthesize
 
@@ -39,20 +43,21 @@ SETTINGS = dict(max_examples=15, deadline=None, suppress_health_check=[HealthChe
 
 
 # ---------------------------------------------------------------------------- random systems
-def make_game(seed: int, s: int, nonlinear: bool) -> Game:
+def make_game(seed: int, s: int, nonlinear: bool, noise: float = 1.0) -> Game:
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(s, s)) * 0.5
     return Game(A=A, B=rng.normal(size=(s, 1)) * 0.5, C=np.eye(1, s), D=rng.normal(size=(s, 1)) * 0.4,
                 E=rng.normal(size=s) * 0.3 if nonlinear else np.zeros(s),
                 F=rng.normal(size=s) * 0.5 if nonlinear else np.zeros(s),
-                R=np.diag(rng.uniform(0.1, 0.4, size=s)), U=Box([-1.0], [1.0]), W=Box([-0.5], [0.5]),
+                R=np.diag(rng.uniform(0.1, 0.4, size=s)) * noise, U=Box([-1.0], [1.0]), W=Box([-0.5], [0.5]),
                 nonlinearity="sin" if nonlinear else "zero", name=f"random{s}")
 
 
 def make_abstraction(game: Game, n_u: int = 3, n_w: int = 3, w_hat: np.ndarray | None = None,
-                     u_hat: np.ndarray | None = None) -> Abstraction:
+                     u_hat: np.ndarray | None = None, fine: bool = False) -> Abstraction:
     s = game.s
-    eta = {1: [0.2], 2: [0.4, 0.5]}[s]            # 10 cells, or 5 × 4 cells
+    eta = ({1: [0.02], 2: [0.1, 0.125]} if fine     # 100 cells, or 20 × 16 cells
+           else {1: [0.2], 2: [0.4, 0.5]})[s]        # 10 cells, or 5 × 4 cells
     grid = UniformGrid(Box(-np.ones(s), np.ones(s)), eta)
     if u_hat is None:
         u_hat = input_points(Box([-1.0], [1.0]), 2.0 / n_u, "u")
@@ -107,7 +112,7 @@ def test_values_are_probabilities(system, spec_args, eps, delta):
 
 @settings(**SETTINGS)
 @given(systems, st.integers(0, 2**31 - 1))
-def test_expect_is_monotone_and_affine(system, seed):
+def test_expect_is_monotone(system, seed):
     ab, _ = build(system, ("stay", 1, "violation"))
     rng = np.random.default_rng(seed)
     n = ab.grid.size
@@ -117,11 +122,25 @@ def test_expect_is_monotone_and_affine(system, seed):
     bump_phi = rng.uniform(size=3) * (rng.uniform(size=3) < 0.5)
     low, high = ab.expect(V, V_phi), ab.expect(V + bump, V_phi + bump_phi)
     assert np.all(high >= low - TOL)
-    # additive: E[V + bump] = E[V] + E[bump]
-    np.testing.assert_allclose(high, low + ab.expect(bump, bump_phi), atol=1e-12, rtol=0)
     # the constant 1 (φ included) is preserved: rows are distributions
     np.testing.assert_allclose(ab.expect(np.ones((1, n)), np.ones(1)), 1.0, atol=1e-12, rtol=0)
     assert np.all((low >= -TOL) & (low <= 1 + TOL))
+
+
+@settings(**SETTINGS)
+@given(systems, st.booleans(), st.integers(0, 2**31 - 1))
+def test_expect_matches_reference(system, fine, seed):
+    """Σ V T̂ against the from-scratch kernel (tests/reference.py), within the 1e-10 the fast
+    path may drop in band tails.  ``fine``: grids of 100 or 20 × 16 cells with σ ∈ [0.005, 0.02],
+    so that rows cover a few cells of long axes (partial bands)."""
+    seed_g, s, nonlinear = system
+    ab = make_abstraction(make_game(seed_g, s, nonlinear, noise=0.05 if fine else 1.0), fine=fine)
+    rng = np.random.default_rng(seed)
+    V = rng.uniform(size=(2, ab.grid.size))
+    V_phi = rng.uniform(size=2)
+    T = ref_kernel_of(ab)
+    want = np.einsum("xuwj,bj->bxuw", T, np.concatenate([V, V_phi[:, None]], axis=1))
+    np.testing.assert_allclose(ab.expect(V, V_phi), want, atol=1e-10, rtol=0)
 
 
 @settings(**SETTINGS)
@@ -219,8 +238,6 @@ def test_dominates_haesaert(system, kind, H, eps, delta, seed):
     strongly, for every DFA state q taken as the start: min_{q'∈Q'_ε(x̂,q)} V_H(x̂, q')
     ≥ S(x̂) with S of eq. (43) started in q.
     """
-    haesaert = pytest.importorskip("repro.baselines.haesaert",
-                                   reason="repro.baselines.haesaert (the Lemma 5.5 baseline) is not available")
     seed_g, s, nonlinear = system
     ab = make_abstraction(make_game(seed_g, s, nonlinear), w_hat=np.zeros((1, 1)))
     spec = make_spec(kind, H, "satisfaction")
@@ -288,3 +305,12 @@ def test_grid_refinement_converges(a, b, sigma, H, kind):
     err_fine = np.abs(values[90] - values[810]).max()
     assert err_fine <= 0.5 * err_coarse + 1e-9
     assert err_fine <= 0.01
+
+
+def test_ci_profile_is_derandomised():
+    """CI runs hypothesis with examples derived from each test (tests/conftest.py)."""
+    import os
+    ci = settings.get_profile("ci")
+    assert ci.derandomize and ci.database is None
+    if os.environ.get("CI"):
+        assert settings.default.derandomize
