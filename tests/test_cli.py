@@ -31,7 +31,15 @@ def check_outputs(run_dir: Path):
     assert vals["V"].shape == (6, 80, 55) and vals["V_phi"].shape == (6,)
     assert vals["Q"].tolist() == ["q0", "q1", "q2", "q3", "q4", "q5"]
     np.testing.assert_allclose(vals["centers_0"][[0, -1]], [-0.79, 0.79])
-    assert vals["V"][0].flat[0] >= 0
+    np.testing.assert_allclose(vals["centers_1"][[0, -1]], [-0.54, 0.54])
+    # V at the abstract initial state is the reported value (axis i = coordinate i, cells increasing)
+    idx = tuple(int(np.argmin(np.abs(vals[f"centers_{i}"] - res["x0_hat"][i]))) for i in range(2))
+    q = vals["Q"].tolist().index(res["q0_bar"])
+    assert vals["V"][(q, *idx)] == res["value"]
+    # F (q4) is worth 1, the trap q5 (F unreachable) 0, everywhere and at φ
+    assert np.all(vals["V"][4] == 1.0) and vals["V_phi"][4] == 1.0
+    assert np.all(vals["V"][5] == 0.0) and vals["V_phi"][5] == 0.0
+    assert np.all((vals["V"] >= 0) & (vals["V"] <= 1)) and np.any((vals["V"] > 0.01) & (vals["V"] < 0.99))
     return res
 
 
@@ -42,6 +50,20 @@ def test_main_command_writes_the_contract(tmp_path):
     assert "P_f ≥" in proc.stdout
     res = check_outputs(out)
     assert res["experiment"] == "quadrotor_psi3" and res["q0_bar"] == "q0"
+    # the written V is the synthesis of the composed problem, axes as documented
+    from hydra import compose, initialize_config_module
+
+    from repro.abstraction import abstraction_from_config
+    from repro.automata import Spec
+    from repro.models import Box, Game
+    from repro.synthesis import synthesize
+    with initialize_config_module("repro.conf", version_base="1.3"):
+        cfg = compose("config", overrides=["experiment=quadrotor_psi3", "spec.horizon=3"])
+    ab = abstraction_from_config(Game.from_config(cfg.model), cfg.abstraction,
+                                 Box.from_config(cfg.relation.u_prime))
+    syn = synthesize(ab, Spec.from_config(cfg.spec), res["epsilon"], res["delta"], progress=False)
+    vals = np.load(out / "values.npz")
+    np.testing.assert_allclose(vals["V"], syn.V.reshape(vals["V"].shape), atol=1e-15, rtol=0)
     emp = res["empirical"]
     assert set(emp) >= {"p", "ci_low", "ci_high", "n_runs", "adversary", "breaches_per_step",
                         "input_faults", "step_latency_ms"}

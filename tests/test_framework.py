@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -37,18 +38,39 @@ def test_every_experiment_composes_validates_and_instantiates(name, compose_conf
 
 
 @pytest.mark.parametrize("override,key", [
-    ("model.nonlinearity=1.5", None),
     ("+model.foo=1", "model.foo"),
     ("+bar=1", "bar"),
 ])
 def test_schema_refuses_unknown_keys(override, key, compose_config):
     cfg = compose_config(["experiment=quadrotor_psi1", override])
-    if key is None:
-        validate(cfg)  # a float is a valid string for OmegaConf: refused later, by the model
-        return
     with pytest.raises(ConfigError) as err:
         validate(cfg)
     assert err.value.key == key
+
+
+def test_wrong_nonlinearity_is_refused_by_the_model(compose_config):
+    """A float is a valid string for OmegaConf, so the schema lets it through; the model refuses it."""
+    cfg = compose_config(["experiment=quadrotor_psi1", "model.nonlinearity=1.5"])
+    validate(cfg)
+    with pytest.raises(ConfigError) as err:
+        Game.from_config(cfg.model)
+    assert err.value.key == "model.nonlinearity" and "unknown nonlinearity '1.5'" in str(err.value)
+    assert Game.from_config(compose_config(["experiment=quadrotor_psi1"]).model).nonlinearity == "zero"
+
+
+def claim_rows(md: str) -> dict[str, dict[str, str]]:
+    """The rows of the report's claim tables (header ``| id | what | … | status |``), by id."""
+    rows, header = {}, None
+    for line in md.splitlines():
+        if not line.startswith("|"):
+            header = None
+            continue
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line.strip())[1:-1]]
+        if cells and cells[0] == "id":
+            header = cells
+        elif header and not set(line) <= set("|-") and len(cells) == len(header):
+            rows[cells[0]] = dict(zip(header[1:], cells[1:]))
+    return rows
 
 
 def cli(args, cwd, env):
@@ -102,7 +124,21 @@ def test_sweep_tracking_and_report(tmp_path):
                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
     assert rep.returncode == 0, rep.stderr
     md = (tmp_path / "reports" / "paper_reproduction.md").read_text()
-    assert "## Table 2" in md and "pass" in md and "quadrotor_psi3" in md
+    assert "## Table 2" in md
+    rows = claim_rows(md)
+    # state counts do not depend on the horizon: they reproduce; H = 2 guarantees do not
+    for exp, name, states in (("quadrotor_psi1", "ψ1", 3501), ("quadrotor_psi2", "ψ2", 7501),
+                              ("quadrotor_psi3", "ψ3", 4401), ("running_example_psi", "ψ", 101)):
+        key = "T2.psi.states" if name == "ψ" else f"T2.psi{name[-1]}.states"
+        assert rows[key] == {"what": f"\\|X̂\\| for {name}", "experiment": exp, "paper": str(states),
+                             "reproduced": str(states), "check": "approx ± 0", "status": "pass"}, rows[key]
+    psi3 = children[children["tags.repro.experiment"] == "quadrotor_psi3"].iloc[0]
+    assert rows["T4.psi3.Pf"]["reproduced"] == f"{psi3['metrics.P_f']:.4g}"
+    assert psi3["metrics.P_f"] < 0.9875 - 0.001 and rows["T4.psi3.Pf"]["status"] == "FAIL"
+    assert rows["T5.psi1.eta1"]["status"] == "not run"           # compare_grid_bound was not swept
+    counts = {k: sum(r["status"] == k for r in rows.values()) for k in ("pass", "FAIL", "not run")}
+    assert f"**{counts['pass']} claims pass, {counts['FAIL']} fail, {counts['not run']} not run**" in md
+    assert f"- **T4.psi3.Pf**" in md                              # listed among the disagreements
     assert (tmp_path / "reports" / "paper_reproduction.html").exists()
     assert (tmp_path / "reports" / "figures" / "quadrotor_psi1_values.png").exists()
 

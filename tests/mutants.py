@@ -1,0 +1,190 @@
+"""Mutation check of the test suite (issue 12): ``make mutants``.
+
+Applies small semantic mutations of ``src/repro``, one at a time, each to a fresh COPY of
+the working tree (``src/`` itself is never touched), runs the fast test files against the
+copy and reports which mutants survive.  A surviving mutant is a change of the mathematics
+that no fast test notices.
+
+    python tests/mutants.py                 # every mutant, stop each run at its first failure
+    python tests/mutants.py --all-failures  # list every failing test per mutant (slower)
+    python tests/mutants.py --only sigma_x1.5 lambda_zero
+    python tests/mutants.py --list
+
+Each mutation is an exact text replacement that must match exactly once; a mutant whose
+text no longer occurs is reported as ``NOT APPLICABLE`` (update it with the code).  The
+copy imports ``repro`` from its own ``src`` (PYTHONPATH first), checked before each run.
+Exit status: 0 when every REQUIRED mutant is killed and the unmutated copy passes, 1 otherwise.
+
+Not collected by pytest (the file name does not start with ``test_``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The fast test files: everything except the command-line, sweep and full-size runs.
+FAST_TESTS = [
+    "tests/test_transition_reference.py", "tests/test_abstraction.py", "tests/test_adversary_table.py",
+    "tests/test_synthesis.py", "tests/test_adversaries_exact.py", "tests/test_validation.py",
+    "tests/test_controller.py", "tests/test_verifier.py", "tests/test_relation.py",
+    "tests/test_grid_bound.py", "tests/test_haesaert.py", "tests/test_storm.py",
+    "tests/test_automata.py", "tests/test_models.py", "tests/test_reduction.py", "tests/test_properties.py",
+]
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    what: str
+    file: str
+    old: str
+    new: str
+    required: bool = True       # a mutation class issue 12 requires the fast tests to kill
+
+
+MUTANTS = [
+    Mutant("mean_drop_Dw", "kernel means: drop D·ŵ", "abstraction.py",
+           "ws = ws + game.D[i, j] * w[:, j]", "ws = ws + 0.0 * w[:, j]"),
+    Mutant("mean_drop_Bu", "kernel means: drop B·û", "abstraction.py",
+           "us = us + game.B[i, j] * u[:, j]", "us = us + 0.0 * u[:, j]"),
+    Mutant("sigma_x1.5", "kernel: σ scaled by 1.5", "abstraction.py",
+           "self.sigma = independent_noise_sigma(self.game.R)",
+           "self.sigma = 1.5 * independent_noise_sigma(self.game.R)"),
+    Mutant("lambda_zero", "synthesis: λ* table zeroed", "synthesis.py",
+           "adversary[k, live_idx] = w_star", "adversary[k, live_idx] = 0"),
+    Mutant("input_lower_flipped", "verifier: lower side of ν ∈ U uses centre + spread", "relation.py",
+           "float(np.min((centre - spread[j]) - lo[j]))", "float(np.min((centre + spread[j]) - lo[j]))"),
+    Mutant("input_upper_flipped", "verifier: upper side of ν ∈ U uses centre − spread", "relation.py",
+           "float(np.min(hi[j] - (centre + spread[j])))", "float(np.min(hi[j] - (centre - spread[j])))"),
+    Mutant("cp_level_function", "Clopper–Pearson default level 99 % → 90 % (clopper_pearson)", "validation.py",
+           "def clopper_pearson(k: int, n: int, level: float = 0.99)",
+           "def clopper_pearson(k: int, n: int, level: float = 0.90)"),
+    Mutant("cp_level_result", "Clopper–Pearson default level 99 % → 90 % (MonteCarloResult.interval)",
+           "validation.py", "def interval(self, level: float = 0.99)", "def interval(self, level: float = 0.90)"),
+    Mutant("gamma2_literal", "verifier γ2: literal radius χ⁻¹ instead of √χ⁻¹", "relation.py",
+           'c = np.sqrt(q) if chi2_radius == "sqrt" else q', "c = q"),
+    Mutant("gamma2_no_radius", "verifier γ2: chi-square radius dropped", "relation.py",
+           "g2 = float(c * np.sqrt(", "g2 = float(1.0 * np.sqrt("),
+    Mutant("slopes_zero_only", "verifier slopes: only b = 0", "relation.py",
+           "slopes = sorted({float(b_lo), float(b_hi), 0.0}) if L is not None or is_nonlinear(game) else [0.0]",
+           "slopes = [0.0]"),
+    Mutant("slopes_drop_lo", "verifier slopes: b_lo dropped", "relation.py",
+           "slopes = sorted({float(b_lo), float(b_hi), 0.0}) if L is not None or is_nonlinear(game) else [0.0]",
+           "slopes = sorted({float(b_hi), 0.0}) if L is not None or is_nonlinear(game) else [0.0]"),
+    # further mutations (not named in the issue)
+    Mutant("mean_drop_Ephi", "kernel means: drop E·φ(F x̂)", "abstraction.py",
+           "xs = xs + game.E[i, 0] * phi", "xs = xs + 0.0 * phi", required=False),
+    Mutant("phi_lower_tail", "φ mass: lower tail dropped", "abstraction.py",
+           "outside = ndtr(a) + ndtr(-b)", "outside = ndtr(-b)", required=False),
+    Mutant("saddle_last_tie", "saddle: last index on ties", "synthesis.py",
+           "if (v < worst) if maximise else (v > worst):", "if (v <= worst) if maximise else (v >= worst):",
+           required=False),
+    Mutant("greedy_nothing", "greedy adversary plays its first candidate", "controller.py",
+           "w[j] = cands[ci, j]", "w[j] = cands[0, j]", required=False),
+    Mutant("worst_case_ignores_table", "worst_case adversary plays ŵ[0]", "controller.py",
+           "w[j] = w_hat[wi, j]", "w[j] = w_hat[0, j]", required=False),
+    Mutant("coupling_without_w", "controller coupling: abstract successor without ŵ", "controller.py",
+           "_drift(xh, uh, wh, Ah, Bh, Eh, Fh, Dh, phicode, xhn)",
+           "_drift(xh, uh, wh * 0.0, Ah, Bh, Eh, Fh, Dh, phicode, xhn)", required=False),
+]
+
+IGNORE = shutil.ignore_patterns(".venv", ".git", "outputs", "multirun", "mlruns", "mlflow.db", ".cache",
+                                ".pytest_cache", ".hypothesis", "build", "dist", "*.egg-info", "reports")
+
+
+def make_copy(dest: Path) -> Path:
+    """The working tree (sources, tests, configs) copied to ``dest``; numba caches kept
+    (copy2 keeps mtimes, so caches of unmutated files stay valid)."""
+    shutil.copytree(ROOT, dest, ignore=IGNORE, copy_function=shutil.copy2)
+    return dest
+
+
+def apply(copy: Path, m: Mutant) -> bool:
+    path = copy / "src" / "repro" / m.file
+    text = path.read_text()
+    if text.count(m.old) != 1:
+        return False
+    path.write_text(text.replace(m.old, m.new))
+    return True
+
+
+def run_tests(copy: Path, files: list[str], first_failure: bool, timeout: float) -> tuple[str, list[str], float]:
+    env = dict(os.environ, PYTHONPATH=str(copy / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               REPRO_CACHE_DIR=str(copy / ".cache"), MLFLOW_TRACKING_URI=f"sqlite:///{copy / 'mlflow.db'}")
+    env.pop("CI", None)
+    where = subprocess.run([sys.executable, "-c", "import repro; print(repro.__file__)"], cwd=copy, env=env,
+                           capture_output=True, text=True, check=True).stdout.strip()
+    if not where.startswith(str(copy)):
+        raise RuntimeError(f"the copy imports repro from {where}, not from {copy}")
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rf", "--no-header", *files]
+    if first_failure:
+        cmd.insert(4, "-x")
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return "timeout", [], time.perf_counter() - t0
+    dt = time.perf_counter() - t0
+    failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", proc.stdout, flags=re.M)
+    status = "pass" if proc.returncode == 0 else ("killed" if failed or proc.returncode == 1 else
+                                                  f"error (exit {proc.returncode})")
+    return status, failed, dt
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", nargs="*", help="names of the mutants to run")
+    ap.add_argument("--all-failures", action="store_true", help="run every fast test per mutant (no -x)")
+    ap.add_argument("--tests", nargs="*", default=FAST_TESTS, help="test files (default: the fast ones)")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per test run")
+    ap.add_argument("--list", action="store_true", help="list the mutants and exit")
+    ap.add_argument("--skip-baseline", action="store_true", help="do not run the unmutated copy first")
+    args = ap.parse_args(argv)
+    if args.list:
+        for m in MUTANTS:
+            print(f"{m.name:26s} {'required' if m.required else 'extra   '}  {m.what}")
+        return 0
+    chosen = [m for m in MUTANTS if not args.only or m.name in args.only]
+    rows = []
+    ok = True
+    with tempfile.TemporaryDirectory(prefix="repro-mutants-") as tmp:
+        if not args.skip_baseline:
+            status, failed, dt = run_tests(make_copy(Path(tmp) / "baseline"), args.tests, True, args.timeout)
+            print(f"unmutated copy: {status} ({dt:.0f} s){'  ' + failed[0] if failed else ''}", flush=True)
+            if status != "pass":
+                print("the unmutated copy fails: fix that first", file=sys.stderr)
+                return 1
+        for m in chosen:
+            copy = make_copy(Path(tmp) / m.name)
+            if not apply(copy, m):
+                status, failed, dt = "NOT APPLICABLE", [], 0.0
+            else:
+                status, failed, dt = run_tests(copy, args.tests, not args.all_failures, args.timeout)
+            shutil.rmtree(copy, ignore_errors=True)
+            verdict = {"killed": "killed", "pass": "SURVIVED"}.get(status, status)
+            if m.required and verdict != "killed":
+                ok = False
+            rows.append((m, verdict, failed, dt))
+            print(f"{m.name:26s} {verdict:9s} {dt:5.0f} s  {failed[0] if failed else ''}", flush=True)
+    print()
+    print("| mutant | class | verdict | killed by |")
+    print("|---|---|---|---|")
+    for m, verdict, failed, _ in rows:
+        shown = ", ".join(f"`{f}`" for f in failed[:4]) + (f" (+{len(failed) - 4})" if len(failed) > 4 else "")
+        print(f"| {m.name} | {m.what}{'' if m.required else ' (extra)'} | {verdict} | {shown or '—'} |")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
