@@ -106,7 +106,7 @@ IGNORE = shutil.ignore_patterns(".venv", ".git", "outputs", "multirun", "mlruns"
 def make_copy(dest: Path) -> Path:
     """The working tree (sources, tests, configs) copied to ``dest``; numba caches kept
     (copy2 keeps mtimes, so caches of unmutated files stay valid)."""
-    shutil.copytree(ROOT, dest, ignore=IGNORE, copy_function=shutil.copy2)
+    shutil.copytree(ROOT, dest, ignore=IGNORE, copy_function=shutil.copy2, symlinks=True)
     return dest
 
 
@@ -127,7 +127,7 @@ def run_tests(copy: Path, files: list[str], first_failure: bool, timeout: float)
                            capture_output=True, text=True, check=True).stdout.strip()
     if not where.startswith(str(copy)):
         raise RuntimeError(f"the copy imports repro from {where}, not from {copy}")
-    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rf", "--no-header", *files]
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfE", "--no-header", *files]
     if first_failure:
         cmd.insert(4, "-x")
     t0 = time.perf_counter()

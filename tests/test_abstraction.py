@@ -60,7 +60,7 @@ def test_rows_are_probability_distributions():
         assert want.max() > 0.05 and want.min() < 0.01          # some rows leave the region, some barely
         np.testing.assert_allclose(T[..., -1], want, atol=1e-13, rtol=0)
         phi = ab.expect(np.zeros((1, ab.grid.size)), np.ones(1))[0]
-        np.testing.assert_allclose(phi, want, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(phi, want, atol=1e-10, rtol=0)      # the fast path may truncate
 
 
 def test_far_outside_mass_goes_to_phi():

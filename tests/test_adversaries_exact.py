@@ -6,9 +6,10 @@ P_e between 0.3 and 0.9, and for each strategy the probability is also computed
 *exactly*, by quadrature over the first noise sample (the pattern of ``exact_two_step``
 in test_validation.py), from the definitions:
 
-* ``worst_case``: w(k) = Ŵ[λ*_k(x̂(k), q(k), û(k))], with λ* the argmax (violation) or
-  argmin (satisfaction) over ŵ of the operator's per-(û, ŵ) value, recomputed by
-  ``reference.py`` (first index on ties), held while x̂ = φ;
+* ``worst_case``: w(k) = Ŵ[λ*_k(x̂(k), q(k), û(k))], with λ* an argmax (violation) or
+  argmin (satisfaction) over ŵ of the operator's per-(û, ŵ) value recomputed by
+  ``reference.py`` (the stored choice where it is optimal, the first optimum where it is
+  not), held while x̂ = φ;
 * ``greedy``: among Ŵ and the vertices of W, the w maximising the one-step probability
   that the output's letter leads to a bad DFA state (F for violation, states that cannot
   reach F for satisfaction), ties to the w whose predicted output is nearest the bad set.
@@ -79,8 +80,14 @@ def exact_probability(g, ab, spec, rel, syn, x0: float, adversary: str) -> float
     acc = dfa.accepting_mask()
     bad = acc if not sat else ~dfa.can_reach_accepting()
     u_hat, w_hat = ab.u_hat[:, 0], ab.w_hat[:, 0]
-    lam = [t.argmin(axis=3) if sat else t.argmax(axis=3)          # reference λ*_k (first index on ties)
-           for t in ref_operator_tables(ref_kernel_of(ab), ab.centers[:, 0], spec, rel.epsilon)[1]]
+    lam = []
+    for k, t in enumerate(ref_operator_tables(ref_kernel_of(ab), ab.centers[:, 0], spec, rel.epsilon)[1]):
+        # λ*_k: an argmin (argmax) of the reference values; the stored choice where it is one
+        # (within 1e-9: near-ties may go either way), else the first reference optimum
+        opt = t.min(axis=3) if sat else t.max(axis=3)
+        stored = syn.adversary[k].astype(int)
+        ok = np.abs(np.take_along_axis(t, stored[..., None], axis=3)[..., 0] - opt) <= 1e-9
+        lam.append(np.where(ok, stored, t.argmin(axis=3) if sat else t.argmax(axis=3)))
     cands = np.unique(np.concatenate([w_hat, g.W.lo, g.W.hi]))
     u0_idx = int(np.argmin(np.abs(u_hat)))
 

@@ -137,7 +137,7 @@ def test_full_size_psi1_rows_are_distributions(compose_config):
     # the φ mass of every mean against 1 − Π_k P{lo_k ≤ μ_k + σ_k ς ≤ hi_k} (scipy.stats.norm at
     # the means written out: tests/reference.py)
     means = ref_means(game, ab.centers, ab.u_hat, ab.w_hat)
-    np.testing.assert_allclose(phi[0], ref_phi_mass(ab.grid, means, ref_sigma(game)), atol=1e-12, rtol=0)
+    np.testing.assert_allclose(phi[0], ref_phi_mass(ab.grid, means, ref_sigma(game)), atol=1e-10, rtol=0)
     inside = ab.expect(np.ones((1, n)), np.zeros(1))
     assert np.all(inside >= -1e-15) and np.all(inside <= 1.0 + 1e-12)
     # some successors do leave the region (the check is not vacuous)

@@ -34,8 +34,11 @@ def test_operator_matches_brute_force(name, make_ab, make_spec, eps, delta, oper
     live_mask = spec.dfa.can_reach_accepting() & ~spec.dfa.accepting_mask()
     # not vacuous: on the live DFA states some values are strictly inside (0, 1)
     assert np.any((V_ref[live_mask] > 1e-3) & (V_ref[live_mask] < 1 - 1e-3)), name
-    np.testing.assert_allclose(res.V, V_ref[:, :-1], atol=1e-12, rtol=0)
-    np.testing.assert_allclose(res.V_phi, V_ref[:, -1], atol=1e-12, rtol=0)
+    # full bands: nothing is truncated, rounding only; partial bands: the fast operator may drop
+    # band tails of ≤ ~1e-12 per row and step
+    tol = 1e-10 if name.startswith("partial") else 1e-12
+    np.testing.assert_allclose(res.V, V_ref[:, :-1], atol=tol, rtol=0)
+    np.testing.assert_allclose(res.V_phi, V_ref[:, -1], atol=tol, rtol=0)
     assert res.policy.shape == (spec.horizon, spec.dfa.n_states, ab.grid.size)
     assert res.adversary.shape == (spec.horizon, spec.dfa.n_states, ab.grid.size, ab.u_hat.shape[0])
     # the input ρ_0 picks attains the reference optimum (ties may pick another input)
@@ -43,7 +46,7 @@ def test_operator_matches_brute_force(name, make_ab, make_spec, eps, delta, oper
             and q not in spec.dfa.accepting]
     for q in live:
         chosen = np.take_along_axis(per_input[q], res.policy[0, q][:, None].astype(int), axis=1)[:, 0]
-        np.testing.assert_allclose(chosen, V_ref[q, :-1], atol=1e-12, rtol=0)
+        np.testing.assert_allclose(chosen, V_ref[q, :-1], atol=tol, rtol=0)
 
 
 #: Cases where the engine returns V = 1 + 2.2e-16 (a row's probabilities sum to 1 + ulp in
