@@ -26,8 +26,14 @@ from hypothesis import settings
 sys.path.insert(0, str(Path(__file__).parent))  # the shared reference systems
 
 ROOT = Path(__file__).resolve().parents[1]
-#: modules some tests import with ``pytest.importorskip``
-OPTIONAL_MODULES = ("stormpy", "dask.distributed")
+
+
+def optional_modules() -> list[str]:
+    """The modules the tests import with ``pytest.importorskip`` (read from the test files)."""
+    found = set()
+    for path in Path(__file__).parent.glob("test_*.py"):
+        found.update(re.findall(r"importorskip\(\s*[\"']([\w.]+)[\"']", path.read_text()))
+    return sorted(found)
 
 settings.register_profile("ci", derandomize=True, database=None)
 
@@ -46,7 +52,7 @@ def missing_test_dependencies() -> list[str]:
             importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             missing.append(name)
-    for mod in OPTIONAL_MODULES:
+    for mod in optional_modules():
         try:
             importlib.import_module(mod)
         except ImportError as exc:

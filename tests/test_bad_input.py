@@ -9,36 +9,52 @@ import sys
 import pytest
 
 PSI3 = ["experiment=quadrotor_psi3", "spec.horizon=2", "validation.n_runs=200"]
+#: case → (arguments, the key the message names in brackets, a phrase of the message)
 BAD = {
-    "non-total DFA": (PSI3 + ["~spec.transitions.q1"], "spec.transitions"),
-    "non-deterministic DFA": (PSI3 + ["spec.transitions.q0.p1=[q0,q1]"], "spec.transitions.q0.p1"),
-    "overlapping labels": (PSI3 + ["spec.labels.p1='[-0.2, 0.2]'"], "spec.labels"),
-    "labels leave outputs uncovered": (PSI3 + ["spec.labels.p4='(0.9, inf)'"], "spec.labels"),
+    "non-total DFA": (PSI3 + ["~spec.transitions.q1"], "spec.transitions",
+                      "the DFA is not total: no transition for [('q1', 'p1')"),
+    "non-deterministic DFA": (PSI3 + ["spec.transitions.q0.p1=[q0,q1]"], "spec.transitions.q0.p1",
+                              "goes to several states ['q0', 'q1']"),
+    "overlapping labels": (PSI3 + ["spec.labels.p1='[-0.2, 0.2]'"], "spec.labels", "letters ['p1', 'p2'] overlap"),
+    "labels leave outputs uncovered": (PSI3 + ["spec.labels.p4='(0.9, inf)'"], "spec.labels",
+                                       "no letter labels the outputs (-inf, -0.8)"),
     "image conditions violated": (["experiment=running_example_psi", "validation.n_runs=200",
-                                   "model.B=[[1.0,0,0],[0,0,0],[0,0,0]]"], "im"),
+                                   "model.B=[[1.0,0,0],[0,0,0],[0,0,0]]"], "reduction.P",
+                                  "image condition im AP ⊆ im P + im B of Remark 4.1 fails"),
     "unstabilisable pair": (PSI3 + ["relation=sdp", "relation.u_prime={lo:[-0.12],hi:[0.12]}",
-                                    "model.B=[[0.0],[0.0]]"], "stabil"),
-    "grid step does not divide region": (PSI3 + ["abstraction.eta=[0.03,0.02]"], "abstraction.eta"),
-    "x0 outside the region": (PSI3 + ["initial.x0=[5.0,5.0]", "initial.x0_hat=null"], "initial.x0"),
-    "x0 related to no abstract state": (PSI3 + ["initial.x0_hat=[0.5,0.3]"], "initial.x0_hat"),
+                                    "model.B=[[0.0],[0.0]]"], "model.B", "is not stabilisable for b′ = 0"),
+    "grid step does not divide region": (PSI3 + ["abstraction.eta=[0.03,0.02]"], "abstraction.eta",
+                                         "step 0.03 does not divide the interval [-0.8, 0.8]"),
+    "x0 outside the region": (PSI3 + ["initial.x0=[5.0,5.0]", "initial.x0_hat=null"], "initial.x0",
+                              "lies outside the region of interest"),
+    "x0 related to no abstract state": (PSI3 + ["initial.x0_hat=[0.5,0.3]"], "initial.x0_hat",
+                                        "x0 is not related to the abstract state"),
     "infeasible relation search": (PSI3 + ["relation=sdp", "relation.u_prime={lo:[-0.24],hi:[0.24]}",
-                                           "relation.eps_range=[0.01,0.02]"], "relation"),
+                                           "relation.eps_range=[0.01,0.02]"], "relation.eps_range",
+                                   "Algorithm 1 found no κ ∈ grid and ε ∈ [0.01, 0.02]"),
     "relation does not verify and cannot be repaired": (PSI3 + ["relation.M=[[0.885,0.2747],[0.2747,0.196]]"],
-                                                         "M_succeq_CtC (-0.275)"),
-    "delta not a probability": (PSI3 + ["relation.delta=1.5"], "relation.delta"),
-    "M not symmetric": (PSI3 + ["relation.M=[[1.7699,0.5494],[0.5,0.392]]"], "relation.M"),
-    "kappa not below 1": (PSI3 + ["relation.kappa=1.5"], "relation.kappa"),
+                                                         "relation", "M_succeq_CtC (-0.275)"),
+    "delta not a probability": (PSI3 + ["relation.delta=1.5"], "relation.delta",
+                                "δ = 1.5 is not a probability in [0, 1)"),
+    "M not symmetric": (PSI3 + ["relation.M=[[1.7699,0.5494],[0.5,0.392]]"], "relation.M",
+                        "M is not symmetric (max |M − Mᵀ| = 0.0494)"),
+    "kappa not below 1": (PSI3 + ["relation.kappa=1.5"], "relation.kappa", "κ = 1.5 is not in [0, 1)"),
     "R_w fails: eps_tilde below the covering radius": (PSI3 + ["abstraction.w.eta=[0.6]", "relation.eps_tilde=0"],
-                                                        "R_w_covering"),
+                                                        "relation", "R_w_covering (-0.3)"),
     "slope bounds do not hold": (["experiment=running_example_psi", "validation.n_runs=200",
-                                  "model.slope_bounds=[0,0.5]"], "model.slope_bounds"),
+                                  "model.slope_bounds=[0,0.5]"], "model.slope_bounds",
+                                 "slope bounds [0, 0.5] do not hold for φ = sin"),
+    # the published relations' configs have no chi2_radius key: it is added (+), not overridden
     "literal chi-square reading beyond its range": (["experiment=running_example_psi", "validation.n_runs=200",
-                                                     "relation.chi2_radius=literal", "relation.delta=0.4"],
-                                                    "relation.chi2_radius"),
-    "unknown Bellman operator": (PSI3 + ["synthesis.operator=optimistic"], "synthesis.operator"),
-    "unknown config key": (PSI3 + ["+model.gain=3"], "model.gain"),
-    "wrong type": (PSI3 + ["validation.n_runs=many"], "validation.n_runs"),
-    "unknown experiment": (["experiment=quadrotor_psi9"], "experiment"),
+                                                     "+relation.chi2_radius=literal", "relation.delta=0.4"],
+                                                    "relation.chi2_radius",
+                                                    "the literal chi-square reading c = χ⁻¹_1(1−δ) = 0.7083 is below"),
+    "unknown Bellman operator": (PSI3 + ["synthesis.operator=optimistic"], "synthesis.operator",
+                                 "unknown Bellman operator 'optimistic'"),
+    "unknown config key": (PSI3 + ["+model.gain=3"], "model.gain", "Key 'gain' not in 'ModelSchema'"),
+    "wrong type": (PSI3 + ["validation.n_runs=many"], "validation.n_runs",
+                   "Value 'many' of type 'str' could not be converted to Integer"),
+    "unknown experiment": (["experiment=quadrotor_psi9"], "config", "Could not find 'experiment/quadrotor_psi9'"),
 }
 
 
@@ -59,12 +75,13 @@ def store(tmp_path_factory):
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_input_is_refused_clearly(case, store):
     root, env, _ = store
-    args, key = BAD[case]
+    args, key, phrase = BAD[case]
     proc = subprocess.run([sys.executable, "-m", "repro", *args, f"hydra.run.dir={root / case.replace(' ', '_').replace(':', '')}"],
                           cwd=root, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
     assert "Traceback" not in proc.stderr
-    assert proc.stderr.startswith("repro: error:") and key in proc.stderr, proc.stderr
+    assert proc.stderr.startswith(f"repro: error: [{key}] "), proc.stderr
+    assert phrase in proc.stderr, proc.stderr
     assert "Fix:" in proc.stderr
 
 

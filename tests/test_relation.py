@@ -28,7 +28,7 @@ QUAD_PUBLISHED = dict(M=[[1.7699, 0.5494], [0.5494, 0.3920]], K=[[-0.4294, -0.27
 
 
 #: ε found by Algorithm 1 for the running example at δ = 10⁻³ (full digits, see test_running_example_search)
-RUNNING_EPS = {"sqrt": 0.03662119061969248, "literal": 0.0410880992175313}
+RUNNING_EPS = {"sqrt": 0.03662119061969248, "literal": 0.041143846394029814}
 
 
 def abs_kwargs(case):

@@ -49,16 +49,12 @@ def test_operator_matches_brute_force(name, make_ab, make_spec, eps, delta, oper
         np.testing.assert_allclose(chosen, V_ref[q, :-1], atol=tol, rtol=0)
 
 
-#: Cases where the engine returns V = 1 + 2.2e-16 (a row's probabilities sum to 1 + ulp in
-#: floating point and nothing clips the value): a probability above 1 is a bug, recorded here.
-ABOVE_ONE = {"partial-2d-sin-sat", "partial-2d-dense-vio"}
-
-
-@pytest.mark.parametrize("name,make_ab,make_spec,eps,delta", [
-    pytest.param(*c, marks=pytest.mark.xfail(strict=True, reason="V = 1 + ulp: values are not clipped to [0, 1]"))
-    if c[0] in ABOVE_ONE else c for c in CASES], ids=[c[0] for c in CASES])
-def test_values_are_probabilities(name, make_ab, make_spec, eps, delta):
-    res = synthesize(make_ab(), make_spec(), eps, delta)
+@pytest.mark.parametrize("operator", ["sound", "paper"])
+@pytest.mark.parametrize("name,make_ab,make_spec,eps,delta", CASES, ids=[c[0] for c in CASES])
+def test_values_are_probabilities(name, make_ab, make_spec, eps, delta, operator):
+    """Exactly in [0, 1]: on the partial-band systems rows sum to 1 + ulp in floating point, and
+    before values were clipped V came out as 1 + 2.2e-16 there."""
+    res = synthesize(make_ab(), make_spec(), eps, delta, operator=operator)
     for arr in (res.V, res.V_phi):
         assert np.all((arr >= 0) & (arr <= 1))
 

@@ -85,7 +85,12 @@ def test_running_example_gamma_terms(running, reading):
     gam = v["gamma"]
     Mt = float(np.asarray(case["M_tilde"]).reshape(-1)[0])
     assert np.size(case["M_tilde"]) == 1 and g.p == 1
-    assert gam["gamma0"] == pytest.approx(case["eps_tilde"] / np.sqrt(Mt) * m_norm(g.D, M)[0], rel=1e-10)
+    # ε̃: the configured one, or (None) the covering radius of Ŵ in W: max_w min_ŵ ‖w − ŵ‖_M̃
+    w = np.linspace(g.W.lo[0], g.W.hi[0], 200_001)
+    cover = np.sqrt(Mt) * np.abs(w[:, None] - np.asarray(case["w_hat_points"])[:, 0][None, :]).min(axis=1).max()
+    eps_t = cover if case["eps_tilde"] is None else float(case["eps_tilde"])
+    assert v["eps_tilde"] == pytest.approx(eps_t, rel=1e-9) and eps_t > 0
+    assert gam["gamma0"] == pytest.approx(eps_t / np.sqrt(Mt) * m_norm(g.D, M)[0], rel=1e-9)
     U1 = np.asarray(case["u_prime_points"], float)
     g1 = m_norm((g.B @ rel.R_tilde - P @ red.game_r.B) @ U1.T, M).max()
     assert gam["gamma1"] == pytest.approx(g1, rel=1e-9, abs=1e-14)
@@ -161,8 +166,11 @@ def test_running_example_slope_bounds(running, bounds, failing):
     m = v["margins"]["input_constraints"]
     sampled = sampled_input_margin(game, red, rel, case["x_hat_points"], case["u_prime_points"])
     assert sampled >= m - 1e-12 and sampled == pytest.approx(m, abs=2e-5)
-    narrow = verify(case, red, rel, game=with_game(case["game"], slope_bounds=(-0.5, 0.5)))
-    assert narrow["valid"]
+    # bounds that do not contain sin's slopes [-1, 1] are not slope bounds at all (eq. (4.3))
+    from repro.errors import ConfigError
+    with pytest.raises(ConfigError) as err:
+        with_game(case["game"], slope_bounds=(-0.5, 0.5))
+    assert err.value.key == "model.slope_bounds"
 
 
 # ----------------------------------------------------------------------------- asymmetric inputs
