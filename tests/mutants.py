@@ -92,12 +92,11 @@ MUTANTS = [
            "if (v < worst) if maximise else (v > worst):", "if (v <= worst) if maximise else (v >= worst):",
            required=False),
     Mutant("greedy_nothing", "greedy adversary plays its first candidate", "controller.py",
-           "w[j] = cands[ci, j]", "w[j] = cands[0, j]", required=False),
+           "w[j] = greedy.cands[ci, j]", "w[j] = greedy.cands[0, j]", required=False),
     Mutant("worst_case_ignores_table", "worst_case adversary plays ŵ[0]", "controller.py",
            "w[j] = w_hat[wi, j]", "w[j] = w_hat[0, j]", required=False),
     Mutant("coupling_without_w", "controller coupling: abstract successor without ŵ", "controller.py",
-           "_drift(xh, uh, wh, Ah, Bh, Eh, Fh, Dh, phicode, xhn)",
-           "_drift(xh, uh, wh * 0.0, Ah, Bh, Eh, Fh, Dh, phicode, xhn)", required=False),
+           "_drift(xh, uh, wh, abstract, xhn)", "_drift(xh, uh, wh * 0.0, abstract, xhn)", required=False),
 ]
 
 IGNORE = shutil.ignore_patterns(".venv", ".git", "outputs", "multirun", "mlruns", "mlflow.db", ".cache",
