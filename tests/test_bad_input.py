@@ -54,7 +54,7 @@ BAD = {
     "unknown config key": (PSI3 + ["+model.gain=3"], "model.gain", "Key 'gain' not in 'ModelSchema'"),
     "wrong type": (PSI3 + ["validation.n_runs=many"], "validation.n_runs",
                    "Value 'many' of type 'str' could not be converted to Integer"),
-    "unknown experiment": (["experiment=quadrotor_psi9"], "config", "Could not find 'experiment/quadrotor_psi9'"),
+    "unknown experiment": (["experiment=quadrotor_psi9"], "experiment", "Could not find 'experiment/quadrotor_psi9'"),
 }
 
 
