@@ -17,30 +17,16 @@ import time
 
 import numpy as np
 
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
-from repro.models import Box, Game
-from repro.relation import Relation
+from repro.config import compose_experiment
+from repro.setup import build_setup
 from repro.synthesis import synthesize
 from repro.validation import monte_carlo
 
 
 def quadrotor_psi1(horizon: int = 1200):
-    dt, g = 0.05, 9.8
-    game = Game(A=[[1, dt], [0, 1]], B=[[dt ** 2 * g / 2], [dt * g]], C=[[1.0, 0.0]],
-                D=[[dt ** 2 / 2], [dt]], E=[[0.0], [0.0]], F=[[0.0, 0.0]], R=0.4 * dt * np.eye(2),
-                U=Box([-0.25], [0.25]), W=Box([-0.6], [0.6]), name="quadrotor")
-    u_all = input_points(Box([-0.25], [0.25]), [0.02], "u")
-    u_hat = u_all[np.abs(u_all[:, 0]) <= 0.12 + 1e-12]
-    ab = Abstraction(game=game, grid=UniformGrid(Box([-0.7, -0.5], [0.7, 0.5]), [0.02, 0.02]),
-                     u_hat=u_hat, w_hat=input_points(game.W, [0.1], "w"), u_hat_all=u_all)
-    spec = Spec.from_config(dict(name="psi1", problem="violation", horizon=horizon, states=["q0", "q1"],
-                                 initial="q0", accepting=["q1"],
-                                 labels={"p1": "[-0.7,0.7]", "p2": "else"}, phi_letter="p2",
-                                 transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
-    rel = Relation(M=np.array([[1.7699, 0.5494], [0.5494, 0.3920]]), K=np.array([[-0.4294, -0.2773]]),
-                   L=None, epsilon=0.2911, delta=0.0, R_tilde=np.array([[1.0]]), source="paper_quadrotor")
-    return game, ab, spec, rel
+    """Game, abstraction, spec and (verified) relation of ``experiment=quadrotor_psi1``."""
+    setup = build_setup(compose_experiment("quadrotor_psi1", [f"spec.horizon={horizon}", "cache.enabled=false"]))
+    return setup.game, setup.abstraction, setup.spec, setup.relation
 
 
 def peak_rss_mib() -> tuple[float, float]:

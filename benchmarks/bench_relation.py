@@ -26,7 +26,7 @@ def run(name: str, delta: float | None = None, solver: str = "CLARABEL", chi2: s
     delta = case["delta"] if delta is None else delta
     t0 = time.perf_counter()
     rel = find_relation(case["game"], case["reduction"], delta=delta, eps_range=RANGES[name], solver=solver,
-                        chi2_radius=chi2, u_prime=case["u_prime"], **{k: case[k] for k in ABS_KEYS})
+                        chi2_reading=chi2, u_prime=case["u_prime"], **{k: case[k] for k in ABS_KEYS})
     wall = time.perf_counter() - t0
     margins = {k: v for k, v in rel.verification["margins"].items() if k != "M_symmetric"}
     return {"system": name, "delta": delta, "epsilon": rel.epsilon, "paper_epsilon": case["paper_epsilon"],
@@ -44,7 +44,7 @@ def main() -> None:
     jobs = [(n, None) for n in ("quadrotor", "running_example", "comparison")]
     if args.deltas:
         jobs += [("running_example", d) for d in (1e-3, 1e-4, 1e-6, 1e-9)]
-    print(f"solver={args.solver} chi2_radius={args.chi2}")
+    print(f"solver={args.solver} chi2_reading={args.chi2}")
     print(f"{'system':<16} {'delta':>7} {'epsilon':>9} {'paper':>7} {'kappa':>7} {'SDPs':>5} "
           f"{'wall[s]':>8} {'sdp[s]':>7} {'min margin':>11} {'valid':>5} {'peak RSS[MiB]':>13}")
     for name, delta in jobs:

@@ -43,7 +43,7 @@ def setup():
     from repro.abstraction import Abstraction, abstraction_from_config
     from repro.automata import Spec
     from repro.models import Box, Game
-    from repro.pipeline import compose_experiment
+    from repro.config import compose_experiment
 
     cfg = compose_experiment("quadrotor_psi3")
     game = Game.from_config(cfg["model"])

@@ -82,6 +82,10 @@ def _private_cache(tmp_path_factory):
 @pytest.fixture
 def compose_config():
     """compose_config(overrides) → the composed DictConfig of ``repro.conf``."""
+    from repro.config import register
+
+    register()
+
     def _compose(overrides: list[str]):
         with initialize_config_module("repro.conf", version_base="1.3"):
             return compose("config", overrides=overrides)

@@ -60,7 +60,7 @@ def test_main_command_writes_the_contract(tmp_path):
     with initialize_config_module("repro.conf", version_base="1.3"):
         cfg = compose("config", overrides=["experiment=quadrotor_psi3", "spec.horizon=3"])
     ab = abstraction_from_config(Game.from_config(cfg.model), cfg.abstraction,
-                                 Box.from_config(cfg.relation.u_prime))
+                                 Box.from_config(cfg.abstraction.u_prime))
     syn = synthesize(ab, Spec.from_config(cfg.spec), res["epsilon"], res["delta"], progress=False)
     vals = np.load(out / "values.npz")
     np.testing.assert_allclose(vals["V"], syn.V.reshape(vals["V"].shape), atol=1e-15, rtol=0)

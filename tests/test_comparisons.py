@@ -13,7 +13,7 @@ import pytest
 
 from repro.comparisons import (GRID_BOUND_COLUMNS, HAESAERT_COLUMNS, experiment_groups,
                                run_compare_grid_bound, run_compare_haesaert)
-from repro.pipeline import run_experiment
+from repro.runner import run as run_experiment
 
 
 def read_csv(path):

@@ -19,7 +19,7 @@ import pytest
 
 from repro.abstraction import abstraction_from_config
 from repro.models import Game
-from repro.pipeline import run_experiment
+from repro.runner import run as run_experiment
 
 from reference import ref_means, ref_phi_mass, ref_row, ref_sigma
 

@@ -17,7 +17,7 @@ import pytest
 from repro.cache import cached
 from repro.errors import ReproError
 from repro.io import EntryError, OutputError, RunOutput, load_entry, manifest_ok, read_run, save_entry
-from repro.pipeline import run_experiment
+from repro.runner import run as run_experiment
 from repro.resources import Budget, ResourceError, Sizes, check_memory, estimate_gib
 from repro.synthesis import SynthesisResult
 

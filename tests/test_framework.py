@@ -15,7 +15,7 @@ from repro.automata import Spec
 from repro.errors import ConfigError
 from repro.models import Game
 from repro.reduction import reduction_from_config
-from repro.schemas import validate
+from repro.config import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "src" / "repro" / "conf"
@@ -138,7 +138,7 @@ def test_sweep_tracking_and_report(tmp_path):
     assert rows["T5.psi1.eta1"]["status"] == "not run"           # compare_grid_bound was not swept
     counts = {k: sum(r["status"] == k for r in rows.values()) for k in ("pass", "FAIL", "not run")}
     assert f"**{counts['pass']} claims pass, {counts['FAIL']} fail, {counts['not run']} not run**" in md
-    assert f"- **T4.psi3.Pf**" in md                              # listed among the disagreements
+    assert "- **T4.psi3.Pf**" in md                              # listed among the disagreements
     assert (tmp_path / "reports" / "paper_reproduction.html").exists()
     assert (tmp_path / "reports" / "figures" / "quadrotor_psi1_values.png").exists()
 
@@ -147,7 +147,7 @@ def test_paper_task_in_miniature(compose_config, tmp_path, monkeypatch):
     """experiment=paper: sub-experiments as child runs, then the report (miniature)."""
     import mlflow
 
-    from repro.pipeline import run_experiment
+    from repro.runner import run as run_experiment
 
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"

@@ -28,7 +28,8 @@ from systems import random_abstraction, tiny_quadrotor
 
 from repro.automata import Spec
 from repro.errors import ConfigError
-from repro.pipeline import compose_experiment, run_experiment
+from repro.config import compose_experiment
+from repro.runner import run as run_experiment
 from repro.synthesis import synthesize
 
 pytest.importorskip("payntbind", reason="test extra missing: paynt (install with pip install -e '.[test]')")

@@ -20,11 +20,12 @@ from repro.baselines.grid_bound import (
     region_lengths_of,
 )
 from repro.errors import DimensionError, GridError, NoiseError
+from repro.testing import quadrotor_game
 
 # ---- the quadrotor of Section 6.1 (model data, not results) ---------------
-DT = 0.05
-A_QUAD = np.array([[1.0, DT], [0.0, 1.0]])
-SIGMA_QUAD = np.array([0.4 * DT, 0.4 * DT])  # R = 0.4 dt I
+QUAD = quadrotor_game()
+A_QUAD = QUAD.A
+SIGMA_QUAD = np.diag(QUAD.R).copy()  # R = 0.4 dt I
 ETA_QUAD = (0.02, 0.02)
 N_INPUTS = 25 * 12  # |U^| * |W^|
 PROPS = {

@@ -21,9 +21,8 @@ from repro.automata import Spec
 from repro.baselines import haesaert_operator
 from repro.baselines.haesaert import effective_values
 from repro.models import Box, Game
-from repro.reduction import reduction_from_config
-from repro.relation import relation_from_config
 from repro.synthesis import synthesize
+from repro.testing import paper_case, paper_config
 
 CONF = Path(__file__).resolve().parents[1] / "src" / "repro" / "conf"
 
@@ -214,11 +213,11 @@ def test_lemma_5_5_random_systems(seed):
 
 @pytest.fixture(scope="module")
 def comparison_system():
-    game = Game.from_config(load("model", "comparison"))
-    rel = relation_from_config(load("relation", "paper_comparison"))
-    red = reduction_from_config(game, load("reduction", "comparison")).with_R_r(rel.R_r)
-    ab = abstraction_from_config(red.game_r, load("abstraction", "comparison"))
-    return ab, Spec.from_config(load("spec", "psi_prime")), rel
+    case, cfg = paper_case("comparison"), paper_config("compare_haesaert")
+    rel = case["relation"]            # the published relation with the experiment's δ = 0.1
+    red = case["reduction"].with_R_r(rel.R_r)
+    ab = abstraction_from_config(red.game_r, cfg["abstraction"])
+    return ab, Spec.from_config(cfg["spec"]), rel
 
 
 def test_corollary_5_6_comparison_system(comparison_system):

@@ -284,11 +284,14 @@ def test_formula_and_explicit_dfa_do_not_mix():
 def test_the_outside_needs_a_letter():
     with pytest.raises(SpecError, match="outside every atom") as err:
         _spec("F goal", atoms={"goal": "[0, 1]", "rest": ["(-inf, 0)", "(1, inf)"]})
-    assert err.value.key == "spec.phi_letter"
-    spec = _spec("F goal", atoms={"goal": "[0, 1]", "rest": ["(-inf, 0)", "(1, inf)"]}, phi_letter="{rest}")
-    assert spec.labelling.letters[spec.phi_letter] == "{rest}"
+    assert err.value.key == "spec.sink_letter"
+    spec = _spec("F goal", atoms={"goal": "[0, 1]", "rest": ["(-inf, 0)", "(1, inf)"]}, sink_letter="{rest}")
+    assert spec.labelling.letters[spec.sink_letter] == "{rest}"
+    assert spec.phi_letter == spec.sink_letter                      # the deprecated name, for one release
+    old = _spec("F goal", atoms={"goal": "[0, 1]", "rest": ["(-inf, 0)", "(1, inf)"]}, phi_letter="{rest}")
+    assert old.sink_letter == spec.sink_letter
     with pytest.raises(SpecError, match="not a letter"):
-        _spec("F goal", phi_letter="{nope}")
+        _spec("F goal", sink_letter="{nope}")
 
 
 # ---------------------------------------------------------------------------

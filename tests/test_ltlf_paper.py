@@ -15,7 +15,8 @@ from omegaconf import OmegaConf
 
 from repro.dfa_ops import equivalence
 from repro.specs import spec_from_config
-from repro.pipeline import build_setup, run_experiment
+from repro.runner import run as run_experiment
+from repro.setup import build_setup
 from repro.synthesis import synthesize
 
 #: spec name → the experiment that uses it, the formula's minimal DFA size, the overrides of the
@@ -44,7 +45,7 @@ def _cfg(compose_config, name: str, formula: bool, extra=()) -> dict:
 def test_formula_is_language_equivalent_to_the_hand_written_dfa(name, compose_config):
     hand_cfg = _cfg(compose_config, name, False)
     form_cfg = _cfg(compose_config, name, True)
-    assert "formula" in form_cfg["spec"] and "formula" not in hand_cfg["spec"]
+    assert form_cfg["spec"].get("formula") and hand_cfg["spec"].get("formula") is None
     q = np.atleast_2d(np.asarray(hand_cfg["model"]["C"], float)).shape[0]
     hand = spec_from_config(hand_cfg["spec"], output_dim=q)
     form = spec_from_config(form_cfg["spec"], output_dim=q)

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from scipy.stats import chi2
 
 from repro.errors import RelationError
@@ -264,7 +263,7 @@ def test_non_stabilisable_refused():
 def _published(name):
     if name == "quadrotor":
         return relation_from_config(QUAD_PUBLISHED)
-    return relation_from_config(yaml.safe_load((CONF / "relation" / f"paper_{name}.yaml").read_text()))
+    return paper_case(name)["relation"]
 
 
 def test_relation_from_config_shapes():
@@ -293,7 +292,7 @@ def test_published_quadrotor(quad):
 def test_published_running_example(running, reading, eps_min, failed):
     rel = _published("running_example")
     red = running["reduction"].with_R_r(rel.R_r)
-    v = verify_relation(running["game"], red, rel, chi2_radius=reading, **abs_kwargs(running))
+    v = verify_relation(running["game"], red, rel, chi2_reading=reading, **abs_kwargs(running))
     assert not v["valid"] and set(v["failed"]) == failed
     assert v["margins"]["M_succeq_CtC"] == pytest.approx(-1.0e-5, abs=1e-6)
     assert v["epsilon_min"] == pytest.approx(eps_min, abs=1e-5)          # literal reading ≈ printed 0.1509
@@ -328,8 +327,8 @@ def test_verifier_scaling_invariance(quad, quad_relation, s):
 def test_running_example_literal_reading(running):
     """The literal radius c = χ⁻¹(1−δ) inflates γ2 by √χ⁻¹ ≈ 3.29 and gives a larger ε."""
     rel = find_relation(running["game"], running["reduction"], delta=1e-3, eps_range=[0.01, 2.0],
-                        chi2_radius="literal", **abs_kwargs(running))
-    assert rel.verification["valid"] and rel.verification["chi2_radius"] == "literal"
+                        chi2_reading="literal", **abs_kwargs(running))
+    assert rel.verification["valid"] and rel.verification["chi2_reading"] == "literal"
     assert rel.epsilon == pytest.approx(RUNNING_EPS["literal"], abs=1e-6)        # pinned, as above
     assert RUNNING_EPS["sqrt"] < rel.epsilon < 0.1509        # larger than the sqrt reading's, below the paper's
     g = rel.search["gamma"]

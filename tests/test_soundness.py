@@ -22,7 +22,9 @@ from repro.automata import Spec
 from repro.controller import RefinedController
 from repro.errors import ConfigError, DimensionError, RelationError
 from repro.models import Box, Game
-from repro.pipeline import build_setup, compose_experiment, empirical_record, run_experiment
+from repro.config import compose_experiment
+from repro.runner import run as run_experiment
+from repro.setup import build_setup, empirical_record
 from repro.reduction import identity_reduction, reduce_game
 from repro.relation import (Relation, chi2_radius, covering_radius, relation_from_config,
                             repair_relation, verify_relation)
@@ -199,7 +201,7 @@ def test_published_relations_are_repaired_minimally(experiment, mode):
 def test_repair_scans_because_validity_is_not_monotone():
     """The comparison system at its printed ε: a shift verifies only in a window of t."""
     st = build_setup(compose_experiment("compare_haesaert", ["tracking=none"]))
-    from repro.pipeline import relation_verify_kwargs
+    from repro.setup import relation_verify_kwargs
     from dataclasses import replace
     kw = relation_verify_kwargs(compose_experiment("compare_haesaert")["relation"], st.abstraction)
     M0 = np.asarray(compose_experiment("compare_haesaert")["relation"]["M"], float)
@@ -338,7 +340,7 @@ def test_literal_chi2_reading_only_where_conservative():
         assert chi2_radius(ok, d, "literal") == pytest.approx(q) and q >= math.sqrt(q)
         with pytest.raises(ConfigError, match="literal") as err:
             chi2_radius(bad, d, "literal")
-        assert err.value.key == "relation.chi2_radius"
+        assert err.value.key == "relation.chi2_reading"
         assert chi2_radius(bad, d, "sqrt") == pytest.approx(math.sqrt(chi2.ppf(1 - bad, d)))
 
 
@@ -349,11 +351,11 @@ def test_cache_key_covers_u_prime(compose_config, tmp_path):
     """Changing Û′ alone must not be served the policy of another Û′ (it indexes the wrong inputs)."""
     base = ["experiment=counterexample_assumption_5_2", "abstraction.u={lo:[-0.15],hi:[0.15],eta:[0.1]}",
             "validation.n_runs=300", "validation.latency_steps=0", "tracking=none", f"cache.dir={tmp_path / 'c'}"]
-    one = base + ["relation.u_prime={lo:[0.0],hi:[0.0]}"]
+    one = base + ["abstraction.u_prime={lo:[0.0],hi:[0.0]}"]
     first = run_experiment(compose_config(one), tmp_path / "a")
     again = run_experiment(compose_config(one), tmp_path / "b")
     assert again["cache_hits"]["synthesis"] and again["guarantee"] == first["guarantee"]
-    wide = run_experiment(compose_config(base + ["relation.u_prime={lo:[-0.1],hi:[0.1]}"]), tmp_path / "c")
+    wide = run_experiment(compose_config(base + ["abstraction.u_prime={lo:[-0.1],hi:[0.1]}"]), tmp_path / "c")
     assert not wide["cache_hits"]["synthesis"]
     assert (first["sizes"]["inputs"], wide["sizes"]["inputs"]) == (1, 3)
     with np.load(tmp_path / "c" / "policy.npz") as p:

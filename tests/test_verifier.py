@@ -82,7 +82,7 @@ def test_running_example_gamma_terms(running, reading):
     """γ0 … γ4 of Definition 4.2 by Cholesky factors, for both chi-square readings of γ2."""
     case, rel, red = running
     g, P, M = case["game"], red.P, rel.M
-    v = verify(case, red, rel, chi2_radius=reading)
+    v = verify(case, red, rel, chi2_reading=reading)
     gam = v["gamma"]
     Mt = float(np.asarray(case["M_tilde"]).reshape(-1)[0])
     assert np.size(case["M_tilde"]) == 1 and g.p == 1

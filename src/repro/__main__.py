@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import sys
 import tempfile
 from pathlib import Path
@@ -31,6 +30,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from .config import composition_error as hydra_error
 from .errors import ConfigError, ReproError
 
 #: Environment variable naming the file where sweep jobs report how they ended (set by :func:`main`).
@@ -68,44 +68,6 @@ def guard_configs(argv: list[str]) -> None:
         _fail(err)
     if allowed:
         print(f"repro: warning: {describe_allowed(allowed)}", file=sys.stderr)
-
-
-_QUOTED_KEY = (r"Could not override '([^']+)'", r"Could not append to config\. '([^']+)'",
-               r"'([^']+)' does not exist", r"Could not find '(?:/?([^']+)/)?[^'/]+'",
-               r"Could not load '(?:/?([^']+)/)?[^'/]+'", r"^(\S+) appears more than once")
-#: OmegaConf's detail lines (the key is named elsewhere in the message).
-_DETAIL = re.compile(r"^\s*(full_key:|object_type=|reference_type=)")
-
-
-def hydra_error(exc: BaseException) -> ConfigError:
-    """Hydra's or OmegaConf's composition error as one paragraph naming the key (hints kept)."""
-    text = str(exc).strip() or type(exc).__name__
-    text = text.split("Config search path:")[0]
-    lines, options = [], []
-    for line in text.splitlines():
-        if line.startswith("\t"):
-            options.append(line.strip())
-            continue
-        if options:
-            lines[-1] += " " + ", ".join(options)
-            options = []
-        if line.strip() and not _DETAIL.match(line):
-            lines.append(line.strip())
-    if options and lines:
-        lines[-1] += " " + ", ".join(options)
-    message = " ".join(lines)
-    key = getattr(exc.__cause__, "full_key", None) or getattr(exc, "full_key", None)
-    for pattern in _QUOTED_KEY:
-        m = re.search(pattern, message)
-        if m and m.group(1) and not key:
-            key = m.group(1).strip("/").replace("/", ".")
-    if not key:
-        m = re.search(r"'([^']+)'", re.sub(r"^In '[^']*':\s*", "", message))
-        key = m.group(1) if m else "overrides"
-    fix = "check the key names and values (python -m repro --help lists the groups)"
-    if "use +" in message:
-        fix = "check the spelling of the key; add a new key with +key=value only where its schema has it"
-    return ConfigError(message, key=str(key), fix=fix)
 
 
 def check_output_dir(path: str | Path, key: str) -> None:
@@ -160,7 +122,7 @@ def precheck(argv: list[str]) -> None:
     from omegaconf.errors import OmegaConfBaseException
 
     from .configguard import hydra_args
-    from .schemas import validate
+    from .config import validate
     from .validation import check_executor
 
     args = hydra_args(argv)
@@ -283,7 +245,7 @@ def _container(cfg: DictConfig) -> tuple[dict, ReproError | None]:
 def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
     """Validate and run one composed experiment inside its MLflow run; returns its results."""
     from .runner import run as run_experiment
-    from .schemas import validate
+    from .config import validate
     from .tracking import Tracker, finish_sweep_parent
 
     plain, problem = _container(cfg)
@@ -338,7 +300,7 @@ def main() -> None:
     """Console entry point (``repro``)."""
     from .configguard import hydra_args
     from .interrupts import Terminated, raise_on_signals
-    from .schemas import register
+    from .config import register
     from .tracking import DRIVER_PID_ENV
 
     argv = sys.argv[1:]

@@ -1490,5 +1490,5 @@ def abstraction_inputs(game: Game, cfg: Mapping, u_prime: Box | None = None
     u_hat = u_all if u_prime is None else u_all[u_prime.contains(u_all, tol=1e-12)]
     if u_hat.shape[0] == 0:
         raise GridError("the restriction Û′ of the relation keeps none of the inputs Û",
-                        key="relation.u_prime", fix="widen relation.u_prime or refine abstraction.u.eta")
+                        key="abstraction.u_prime", fix="widen abstraction.u_prime or refine abstraction.u.eta")
     return grid, u_hat, w_hat, u_all

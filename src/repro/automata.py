@@ -28,6 +28,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .errors import SpecError
+from .schemas import SpecSchema
 
 _INTERVAL = re.compile(r"^\s*([\[\(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\]\)])\s*$")
 #: The product sign between the sides of a box: `x` or `×` between a closing and an opening bracket.
@@ -396,7 +397,7 @@ class DFA:
 
 def check_problem(cfg: Mapping) -> str:
     """``spec.problem``: ``satisfaction`` or ``violation``."""
-    problem = str(cfg.get("problem", "satisfaction"))
+    problem = str(cfg.get("problem", SpecSchema.problem))
     if problem not in ("satisfaction", "violation"):
         raise SpecError(f"unknown problem {problem!r}", key="spec.problem",
                         fix="use 'satisfaction' or 'violation'")
@@ -426,8 +427,9 @@ class Spec:
         H.
     problem
         ``"satisfaction"`` (F = good prefixes) or ``"violation"`` (F = bad prefixes).
-    phi_letter
-        Index of the letter that labels the absorbing state φ.
+    sink_letter
+        Index of the letter that labels the absorbing *sink* state (the outside of the region;
+        φ is the nonlinearity).  ``phi_letter`` is its deprecated alias.
     formula
         The LTLf formula the DFA was translated from (:mod:`repro.ltlf`), if any.
     """
@@ -437,9 +439,14 @@ class Spec:
     labelling: Labelling
     horizon: int
     problem: str
-    phi_letter: int
+    sink_letter: int
     description: str = ""
     formula: str | None = None
+
+    @property
+    def phi_letter(self) -> int:
+        """Deprecated alias of :attr:`sink_letter`."""
+        return self.sink_letter
 
     def neighbourhood(self, y_hat: np.ndarray, eps: float) -> np.ndarray:
         """Q'_ε as a mask of shape ``(n_points, |Q|, |Q|)``: [i, q, q'] = q' ∈ Q'_ε(x̂'_i, q).
@@ -472,7 +479,7 @@ class Spec:
         ----------
         cfg
             The block (``problem``, ``horizon``, ``states``, ``initial``, ``accepting``,
-            ``labels``, ``transitions``, optional ``phi_letter``), or ``atoms`` and an LTLf
+            ``labels``, ``transitions``, optional ``sink_letter``), or ``atoms`` and an LTLf
             ``formula`` instead of the DFA and its labels (:func:`repro.ltlf.spec_from_formula`).
         output_dim
             The number of outputs q of the model (rows of C).  Every region must have q
@@ -499,12 +506,13 @@ class Spec:
         dfa_cfg = dict(cfg)
         dfa_cfg["letters"] = list(labelling.letters)
         dfa = DFA.from_config(dfa_cfg)
-        phi = str(cfg.get("phi_letter", labelling.letters[-1]))
+        given = cfg.get("sink_letter") if cfg.get("sink_letter") is not None else cfg.get("phi_letter")
+        phi = str(given if given is not None else labelling.letters[-1])
         if phi not in labelling.letters:
-            raise SpecError(f"phi_letter {phi!r} is not a letter", key="spec.phi_letter",
+            raise SpecError(f"sink_letter {phi!r} is not a letter", key="spec.sink_letter",
                             fix=f"use one of {list(labelling.letters)}")
         horizon = int(cfg["horizon"])
         if horizon < 1:
             raise SpecError(f"horizon must be at least 1, got {horizon}", key="spec.horizon")
-        return cls(str(cfg.get("name", "spec")), dfa, labelling, horizon, problem,
-                   labelling.letters.index(phi), str(cfg.get("description", "")))
+        return cls(str(cfg.get("name", SpecSchema.name)), dfa, labelling, horizon, problem,
+                   labelling.letters.index(phi), str(cfg.get("description", SpecSchema.description)))

@@ -24,6 +24,7 @@ from typing import Any, Callable, Mapping, TypeVar
 
 from .io import EntryError, entry_files, load_entry, save_entry
 from .locks import file_lock  # noqa: F401 - re-exported: the cache's entry locks
+from .schemas import CacheSchema
 
 T = TypeVar("T")
 VERSION = "3"  # bump when a cached stage changes its meaning
@@ -119,7 +120,7 @@ def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None =
     kind
         The type the entry must hold (a name of :data:`repro.io.CODECS`).
     """
-    if cfg is not None and not cfg.get("enabled", True):
+    if cfg is not None and not cfg.get("enabled", CacheSchema.enabled):
         return compute(), False
     stem = cache_dir(cfg) / stage / key
     hit, value = _load(stem, kind)

@@ -37,9 +37,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ConfigError
-from .game_check import DEFAULT_ATOL, check_game, require_paynt
+from .game_check import check_game, require_paynt
 from .io import RunOutput, json_bytes
 from .setup import Timer, _plain, build_setup, peak_rss_gib
+from .schemas import CheckSchema
 
 
 def _refuse_delta(delta: float) -> None:
@@ -56,8 +57,8 @@ def game_check_record(cfg: Mapping) -> dict[str, Any]:
     require_paynt()
     _refuse_delta(float((cfg.get("relation") or {}).get("delta") or 0.0))
     check_cfg = dict(cfg.get("check") or {})
-    atol = float(check_cfg.get("atol", DEFAULT_ATOL))
-    tolerance = float(check_cfg.get("drop_below", 0.0))
+    atol = float(check_cfg.get("atol", CheckSchema.atol))
+    tolerance = float(check_cfg.get("drop_below", CheckSchema.drop_below))
     timer = Timer()
     # the check compares two solvers of the same operator; it certifies nothing, so the
     # relation's ε is used whether or not the relation verifies on this grid (recorded below)
@@ -113,8 +114,8 @@ def storm_check_record(cfg: Mapping) -> dict[str, Any]:
     from .synthesis import synthesize
 
     check_cfg = dict(cfg.get("check") or {})
-    atol = float(check_cfg.get("atol", DEFAULT_ATOL))
-    tolerance = float(check_cfg.get("drop_below", 0.0))
+    atol = float(check_cfg.get("atol", CheckSchema.atol))
+    tolerance = float(check_cfg.get("drop_below", CheckSchema.drop_below))
     timer = Timer()
     setup = build_setup(cfg, timer=timer, require_verified=False)
     ab, spec = setup.abstraction, setup.spec

@@ -50,6 +50,7 @@ from .io import RunOutput, json_bytes
 from .config import compose_experiment
 from .setup import (Setup, Timer, _plain, build_setup, initial_state, monte_carlo_validation, peak_rss_gib)
 from .relation import Relation
+from .schemas import ValidationSchema, read
 from .synthesis import synthesize
 
 __all__ = ["Setup", "build_setup", "experiment_groups", "run_compare_grid_bound",
@@ -179,7 +180,7 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
     from .baselines.haesaert import effective_values
     nbh = spec.neighbourhood(ab.game.output(centers), rel.epsilon)
     ours_S, _ = effective_values(ours.V, ours.V_phi, nbh, spec.dfa.accepting_mask(),
-                                 np.asarray(spec.dfa.delta[:, spec.phi_letter]))
+                                 np.asarray(spec.dfa.delta[:, spec.sink_letter]))
     min_state_gap = float((ours_S - hs.S_all).min())
 
     record: dict[str, Any] = {
@@ -301,9 +302,9 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
     controllers = set(cmp_cfg.get("controllers", ["psi1", "psi2"]) or [])
     target = float(cmp_cfg.get("target", 1.0))
     h_override = cmp_cfg.get("horizon")
-    do_mc = bool(cmp_cfg.get("monte_carlo", True)) and bool((cfg.get("validation") or {}).get("enabled", True))
+    do_mc = bool(cmp_cfg.get("monte_carlo", True)) and bool((cfg.get("validation") or {}).get("enabled", ValidationSchema.enabled))
     mc_cfg = {"validation": cfg.get("validation") or {}, "executor": cfg.get("executor") or {}}
-    adversary = str(mc_cfg["validation"].get("adversary", "uniform"))
+    adversary = str(mc_cfg["validation"].get("adversary", ValidationSchema.adversary))
 
     rows = []
     for prop, exp_name in props.items():
@@ -333,7 +334,7 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
         "eta": list(map(float, np.asarray(cmp_cfg.get("eta") or [math.nan]))),
         "target": target,
         "monte_carlo": do_mc,
-        "n_runs": int(mc_cfg["validation"].get("n_runs", 100_000)) if do_mc else 0,
+        "n_runs": int(read(ValidationSchema, mc_cfg["validation"], "validation").n_runs) if do_mc else 0,
         "adversary": adversary,
         "grid_controller_refinement": "RefinedController with the paper's relation (K, M, ε) and the "
                                       "DP policy (ε = 0, δ = 0 synthesis on the same abstraction)",

@@ -106,7 +106,7 @@ class Tables(NamedTuple):
     b_lo_closed: np.ndarray
     b_hi_closed: np.ndarray
     b_letter: np.ndarray
-    phi_letter: int
+    sink_letter: int
 
 #: Tolerance of the input-constraint check u ∈ U (absolute, per coordinate).
 INPUT_TOL = 1e-9
@@ -323,7 +323,7 @@ def _track(cell, x, u, w, xn, uh, wh, xh, plant, abstract, tab, mean, vs, xhn): 
 
 @numba.njit(cache=True, inline="always")
 def _letter(y, tab):  # pragma: no cover - compiled
-    return _label(y, tab.b_lo, tab.b_hi, tab.b_lo_closed, tab.b_hi_closed, tab.b_letter, tab.phi_letter)
+    return _label(y, tab.b_lo, tab.b_hi, tab.b_lo_closed, tab.b_hi_closed, tab.b_letter, tab.sink_letter)
 
 
 @numba.njit(cache=True)
@@ -632,7 +632,7 @@ class RefinedController:
                            centers=c(abstraction.centers, dtype=float), u0_idx=self.u0_idx, w0_idx=self.w0_idx,
                            g_lo=c(grid.box.lo), g_hi=c(grid.box.hi), g_eta=c(grid.eta),
                            g_shape=np.asarray(grid.shape, np.int64), b_lo=blo, b_hi=bhi, b_lo_closed=bloc,
-                           b_hi_closed=bhic, b_letter=bletter, phi_letter=int(spec.phi_letter))
+                           b_hi_closed=bhic, b_letter=bletter, sink_letter=int(spec.sink_letter))
         self._tau = np.ascontiguousarray(spec.dfa.delta, np.int64)
         self._accepting = spec.dfa.accepting_mask()
         self.policy = np.ascontiguousarray(synthesis.policy)

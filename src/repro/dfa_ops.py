@@ -209,7 +209,7 @@ def dfa_record(spec: Spec) -> dict[str, Any]:
         "initial": dfa.states[dfa.initial],
         "accepting": [dfa.states[q] for q in sorted(dfa.accepting)],
         "letters": {name: [region_text(r) for r in rs] for name, rs in zip(lab.letters, lab.regions)},
-        "phi_letter": lab.letters[spec.phi_letter],
+        "sink_letter": lab.letters[spec.sink_letter],
         "transitions": {dfa.states[q]: {dfa.letters[a]: dfa.states[int(dfa.delta[q, a])]
                                         for a in range(len(dfa.letters))} for q in range(dfa.n_states)},
         "minimal": is_minimal(dfa),

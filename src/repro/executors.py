@@ -17,6 +17,7 @@ import struct
 from typing import Any, Mapping
 
 from .errors import ConfigError
+from .schemas import ExecutorSchema
 
 #: The Monte Carlo backends (``executor.backend``).
 BACKENDS = ("loky", "threads", "serial", "dask")
@@ -165,14 +166,14 @@ def check_executor(cfg_executor: Mapping | None, connect: bool = True) -> None:
     """
     if not cfg_executor:
         return
-    backend = str(cfg_executor.get("backend", "loky")).lower()
+    backend = str(cfg_executor.get("backend", ExecutorSchema.backend)).lower()
     if backend not in BACKENDS:
         raise ConfigError(f"unknown executor {backend!r}", key="executor.backend",
                           fix=f"use one of {list(BACKENDS)}")
     _int_or_none(cfg_executor.get("n_jobs"), "executor.n_jobs")
     if backend != "dask":
         return
-    _int_or_none(cfg_executor.get("n_workers", 2), "executor.n_workers", minimum=1)
+    _int_or_none(cfg_executor.get("n_workers", ExecutorSchema.n_workers), "executor.n_workers", minimum=1)
     address = cfg_executor.get("address")
     if address is None or str(address).strip() == "":
         return

@@ -16,13 +16,15 @@ import numpy as np
 
 from .abstraction import Abstraction
 from .automata import Spec
+from .config import validate
 from .dfa_ops import dfa_record, to_dot
 from .errors import ConfigError
 from .io import RunOutput, json_bytes, json_default, npz_bytes
-from .setup import (Certificate, InitialState, Setup, Timer, _plain, build_setup, empirical_record, initial_cells,
+from .setup import (Certificate, InitialState, Setup, Timer, build_setup, empirical_record, initial_cells,
                     initial_points, initial_state, memory_gib, monte_carlo_validation, peak_rss_gib,
                     synthesis_stage, unreduced_memory_gib, unreduced_sizes)
 from .synthesis import SynthesisResult
+from .schemas import SynthesisSchema
 
 
 def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
@@ -42,7 +44,7 @@ def run_experiment(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any
     dict
         The content of ``results.json``.
     """
-    cfg = _plain(cfg)
+    cfg = validate(cfg)
     task = str(cfg.get("task") or "synthesis")
     if task != "synthesis":
         return run_task(task, cfg, None if out_dir is None else Path(out_dir))
@@ -67,7 +69,7 @@ def run_synthesis(cfg: Mapping, out_dir: Path | str | None = None) -> dict[str, 
         init = initial_state(x0, x0_hat, game, abstraction, reduction, relation, spec, cert.sound)
     val_cfg = cfg.get("validation") or {}
     mc = None
-    if val_cfg.get("enabled", False):
+    if val_cfg.get("enabled"):
         with timer.stage("validation"):
             mc = monte_carlo_validation(cfg, game, reduction, abstraction, spec, relation, result, init)
     results = results_record(cfg, setup, cert, init, timer)
@@ -79,7 +81,7 @@ def run_synthesis(cfg: Mapping, out_dir: Path | str | None = None) -> dict[str, 
         results["empirical"] = empirical_record(mc, results.get("guarantee"))
     if out_dir is not None:
         write_outputs(Path(out_dir), results, abstraction, spec, result,
-                      save_policy=bool(syn_cfg.get("save_policy", True)),
+                      save_policy=bool(syn_cfg.get("save_policy", SynthesisSchema.save_policy)),
                       V_sound=None if cert.sound is result else cert.sound, mc=mc)
     return results
 

@@ -59,10 +59,11 @@ from .automata import Spec
 from .errors import MissingDependencyError
 from .product import (ExplicitModel, ProductValues, band_transitions, cell_letters, product_game,
                       read_values, to_storm)
+from .schemas import CheckSchema
 from .synthesis import synthesize
 
-#: Agreement required between the engine and the game solver.
-DEFAULT_ATOL = 1e-9
+#: Agreement required between the engine and the game solver (the schema's ``check.atol``).
+DEFAULT_ATOL = CheckSchema.atol
 
 
 def require_paynt() -> str:

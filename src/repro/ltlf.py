@@ -47,6 +47,7 @@ import numpy as np
 from .automata import DFA, Interval, Labelling, Region, Spec, _elementary_pieces, _representative
 from .dfa_ops import extension_violations, is_empty, is_universal, minimise, shortest_words
 from .errors import SpecError
+from .schemas import SpecSchema
 
 # ---------------------------------------------------------------------------
 # syntax
@@ -808,8 +809,8 @@ def spec_from_formula(cfg: Mapping, q: int, problem: str) -> Spec:
     _check_nontrivial(dfa, text, problem, letters)
     _check_closed(dfa, text, problem, formula, letters)
     labelling = Labelling(names, letters.regions, q)
-    return Spec(str(cfg.get("name", "spec")), dfa, labelling, horizon, problem,
-                _phi_letter(cfg, letters), str(cfg.get("description", "")), formula=text)
+    return Spec(str(cfg.get("name", SpecSchema.name)), dfa, labelling, horizon, problem,
+                _sink_letter(cfg, letters), str(cfg.get("description", SpecSchema.description)), formula=text)
 
 
 def _describe(letters: Letters, i: int) -> str:
@@ -854,19 +855,19 @@ def _check_closed(dfa: DFA, text: str, problem: str, formula: Formula, letters: 
         f"accepted prefix stays accepted.", key="spec.problem" if works else "spec.formula", fix=fix)
 
 
-def _phi_letter(cfg: Mapping, letters: Letters) -> int:
+def _sink_letter(cfg: Mapping, letters: Letters) -> int:
     names = letters.names
-    given = cfg.get("phi_letter")
+    given = cfg.get("sink_letter") if cfg.get("sink_letter") is not None else cfg.get("phi_letter")
     if given is not None:
         if str(given) not in names:
-            raise SpecError(f"phi_letter {given!r} is not a letter of the formula", key="spec.phi_letter",
+            raise SpecError(f"sink_letter {given!r} is not a letter of the formula", key="spec.sink_letter",
                             fix=f"use one of {list(names)} (the valuations of the atoms that occur)")
         return names.index(str(given))
     if frozenset() in letters.valuations:
         return letters.valuations.index(frozenset())
     raise SpecError("no output lies outside every atom, so the outside of the region (the absorbing "
-                    "state φ) has no letter of its own", key="spec.phi_letter",
-                    fix=f"bound the atoms, or set spec.phi_letter to one of {list(names)}")
+                    "sink state) has no letter of its own", key="spec.sink_letter",
+                    fix=f"bound the atoms, or set spec.sink_letter to one of {list(names)}")
 
 
 __all__ = [

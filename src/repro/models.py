@@ -16,6 +16,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .errors import ConfigError, DimensionError, ReproError
+from .schemas import ModelSchema
 
 #: The nonlinearities known by name, with their global slope bounds.
 NONLINEARITIES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float, float]] = {
@@ -314,6 +315,6 @@ class Game:
         if bounds is not None and len(bounds) != 2:
             raise ConfigError(f"slope_bounds {list(bounds)} is not a pair [b_lo, b_hi]", key="model.slope_bounds")
         return cls(A=A, B=B, C=C, D=D, E=E, F=F, R=R, U=U, W=W,
-                   nonlinearity=str(cfg.get("nonlinearity", "zero")),
+                   nonlinearity=str(cfg.get("nonlinearity", ModelSchema.nonlinearity)),
                    slope_bounds=None if bounds is None else tuple(bounds),
-                   name=str(cfg.get("name", "game")), c=c)
+                   name=str(cfg.get("name", ModelSchema.name)), c=c)

@@ -70,7 +70,7 @@ def plot_trajectories(result, spec, path, *, dt: float | None = None, title: str
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=150)
     colours = plt.get_cmap("Pastel1").colors
     for i, (name, ivs) in enumerate(_letter_intervals(spec, lo, hi)):
-        if i == spec.phi_letter:
+        if i == spec.sink_letter:
             continue
         for j, (a, b) in enumerate(ivs):
             ax.axhspan(a, b, color=colours[i % len(colours)], alpha=0.6, lw=0,
@@ -108,7 +108,7 @@ def plot_phase(result, spec, path, *, title: str | None = None) -> str:
     fig, ax = plt.subplots(figsize=(5.2, 4.6), dpi=150)
     colours = plt.get_cmap("Pastel1").colors
     for i, (name, regions) in enumerate(zip(spec.labelling.letters, spec.labelling.regions)):
-        if i == spec.phi_letter or i == spec.labelling.rest:
+        if i == spec.sink_letter or i == spec.labelling.rest:
             continue
         for j, reg in enumerate(regions):
             (a0, b0), (a1, b1) = [(max(sd.lo, l[0]), min(sd.hi, l[1])) for sd, l in zip(reg.sides, lim)]

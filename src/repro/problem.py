@@ -32,6 +32,7 @@ from .errors import ConfigError
 from .models import Game
 from .reduction import Reduction, identity_reduction
 from .relation import Relation
+from .schemas import ExecutorSchema, RelationSchema, ValidationSchema, read
 from .synthesis import SynthesisResult
 from .validation import MonteCarloResult
 
@@ -124,7 +125,7 @@ class Problem:
         return cls(game=setup.game, spec=setup.spec, abstraction=setup.abstraction, relation=setup.relation,
                    reduction=setup.reduction, x0=x0, x0_hat=x0_hat, settings=cfg,
                    cache_dir=None if cache_dir is None else Path(cache_dir), repair=setup.repair,
-                   allow_unverified=bool(cfg["relation"].get("allow_unverified", False)), _setup=setup)
+                   allow_unverified=bool(cfg["relation"].get("allow_unverified", RelationSchema.allow_unverified)), _setup=setup)
 
     # ------------------------------------------------------------------ solving
     @property
@@ -245,11 +246,10 @@ class Solution:
             raise ConfigError("simulate needs x0", key="initial.x0")
         check_monte_carlo(int(n_runs), p.spec.horizon, Budget.from_config(p.settings.get("resources")))
         init = self._initial(x0, x0_hat)
-        ex = dict(p.settings.get("executor") or {})
-        val = dict(p.settings.get("validation") or {})
-        opts = dict(block_size=int(val.get("block_size", 1000)), n_samples=int(val.get("n_samples", 100)),
-                    latency_steps=0, executor=str(executor or ex.get("backend", "loky")),
-                    n_jobs=ex.get("n_jobs", -1), n_workers=int(ex.get("n_workers", 2)))
+        ex = read(ExecutorSchema, p.settings.get("executor"), "executor")
+        val = read(ValidationSchema, p.settings.get("validation"), "validation")
+        opts = dict(block_size=int(val.block_size), n_samples=int(val.n_samples), latency_steps=0,
+                    executor=str(executor or ex.backend), n_jobs=ex.n_jobs, n_workers=int(ex.n_workers))
         opts.update(kwargs)
         return monte_carlo(p.game, p.abstraction, p.spec, p.relation, self.result, p.reduction, init.x0, init.cell,
                            n_runs=int(n_runs), adversary=adversary, seed=int(seed), **opts)

@@ -21,13 +21,14 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 from .errors import ConfigError, ReproError
+from .schemas import ResourcesSchema
 
 GIB = 2.0 ** 30
 
 #: Default fraction of the available RAM a run may plan to use.
 MEMORY_FRACTION = 0.7
-#: Default Monte Carlo budget in realisation-steps (n_runs × H).
-MAX_MC_STEPS = 1e10
+#: Default Monte Carlo budget in realisation-steps (n_runs × H): the schema's.
+MAX_MC_STEPS = ResourcesSchema.max_mc_steps
 
 
 class ResourceError(ReproError, ValueError):
@@ -63,7 +64,7 @@ class Budget:
         """From ``resources.max_memory_gib`` (null: 70 % of available RAM) and ``resources.max_mc_steps``."""
         cfg = dict(cfg or {})
         mem = cfg.get("max_memory_gib")
-        steps = cfg.get("max_mc_steps", MAX_MC_STEPS)
+        steps = cfg.get("max_mc_steps", ResourcesSchema.max_mc_steps)
         mem = MEMORY_FRACTION * available_memory_gib() if mem is None else float(mem)
         if not mem > 0:
             raise ConfigError(f"resources.max_memory_gib = {mem} is not positive", key="resources.max_memory_gib")
@@ -126,7 +127,7 @@ def check_memory(sizes: Sizes, budget: Budget, **kw) -> dict[str, float]:
             f"{sizes.inputs} inputs × {sizes.adversary_inputs} adversary inputs, {sizes.dfa_states} DFA states "
             f"and H = {sizes.horizon}, more than resources.max_memory_gib = {budget.max_memory_gib:.3g} GiB",
             key="resources.max_memory_gib",
-            fix="coarsen abstraction.eta, shrink abstraction.region or relation.u_prime, shorten spec.horizon, "
+            fix="coarsen abstraction.eta, shrink abstraction.region or abstraction.u_prime, shorten spec.horizon, "
                 "set synthesis.store_adversary=false, or raise resources.max_memory_gib")
     return est
 

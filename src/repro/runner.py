@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from .config import compose_experiment, plain_config
+from .config import compose_experiment, validate
 from .errors import ConfigError
 from .experiment import TASKS as EXPERIMENT_TASKS
 from .experiment import run_experiment
@@ -20,7 +20,7 @@ TASKS = (*EXPERIMENT_TASKS, "paper")
 
 def run(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
     """Run a composed config: ``task=paper`` here, everything else through :func:`repro.experiment.run_experiment`."""
-    cfg = plain_config(cfg)
+    cfg = validate(cfg)
     if str(cfg.get("task") or "synthesis") == "paper":
         return run_paper(cfg, None if out_dir is None else Path(out_dir))
     return run_experiment(cfg, out_dir)

@@ -1,21 +1,45 @@
-"""Schemas of the config groups (dataclasses registered in Hydra's ConfigStore).
+"""Schemas of the config groups: typed dataclasses, the one home of every config default.
 
-:func:`validate` merges every group of a composed config into its schema
-before any work starts: an unknown key or a value of the wrong type is refused
-with a :class:`~repro.errors.ConfigError` naming the key.  Matrices are typed
-``Any`` here; their shapes are checked by the objects they build.
+Hydra composes each group on top of its schema (registered as ``base_<group>`` by
+:func:`repro.config.register`), so the YAML files hold only what differs from these
+defaults, an unknown key or a wrong type is refused while composing, and
+:func:`repro.config.validate` returns the merged config.  Matrices are typed ``Any`` here;
+their shapes are checked by the objects they build.  This module imports nothing but the
+standard library and :mod:`repro.errors`, so the mathematics takes its defaults from here:
+:func:`read` gives a group's mapping as its dataclass, and a keyword default of the Python API
+is written as the schema's class attribute (``n_runs: int = ValidationSchema.n_runs``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Dict, List, Mapping, Optional
-
-from hydra.core.config_store import ConfigStore
-from omegaconf import OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from typing import Any, Dict, List, Mapping, Optional, TypeVar
 
 from .errors import ConfigError
+
+S = TypeVar("S")
+
+
+def read(schema: type[S], node: Mapping[str, Any] | None, key: str | None = None) -> S:
+    """A group's mapping as its schema dataclass: the given values over the schema's defaults.
+
+    Values are taken as given (their checks belong to the code that reads them); a key the
+    schema does not have is refused, naming ``<key>.<field>``.
+
+    Examples
+    --------
+    >>> read(ValidationSchema, {"n_runs": 200}).block_size
+    1000
+    """
+    names = {f.name for f in dataclasses.fields(schema)}
+    given = dict(node or {})
+    unknown = sorted(set(given) - names)
+    if unknown:
+        where = f"{key}.{unknown[0]}" if key else unknown[0]
+        raise ConfigError(f"unknown key {where!r}", key=where,
+                          fix=f"use one of {sorted(names)} (repro.schemas.{schema.__name__})")
+    return schema(**given)
 
 
 @dataclass
@@ -45,7 +69,7 @@ class ModelSchema:
     nonlinearity: str = "zero"
     slope_bounds: Optional[List[float]] = None
     U: BoxSchema = field(default_factory=BoxSchema)
-    W: Optional[BoxSchema] = None
+    W: Any = None
 
 
 @dataclass
@@ -57,8 +81,8 @@ class ReductionSchema:
     D_r: Any = None
     R_r: Any = None
     c_r: Any = None
-    U_r: Optional[BoxSchema] = None
-    W_r: Optional[BoxSchema] = None
+    U_r: Any = None
+    W_r: Any = None
 
 
 @dataclass
@@ -71,7 +95,8 @@ class SpecSchema:
     initial: str = "q0"
     accepting: List[str] = field(default_factory=list)
     labels: Dict[str, Any] = field(default_factory=dict)
-    phi_letter: Optional[str] = None
+    sink_letter: Optional[str] = None   # the letter of the absorbing state outside the region (null: the last)
+    phi_letter: Optional[str] = None    # deprecated: sink_letter
     transitions: Dict[str, Any] = field(default_factory=dict)
     output_dim: Optional[int] = None   # deprecated: the output dimension is taken from C
     atoms: Dict[str, Any] = field(default_factory=dict)   # with formula: {name: region | [region, …]}
@@ -82,8 +107,9 @@ class SpecSchema:
 class AbstractionSchema:
     region: BoxSchema = field(default_factory=BoxSchema)
     eta: Any = None   # a number (same on every axis) or one per axis
-    u: Optional[InputGridSchema] = None
-    w: Optional[InputGridSchema] = None
+    u: Any = None
+    u_prime: Any = None   # Û′: the abstract inputs the controller may use (null: all of Û)
+    w: Any = None
     truncation_tolerance: Optional[float] = None   # null: the kernel's default (1e-12 dropped per row)
 
 
@@ -98,14 +124,15 @@ class RelationSchema:
     kappa: Optional[float] = None
     R_tilde: Any = None
     R_r: Any = None
-    u_prime: Optional[BoxSchema] = None
+    u_prime: Any = None   # deprecated: abstraction.u_prime
     M_tilde: Any = 1.0
     eps_tilde: Optional[float] = None   # null: the covering radius of Ŵ in W (the smallest valid ε̃)
     allow_unverified: bool = False     # run on with an invalid relation: value_unverified, no guarantee
     eps_range: Optional[List[float]] = None
     eps_tol: float = 1e-3
     solver: Optional[str] = None
-    chi2_radius: str = "sqrt"
+    chi2_reading: str = "sqrt"          # sqrt: c = √χ²⁻¹_d(1−δ) (correct); literal: c = χ²⁻¹_d(1−δ) as printed
+    chi2_radius: Optional[str] = None   # deprecated: chi2_reading
     kappa_grid: Optional[List[float]] = None
     n_kappa: int = 20
     n_refine: int = 10
@@ -174,43 +201,42 @@ class InitialSchema:
     x0_hat: Any = None
 
 
+@dataclass
+class RunSchema:
+    """The top level of a composed config: the groups, and the keys a task reads."""
+
+    name: str = "custom"
+    task: str = "synthesis"
+    model: Any = None
+    reduction: Any = None
+    spec: Any = None
+    abstraction: Any = None
+    relation: Any = None
+    solver: Any = None
+    synthesis: Any = None
+    validation: Any = None
+    executor: Any = None
+    tracking: Any = None
+    initial: InitialSchema = field(default_factory=InitialSchema)
+    cache: CacheSchema = field(default_factory=CacheSchema)
+    resources: ResourcesSchema = field(default_factory=ResourcesSchema)
+    check: CheckSchema = field(default_factory=CheckSchema)
+    comparison: Any = None
+    experiments: Any = None
+    report: Any = None
+    overrides: Any = None
+    unreduced: Any = None
+
+
 GROUPS: dict[str, type] = {
     "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema,
     "abstraction": AbstractionSchema, "relation": RelationSchema, "synthesis": SynthesisSchema,
     "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "resources": ResourcesSchema, "check": CheckSchema,
+    "initial": InitialSchema, "cache": CacheSchema, "solver": SolverSchema, "resources": ResourcesSchema,
+    "check": CheckSchema,
 }
 #: Top-level keys besides the groups (``comparison`` and ``experiments`` belong to tasks).
 TOP_LEVEL = {"name", "task", "hydra", "comparison", "experiments", "report", "overrides", "unreduced"}
-
-
-def register() -> None:
-    """Store the schemas in Hydra's ConfigStore (group ``schema``)."""
-    cs = ConfigStore.instance()
-    for group, schema in GROUPS.items():
-        cs.store(group="schema", name=group, node=schema)
-
-
-def validate(cfg: Any) -> None:
-    """Refuse unknown keys and wrong types, naming the key.
-
-    Raises
-    ------
-    ConfigError
-    """
-    for key in cfg.keys():
-        if key not in GROUPS and key not in TOP_LEVEL:
-            raise ConfigError(f"unknown top-level config key {key!r}", key=str(key),
-                              fix=f"use one of {sorted(set(GROUPS) | TOP_LEVEL - {'hydra'})}")
-    for group, schema in GROUPS.items():
-        node = cfg.get(group) if isinstance(cfg, Mapping) or hasattr(cfg, "get") else None
-        if node is None:
-            continue
-        try:
-            OmegaConf.merge(OmegaConf.structured(schema), node)
-        except OmegaConfBaseException as exc:
-            sub = getattr(exc, "full_key", None) or getattr(exc, "key", None)
-            key = f"{group}.{sub}" if sub else group
-            msg = str(getattr(exc, "msg", exc)).splitlines()[0]
-            raise ConfigError(f"invalid config: {msg}", key=key,
-                              fix=f"see the schema repro.schemas.{schema.__name__}") from None
+#: The groups that are config groups (folders of YAML files under ``conf/``).
+CONFIG_GROUPS = ("model", "reduction", "spec", "abstraction", "relation", "solver", "synthesis", "validation",
+                 "executor", "tracking")

@@ -29,6 +29,7 @@ from .models import Box, Game
 from .reduction import Reduction, reduction_from_config
 from .specs import spec_from_config
 from .relation import Relation, relation_from_config
+from .schemas import ExecutorSchema, RelationSchema, SolverSchema, SynthesisSchema, ValidationSchema, read
 from .synthesis import SynthesisResult, synthesize
 
 GIB = 2.0 ** 30
@@ -178,32 +179,38 @@ def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, 
                 w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
                 M_tilde=cfg.get("M_tilde", 1.0),
                 eps_tilde=None if cfg.get("eps_tilde") is None else float(cfg["eps_tilde"]),
-                chi2_radius=str(cfg.get("chi2_radius", "sqrt")))
+                chi2_reading=str(cfg.get("chi2_reading") or "sqrt"))
+
+
+def input_restriction(cfg: Mapping, game_r: Game) -> Box | None:
+    """Û′ of a run, ``abstraction.u_prime`` (None: all of Û)."""
+    up = (cfg.get("abstraction") or {}).get("u_prime")
+    return None if up is None else Box.from_config(up, "abstraction.u_prime", dim=game_r.m)
 
 
 def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
-                   solver: str | None = None) -> Relation:
+                   solver: str | None = None, u_prime: Box | None = None) -> Relation:
     """The relation of the run: published (``M`` given, not yet verified) or found by Algorithm 1.
 
     ``solver`` is the ``solver`` group's choice; ``relation.solver`` overrides it.
     """
     if cfg.get("M") is not None:
-        return relation_from_config(cfg, game, reduction.game_r.m)
+        return replace(relation_from_config(cfg, game, reduction.game_r.m), u_prime=u_prime)
     if cfg.get("eps_range") is None:
         raise ConfigError("a relation config needs either M (published) or eps_range (Algorithm 1)",
                           key="relation", fix="use relation=paper_* or relation=sdp")
     from .relation import find_relation
     kw = relation_verify_kwargs(cfg, abstraction)
+    rs = read(RelationSchema, cfg, "relation")
     return find_relation(
         game, reduction, eta=kw["eta"], u_prime_points=kw["u_prime_points"],
         w_hat_points=kw["w_hat_points"], x_hat_points=kw["x_hat_points"],
         M_tilde=kw["M_tilde"], eps_tilde=kw["eps_tilde"],
         delta=float(cfg["delta"]), eps_range=list(cfg["eps_range"]),
-        solver=str(cfg.get("solver") or solver or "CLARABEL"), chi2_radius=kw["chi2_radius"],
-        kappa_grid=cfg.get("kappa_grid"), n_kappa=int(cfg.get("n_kappa", 20)),
-        n_refine=int(cfg.get("n_refine", 10)), eps_tol=float(cfg.get("eps_tol", 1e-3)),
-        R_r=cfg.get("R_r", "optimal"),
-        u_prime=None if cfg.get("u_prime") is None else Box.from_config(cfg["u_prime"], "relation.u_prime"))
+        solver=str(rs.solver or solver or SolverSchema.name), chi2_reading=kw["chi2_reading"],
+        kappa_grid=rs.kappa_grid, n_kappa=int(rs.n_kappa), n_refine=int(rs.n_refine), eps_tol=float(rs.eps_tol),
+        R_r="optimal" if rs.R_r is None else rs.R_r,
+        u_prime=u_prime)
 
 
 def is_published(relation: Relation) -> bool:
@@ -250,7 +257,7 @@ def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstractio
             if closest:
                 msg += (f" (closest: M changed by {closest['t']:.3g} with ε raised to {closest['epsilon']:.4g} "
                         "still fails " + ", ".join(f"{k} ({v:.3g})" for k, v in closest["margins"].items()) + ")")
-        if not bool(cfg.get("allow_unverified", False)):
+        if not bool(cfg.get("allow_unverified", RelationSchema.allow_unverified)):
             raise RelationError(msg + "; no guarantee can be given", key="relation",
                                 fix="fix the relation (or use relation=sdp); relation.allow_unverified=true "
                                     "runs anyway and reports value_unverified instead of a guarantee")
@@ -326,14 +333,13 @@ def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool
         reduction = reduction_from_config(game, cfg.get("reduction"))
         spec = spec_from_config(cfg["spec"], output_dim=game.q)
     rel_cfg = cfg["relation"]
-    u_prime = None if rel_cfg.get("u_prime") is None else \
-        Box.from_config(rel_cfg["u_prime"], "relation.u_prime", dim=reduction.game_r.m)
+    u_prime = input_restriction(cfg, reduction.game_r)
     check_before_work(cfg, game, reduction, spec, u_prime)
     hits: dict[str, bool] = {}
     with timer.stage("relation"):
         candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
         if rel_cfg.get("M") is not None:
-            relation = build_relation(rel_cfg, game, reduction, candidate)
+            relation = build_relation(rel_cfg, game, reduction, candidate, u_prime=u_prime)
         else:  # Algorithm 1: cached by the content of everything it reads
             search = {k: v for k, v in rel_cfg.items() if k not in ("allow_unverified",)}
             key = content_key("relation", fingerprint(game), fingerprint(reduction),
@@ -341,7 +347,7 @@ def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool
                               cfg.get("solver"))
             solver = (cfg.get("solver") or {}).get("name")
             relation, hits["relation"] = cached(
-                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver),
+                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver, u_prime),
                 dict(cfg.get("cache") or {}), kind="Relation")
         if relation.R_r is not None:
             reduction = reduction.with_R_r(relation.R_r)
@@ -365,18 +371,18 @@ def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec
     from .resources import Budget, check_memory, check_monte_carlo
     from .validation import check_settings
 
-    syn_cfg = cfg.get("synthesis") or {}
     val_cfg = cfg.get("validation") or {}
-    mc = bool(val_cfg.get("enabled", False)) and str(cfg.get("task") or "synthesis") != "game_check"
-    store = bool(syn_cfg.get("store_adversary", True))
+    mc = bool(val_cfg.get("enabled")) and str(cfg.get("task") or "synthesis") != "game_check"
+    store = read(SynthesisSchema, cfg.get("synthesis"), "synthesis").store_adversary
     if mc:
         check_settings(val_cfg, cfg.get("executor") or {}, game, spec, store_adversary=store)
+    val = read(ValidationSchema, val_cfg, "validation")
     budget = Budget.from_config(cfg.get("resources"))
     grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)
     check_memory(run_sizes(reduction.game_r, grid, u_hat, w_hat, spec, game), budget, store_adversary=store,
-                 block_size=int(val_cfg.get("block_size", 1000)), with_monte_carlo=mc)
+                 block_size=int(val.block_size), with_monte_carlo=mc)
     if mc:
-        check_monte_carlo(int(val_cfg.get("n_runs", 100_000)), spec.horizon, budget)
+        check_monte_carlo(int(val.n_runs), spec.horizon, budget)
 
 
 def run_sizes(game_r: Game, grid, u_hat: np.ndarray, w_hat: np.ndarray, spec: Spec, game: Game):
@@ -396,11 +402,11 @@ def check_abstraction_memory(abstraction: Abstraction, spec: Spec, cfg: Mapping,
     """The memory check of :func:`check_before_work` for an abstraction that is already built."""
     from .resources import Budget, check_memory
 
-    store = bool((cfg.get("synthesis") or {}).get("store_adversary", True))
+    store = read(SynthesisSchema, cfg.get("synthesis"), "synthesis").store_adversary
     sizes = run_sizes(abstraction.game, abstraction.grid, abstraction.u_hat, abstraction.w_hat, spec,
                       game or abstraction.game)
     check_memory(sizes, Budget.from_config(cfg.get("resources")), store_adversary=store,
-                 block_size=int((cfg.get("validation") or {}).get("block_size", 1000)),
+                 block_size=int(read(ValidationSchema, cfg.get("validation"), "validation").block_size),
                  with_monte_carlo=with_monte_carlo)
 
 
@@ -453,8 +459,8 @@ def synthesis_stage(setup: Setup, syn_cfg: Mapping, cache_cfg: Mapping,
     from .cache import fingerprint
     from .synthesis import check_operator
 
-    operator = check_operator(str(syn_cfg.get("operator", "sound")))
-    store = bool(syn_cfg.get("store_adversary", True))
+    operator = check_operator(str(syn_cfg.get("operator", SynthesisSchema.operator)))
+    store = bool(syn_cfg.get("store_adversary", SynthesisSchema.store_adversary))
     ab, spec, rel = setup.abstraction, setup.spec, setup.relation
     hits = {} if hits is None else hits
     base = (fingerprint(ab), fingerprint(spec), float(rel.epsilon), float(rel.delta))
@@ -496,14 +502,12 @@ def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstr
     """Monte Carlo validation of the refined controller (``validation`` and ``executor`` groups)."""
     from .validation import monte_carlo
 
-    val = cfg.get("validation") or {}
-    ex = cfg.get("executor") or {}
+    val = read(ValidationSchema, cfg.get("validation"), "validation")
+    ex = read(ExecutorSchema, cfg.get("executor"), "executor")
     return monte_carlo(
         game, abstraction, spec, relation, result, reduction, init.x0, init.cell,
-        n_runs=int(val.get("n_runs", 100_000)), adversary=str(val.get("adversary", "uniform")),
-        seed=int(val.get("seed", 0)), executor=str(ex.get("backend", "loky")),
-        n_jobs=ex.get("n_jobs", -1), chunk_size=val.get("chunk_size"), address=ex.get("address"),
-        block_size=int(val.get("block_size", 1000)), n_samples=int(val.get("n_samples", 100)),
-        n_workers=int(ex.get("n_workers", 2)), latency_steps=int(val.get("latency_steps", 1000)))
+        n_runs=int(val.n_runs), adversary=str(val.adversary), seed=int(val.seed), executor=str(ex.backend),
+        n_jobs=ex.n_jobs, chunk_size=val.chunk_size, address=ex.address, block_size=int(val.block_size),
+        n_samples=int(val.n_samples), n_workers=int(ex.n_workers), latency_steps=int(val.latency_steps))
 
 

@@ -236,7 +236,7 @@ class Tracker:
                  nested: bool = False):
         tcfg = dict(cfg.get("tracking") or {})
         self.nested = nested
-        self.enabled = bool(tcfg.get("enabled", False))
+        self.enabled = bool(tcfg.get("enabled"))
         self.cfg, self.run_dir, self.sweep_dir = cfg, Path(run_dir), sweep_dir
         self.tcfg = tcfg
         self.run_id: str | None = None

@@ -36,12 +36,13 @@ from scipy.stats import beta
 from .controller import ADVERSARY_CODES, BlockSimulator, RefinedController
 from .errors import ConfigError, InitialStateError
 from .executors import check_executor
+from .schemas import ExecutorSchema, ValidationSchema, read
 
-#: Default number of realisations per stream block.
-BLOCK_SIZE = 1000
+#: Default number of realisations per stream block (the schema's).
+BLOCK_SIZE = ValidationSchema.block_size
 
-#: Number of sample trajectories kept for plots.
-N_SAMPLES = 100
+#: Number of sample trajectories kept for plots (the schema's).
+N_SAMPLES = ValidationSchema.n_samples
 
 #: The keys of :meth:`MonteCarloResult.summary` (a public contract: results.json ``empirical``).
 SUMMARY_KEYS = ("p", "ci_low", "ci_high", "n_runs", "adversary", "breaches_per_step",
@@ -66,14 +67,15 @@ def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adver
             raise ConfigError(f"{key} = {value!r} must be an integer ≥ {least}", key=key)
         return number
 
-    integer("validation.n_runs", val_cfg.get("n_runs", 100_000), 1)
-    integer("validation.block_size", val_cfg.get("block_size", BLOCK_SIZE), 1)
-    integer("validation.n_samples", val_cfg.get("n_samples", N_SAMPLES), 0)
-    integer("validation.latency_steps", val_cfg.get("latency_steps", 1000), 0)
-    integer("validation.seed", val_cfg.get("seed", 0), 0)
-    if val_cfg.get("chunk_size") is not None:
-        integer("validation.chunk_size", val_cfg["chunk_size"], 1)
-    adversary = str(val_cfg.get("adversary", "uniform"))
+    val = read(ValidationSchema, val_cfg, "validation")
+    integer("validation.n_runs", val.n_runs, 1)
+    integer("validation.block_size", val.block_size, 1)
+    integer("validation.n_samples", val.n_samples, 0)
+    integer("validation.latency_steps", val.latency_steps, 0)
+    integer("validation.seed", val.seed, 0)
+    if val.chunk_size is not None:
+        integer("validation.chunk_size", val.chunk_size, 1)
+    adversary = str(val.adversary)
     if adversary not in ADVERSARY_CODES:
         raise ConfigError(f"unknown adversary {adversary!r}", key="validation.adversary",
                           fix=f"use one of {sorted(set(ADVERSARY_CODES) - {'none'})}")
@@ -386,11 +388,12 @@ def measure_latency(controller: RefinedController, x0, cell0: int, *, steps: int
 
 
 def monte_carlo(game, abstraction, spec, relation, synthesis, reduction_like=None, x0=None,
-                x0_hat_cell: int | None = None, *, n_runs: int = 100_000, adversary: str = "uniform",
-                seed: int = 0, executor: str = "loky", n_jobs: int | None = -1,
+                x0_hat_cell: int | None = None, *, n_runs: int = ValidationSchema.n_runs,
+                adversary: str = ValidationSchema.adversary, seed: int = ValidationSchema.seed,
+                executor: str = ExecutorSchema.backend, n_jobs: int | None = ExecutorSchema.n_jobs,
                 chunk_size: int | None = None, address: str | None = None, client=None,
                 block_size: int = BLOCK_SIZE, n_samples: int = N_SAMPLES,
-                n_workers: int = 2, latency_steps: int = 1000,
+                n_workers: int = ExecutorSchema.n_workers, latency_steps: int = ValidationSchema.latency_steps,
                 controller: RefinedController | None = None) -> MonteCarloResult:
     """Estimate the probability that C̃_ρ enforces the property on the concrete game.
 

@@ -9,10 +9,11 @@ defaults:
   - override /relation: sdp          # let Algorithm 1 find the relation
 
 name: lane_keeping
+abstraction:
+  u_prime: {lo: [-0.2], hi: [0.2]}   # Û′: leave the interface K(x − x̂) room inside U = [-1, 1]
 relation:
   delta: 0.0
   eps_range: [0.02, 2.0]
-  u_prime: {lo: [-0.2], hi: [0.2]}   # leave the interface K(x − x̂) room inside U = [-1, 1]
 initial:
   x0: [0.1, 0.0]
   x0_hat: null

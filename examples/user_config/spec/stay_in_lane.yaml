@@ -8,7 +8,7 @@ accepting: [out]
 labels:
   lane: "[-0.5, 0.5]"
   outside: else
-phi_letter: outside
+sink_letter: outside
 transitions:
   ok: {lane: ok, outside: out}
   out: out

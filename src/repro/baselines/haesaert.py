@@ -24,7 +24,7 @@ Conventions (the same as ours, so that only the operator differs)
   evaluated on V_H.  This is a fixed horizon H, not the iteration to
   convergence of the public implementations (SySCoRe).
 * **φ** (the absorbing state for leaving the region) carries the letter
-  ``spec.phi_letter`` and moves to φ with probability one.  The mass
+  ``spec.sink_letter`` and moves to φ with probability one.  The mass
   T̂(φ|x̂,û) is weighted with W_k(φ, τ(q, L(φ))) — as in our operator, φ's
   letter is exact (no ε-neighbourhood: it has no output) — and
   V_{k+1}(φ, q) = L(W_k(φ, τ(q, L(φ))) − δ).
@@ -143,7 +143,7 @@ def haesaert_operator(abstraction: Abstraction, spec: Spec, epsilon: float, delt
     y_hat = abstraction.game.output(abstraction.centers)
     nbh = spec.neighbourhood(y_hat, epsilon)
     accepting = dfa.accepting_mask()
-    phi_next = np.asarray(dfa.delta[:, spec.phi_letter])
+    phi_next = np.asarray(dfa.delta[:, spec.sink_letter])
     if policy is not None:
         policy = np.asarray(policy)
         if policy.shape != (H, nq, n_x):

@@ -1,5 +1,6 @@
 # Top-level config of `python -m repro`. Pick an experiment: experiment=quadrotor_psi3.
 defaults:
+  - base_config        # the schema of the top level (repro.schemas.RunSchema): the groups' own bases
   - model: quadrotor
   - reduction: identity
   - spec: psi3
@@ -14,17 +15,10 @@ defaults:
   - experiment: null
   - override hydra/launcher: joblib   # sweeps (-m) run in parallel
 
-name: custom      # experiments set their own name
-task: synthesis   # or game_check (paynt cross-check, δ = 0); comparisons and paper set their own
-check:            # task=game_check
-  drop_below: 0.0 # drop transition entries below this; their mass counts as failure
-  atol: 1.0e-9    # agreement required between the game solver and the engine
-cache:
-  enabled: true     # relation search and synthesis are cached by content
-  dir: null         # null: $REPRO_CACHE_DIR or ./.cache/repro
-resources:
-  max_memory_gib: null   # a run whose estimated memory exceeds this is refused before it allocates; null: 70 % of available RAM
-  max_mc_steps: 1.0e10   # Monte Carlo budget in realisation-steps (validation.n_runs × H); about 40 min per 1e10 on 2 cores
+# Top-level keys and their defaults are in repro.schemas.RunSchema: name, task (synthesis,
+# game_check, storm_check; comparisons and paper set their own), check (drop_below, atol), cache
+# (enabled, dir: $REPRO_CACHE_DIR or ./.cache/repro), resources (max_memory_gib: 70 % of the
+# available RAM, max_mc_steps: 1e10).
 initial:
   x0: [-0.48, 0.45]
   x0_hat: null      # pin the abstract initial state (a point in its cell); null = Π_x((PᵀMP)⁻¹PᵀM x0)

@@ -98,7 +98,7 @@ def input_constraint_alphas(game: Game, reduction, R_tilde: np.ndarray, x_hat_po
         raise RelationError(
             f"the input constraint set (4.20) is infeasible: b̃ has entries ≤ 0 at rows {bad} "
             f"(b̃ = {np.round(b, 6).tolist()}); Qx̂ + R̃û + Gφ(FPx̂) leaves U for some (x̂, û)",
-            key="relation.u_prime", fix="shrink Û′ or the region of interest, or enlarge U")
+            key="abstraction.u_prime", fix="shrink Û′ or the region of interest, or enlarge U")
     A, b = remove_redundant(A, b)
     return A / b[:, None]
 

@@ -34,7 +34,7 @@ def chi2_radius(delta: float, d: int, reading: str = "sqrt") -> float:
     inf
     """
     if reading not in CHI2_READINGS:
-        raise ConfigError(f"unknown chi-square reading {reading!r}", key="relation.chi2_radius",
+        raise ConfigError(f"unknown chi-square reading {reading!r}", key="relation.chi2_reading",
                           fix=f"use one of {CHI2_READINGS}")
     if not 0.0 <= delta < 1.0:
         raise ConfigError(f"δ = {delta} is not in [0, 1)", key="relation.delta")
@@ -45,7 +45,7 @@ def chi2_radius(delta: float, d: int, reading: str = "sqrt") -> float:
         raise ConfigError(
             f"the literal chi-square reading c = χ⁻¹_{d}(1−δ) = {q:.4g} is below the correct radius "
             f"√χ⁻¹_{d}(1−δ) = {np.sqrt(q):.4g} for δ = {delta}: it would under-state γ2",
-            key="relation.chi2_radius", fix="use relation.chi2_radius=sqrt (the correct radius)")
+            key="relation.chi2_reading", fix="use relation.chi2_reading=sqrt (the correct radius)")
     return float(np.sqrt(q)) if reading == "sqrt" else q
 
 

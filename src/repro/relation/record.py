@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import ConfigError, DimensionError, RelationError
 from ..models import Box, Game
+from ..schemas import RelationSchema
 
 
 @dataclass(frozen=True)
@@ -145,7 +146,7 @@ def relation_from_config(cfg: Mapping, game: Game | None = None, m_hat: int | No
     Rt = None if cfg.get("R_tilde") is None else matrix("R_tilde", K.shape[0], m_hat)
     try:
         eps = float(cfg["epsilon"])
-        delta = float(cfg.get("delta", 0.0) if cfg.get("delta") is not None else 0.0)
+        delta = float(cfg.get("delta", RelationSchema.delta) if cfg.get("delta") is not None else 0.0)
         kappa = None if cfg.get("kappa") is None else float(cfg["kappa"])
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"epsilon, delta and kappa must be numbers: {exc}", key="relation") from None
@@ -154,4 +155,4 @@ def relation_from_config(cfg: Mapping, game: Game | None = None, m_hat: int | No
     R_r = None if cfg.get("R_r") is None else matrix("R_r", None, None)
     return Relation(M=M, K=K, L=L, epsilon=eps, delta=delta, kappa=kappa,
                     R_tilde=Rt, u_prime=None if up is None else Box.from_config(up, "relation.u_prime"),
-                    source=str(cfg.get("source", "config")), R_r=R_r)
+                    source=str(cfg.get("source", RelationSchema.source)), R_r=R_r)

@@ -127,7 +127,7 @@ def _choose_R_r(reduction, M: np.ndarray, game: Game, rule) -> np.ndarray:
 
 def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x_hat_points,
                   M_tilde=1.0, eps_tilde: float | None = None, delta: float, eps_range: Sequence[float],
-                  solver: str = "CLARABEL", chi2_radius: str = "sqrt",
+                  solver: str = "CLARABEL", chi2_reading: str = "sqrt",
                   kappa_grid: Sequence[float] | None = None, n_kappa: int = 20, n_refine: int = 10,
                   eps_tol: float = 1e-3, R_tilde: np.ndarray | None = None,
                   R_r: str | np.ndarray = "optimal", u_prime: Box | None = None,
@@ -158,7 +158,7 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
         δ and [ε_min, ε_max].
     solver
         ``"CLARABEL"`` or ``"SCS"``.
-    chi2_radius
+    chi2_reading
         ``"sqrt"`` (correct) or ``"literal"`` reading of the radius in γ2.
     R_tilde
         Interface input map; default (BᵀB)⁻¹BᵀPB̂_r (Remark 4.3).
@@ -208,7 +208,7 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
     alphas = input_constraint_alphas(game, reduction, Rt, x_hat_points, u_prime_points)
     eps_tilde = effective_eps_tilde(eps_tilde, game.W, w_hat_points, M_tilde)
     gkw = dict(R_tilde=Rt, eta=eta, u_prime_points=u_prime_points, w_hat_points=w_hat_points,
-               M_tilde=M_tilde, eps_tilde=eps_tilde, delta=delta, chi2_reading=chi2_radius)
+               M_tilde=M_tilde, eps_tilde=eps_tilde, delta=delta, chi2_reading=chi2_reading)
     # γ2 = ∞ cannot be repaired by any M: refuse early
     probe = gamma_terms(game, reduction, np.eye(game.s), R_r=_choose_R_r(reduction, np.eye(game.s), game, R_r), **gkw)
     if not np.isfinite(probe["gamma2"]):
@@ -275,7 +275,7 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
     red = reduction if reduction.is_identity else reduction.with_R_r(best["R_r"])
     ver = verify_relation(game, red, rel, eta=eta, u_prime_points=u_prime_points, w_hat_points=w_hat_points,
                           x_hat_points=x_hat_points, M_tilde=M_tilde, eps_tilde=eps_tilde,
-                          chi2_radius=chi2_radius)
+                          chi2_reading=chi2_reading)
     if not ver["valid"]:
         raise RelationError(f"the relation found by the SDP fails verification: {ver['failed']}",
                             key="relation.solver", fix="try the other solver or a finer κ grid")
@@ -283,6 +283,6 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
               "kappa_grid": grid.tolist(), "kappa_refined": refined, "sdp_kappa": best["sdp_kappa"],
               "sdp_epsilon": best["sdp_epsilon"], "kappa_min": best["kappa_min"],
               "gamma": best["gamma"], "eps_input": best["eps_input"], "solver": sdp.solver,
-              "chi2_radius": chi2_radius, "eps_range": [eps_min, eps_max],
+              "chi2_reading": chi2_reading, "eps_range": [eps_min, eps_max],
               "below_eps_min": bool(best["epsilon"] < eps_min), "log": log}
     return replace(rel, verification=ver, search=search)

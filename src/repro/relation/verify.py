@@ -25,7 +25,7 @@ def _is_nonlinear(game: Game) -> bool:
 
 def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_points, w_hat_points,
                     x_hat_points, M_tilde=1.0, eps_tilde: float | None = None,
-                    chi2_radius: str = "sqrt") -> dict[str, Any]:
+                    chi2_reading: str = "sqrt") -> dict[str, Any]:
     """Check every condition of Theorems 4.3 and 4.5 and of R_w numerically, at zero tolerance.
 
     Computed by routes independent of the search: generalized eigenvalues for
@@ -108,7 +108,7 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     V1 = (game.B @ Rt - P @ reduction.game_r.B) @ U1.T
     g1 = float(np.sqrt(max(0.0, np.max(np.sum(V1 * (M @ V1), axis=0), initial=0.0))))
     Rres = game.R - P @ reduction.game_r.R
-    c = _chi2_radius(relation.delta, game.d, chi2_radius)
+    c = _chi2_radius(relation.delta, game.d, chi2_reading)
     if np.isinf(c):
         g2 = 0.0 if np.all(Rres == 0) else float("inf")
     else:
@@ -146,6 +146,6 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     failed = [k for k, v in margins.items() if not v >= 0]
     eps_min = gt / (1.0 - np.sqrt(max(kap_b.values()))) if max(kap_b.values()) < 1 else np.inf
     out.update(valid=not failed, failed=failed, kappa_used=kappa, kappa_min=max(kap_b.values()),
-               gamma=gam, epsilon_min=float(eps_min), chi2_radius=chi2_radius, eps_tilde=eps_t,
+               gamma=gam, epsilon_min=float(eps_min), chi2_reading=chi2_reading, eps_tilde=eps_t,
                w_covering_radius=radius)
     return out

@@ -1,4 +1,8 @@
 # Table 2, ψ2: X_rs = [-1,1]×[-0.75,0.75], cells (0.02, 0.02); Û step 0.02 on [-0.25,0.25]; Ŵ step 0.1.
+defaults:
+  - base_abstraction
+  - _self_
+
 region: {lo: [-1.0, -0.75], hi: [1.0, 0.75]}
 eta: [0.02, 0.02]
 u: {lo: [-0.25], hi: [0.25], eta: [0.02]}

@@ -1,3 +1,4 @@
 # Monte Carlo chunks on this machine through joblib's loky process pool.
-backend: loky
-n_jobs: -1
+defaults:
+  - base_executor
+  - _self_

@@ -12,6 +12,8 @@ defaults:
 name: compare_haesaert
 task: compare_haesaert
 
+abstraction:
+  u_prime: {lo: [-3.0], hi: [3.0]}
 relation:
   delta: 0.1               # the paper's δ (also used by relation=sdp)
   eps_range: [0.05, 1.0]   # Algorithm 1's search range (relation=sdp); ignored by the published relation

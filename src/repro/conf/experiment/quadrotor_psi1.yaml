@@ -9,6 +9,12 @@ defaults:
 
 name: quadrotor_psi1
 
+abstraction:
+  u_prime: {lo: [-0.12], hi: [0.12]}   # Û′ of the paper's relation: 13 of the 25 inputs
+relation:
+  delta: 0.0
+  eps_range: [0.05, 0.4]               # Algorithm 1's range (relation=sdp), as Section 6.2 states it
+
 initial:
   x0: [0.2, 0.2]
   # x0 lies on cell boundaries; the paper's values come from this cell (shared/NOTES.md).

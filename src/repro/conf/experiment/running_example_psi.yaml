@@ -9,6 +9,12 @@ defaults:
 
 name: running_example_psi
 
+abstraction:
+  u_prime: {lo: [-1.5], hi: [1.5]}
+relation:
+  delta: 0.001                         # the paper's δ (also for relation=sdp)
+  eps_range: [0.05, 1.0]               # Algorithm 1's range (relation=sdp), as Section 4.3 states it
+
 initial:
   x0: [3.8, 4.1, 2.9]
   x0_hat: null

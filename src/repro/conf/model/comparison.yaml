@@ -1,4 +1,8 @@
 # Comparison system of Section 6.4 (no adversary, linear: D = E = F = 0).
+defaults:
+  - base_model
+  - _self_
+
 name: comparison
 A: [[0.91, 0.47, 0.76],
     [0.65, 0.71, 0.93],

@@ -2,6 +2,10 @@
 # walls x3, x4), one heating input. Source: A. Abate et al., "ARCH-COMP19 Category Report: Stochastic
 # Modelling", EPiC Series in Computing 61 (2019), Section 4.2.1, eq. (5). Its Σ multiplies standard normal
 # noise, so it is R here (other tools' copies differ: one reads 0.0774 as a variance and uses c1 = 3.4378).
+defaults:
+  - base_model
+  - _self_
+
 name: cs1bas
 A: [[0.6682, 0.0, 0.02632, 0.0],
     [0.0, 0.6830, 0.0, 0.02096],

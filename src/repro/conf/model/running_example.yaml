@@ -1,4 +1,8 @@
 # Running example of the paper (Section 2, eq. after Definition 2.3).
+defaults:
+  - base_model
+  - _self_
+
 name: running_example
 A: [[0.9204, 0.4512, 0.9491],
     [0.7865, 0.8269, 1.074],

@@ -1,4 +1,8 @@
 # The relation the paper publishes for the running example (Section 4.3), as printed (4 digits).
+defaults:
+  - base_relation
+  - _self_
+
 source: paper_running_example
 M: [[0.0132, 0.0082, 0.0146],
     [0.0082, 0.0110, 0.0074],
@@ -10,11 +14,5 @@ L: [[-0.0450, -0.0824, -0.0200],
     [-0.0682, -0.0761, -0.0573],
     [0.0524, 0.0666, 0.0378]]
 epsilon: 0.1509
-delta: 0.001
-kappa: null          # not published; the verifier uses the smallest admissible κ
 R_tilde: [[0.0422], [0.0213], [0.0562]]
 R_r: [[0.8256]]
-u_prime: {lo: [-1.5], hi: [1.5]}
-M_tilde: 1.0
-eps_tilde: null        # null: the covering radius of Ŵ in W (R_w exact); the paper uses 0.05
-allow_unverified: false   # true: run on with a relation that does not verify (value_unverified, no guarantee)

@@ -1,2 +1,4 @@
 # SDP solver of Algorithm 1 (Corollary 4.6): Clarabel, the default (interior point, accurate).
-name: CLARABEL
+defaults:
+  - base_solver
+  - _self_

@@ -1,4 +1,8 @@
 # ψ1 (Section 6.2): y stays in [-0.7, 0.7] for one minute. F = {q1} holds the bad prefixes.
+defaults:
+  - base_spec
+  - _self_
+
 name: psi1
 description: y stays in [-0.7, 0.7] for 1 minute (H = 1200)
 problem: violation
@@ -9,7 +13,7 @@ accepting: [q1]
 labels:
   p1: "[-0.7, 0.7]"
   p2: else
-phi_letter: p2
+sink_letter: p2
 transitions:
   q0: {p1: q0, p2: q1}
   q1: q1

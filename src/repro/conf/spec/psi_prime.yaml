@@ -1,4 +1,8 @@
 # ψ′ (Section 6.4, Figure 8): starting in [-2, 2], reach [-0.3, 0.3] avoiding |y| > 2 within 90 steps.
+defaults:
+  - base_spec
+  - _self_
+
 name: psi_prime
 description: reach [-0.3, 0.3] while avoiding |y| > 2 within 90 steps
 problem: satisfaction
@@ -10,7 +14,7 @@ labels:
   p1: ["[-2, -0.3)", "(0.3, 2]"]
   p2: "[-0.3, 0.3]"
   p3: else
-phi_letter: p3
+sink_letter: p3
 transitions:
   q0: {p1: q0, p2: q1, p3: q2}
   q1: q1

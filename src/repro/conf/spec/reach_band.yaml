@@ -1,4 +1,8 @@
 # Reach [0.2, 5] within 30 steps (the counterexample to Assumption 5.2).
+defaults:
+  - base_spec
+  - _self_
+
 name: reach_band
 description: reach [0.2, 5] within 30 steps
 problem: satisfaction
@@ -9,7 +13,7 @@ accepting: [q1]
 labels:
   goal: "[0.2, 5]"
   other: else
-phi_letter: other
+sink_letter: other
 transitions:
   q0: {goal: q1, other: q0}
   q1: q1

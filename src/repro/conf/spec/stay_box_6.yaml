@@ -1,4 +1,8 @@
 # CS1BAS: both zone temperatures stay in [19.5, 20.5] for 6 steps. F = {out} holds the bad prefixes.
+defaults:
+  - base_spec
+  - _self_
+
 name: stay_box_6
 description: y = (x1, x2) stays in [19.5, 20.5]² for 6 steps
 problem: violation
@@ -9,7 +13,7 @@ accepting: [out]
 labels:
   safe: "[19.5, 20.5] x [19.5, 20.5]"
   unsafe: else
-phi_letter: unsafe
+sink_letter: unsafe
 transitions:
   ok: {safe: ok, unsafe: out}
   out: out

@@ -1,4 +1,6 @@
 # No tracking.
+defaults:
+  - base_tracking
+  - _self_
+
 enabled: false
-experiment: repro
-uri: null
