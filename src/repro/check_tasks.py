@@ -92,16 +92,19 @@ def verdict(record: Mapping[str, Any]) -> str:
             f"F<={record['horizon']}; engine {record['seconds_ours']:.2f} s, {solver} {record['seconds_solver']:.2f} s")
 
 
-def run_game_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
-    """The ``game_check`` task: write ``game_check.json`` and return the run's record."""
-    cfg = _plain(cfg)
-    record = game_check_record(cfg)
+def _check_run(task: str, record: dict[str, Any], out_dir: Path | None) -> dict[str, Any]:
+    """Write ``<task>.json`` and return the run's record with its summary and metrics."""
     if out_dir is not None:
         with RunOutput(Path(out_dir)) as out:
-            out.write("game_check.json", json_bytes(record))
-    metrics = {f"game_check.{k}": float(record[k]) for k in
+            out.write(f"{task}.json", json_bytes(record))
+    metrics = {f"{task}.{k}": float(record[k]) for k in
                ("max_abs_diff", "seconds_ours", "seconds_solver", "states", "choices", "transitions")}
     return {**record, "summary": [record["verdict"]], "metrics": metrics}
+
+
+def run_game_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
+    """The ``game_check`` task: write ``game_check.json`` and return the run's record."""
+    return _check_run("game_check", game_check_record(_plain(cfg)), out_dir)
 
 
 def storm_check_record(cfg: Mapping) -> dict[str, Any]:
@@ -142,11 +145,4 @@ def storm_check_record(cfg: Mapping) -> dict[str, Any]:
 
 def run_storm_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
     """The ``storm_check`` task: write ``storm_check.json`` and return the run's record."""
-    cfg = _plain(cfg)
-    record = storm_check_record(cfg)
-    if out_dir is not None:
-        with RunOutput(Path(out_dir)) as out:
-            out.write("storm_check.json", json_bytes(record))
-    metrics = {f"storm_check.{k}": float(record[k]) for k in
-               ("max_abs_diff", "seconds_ours", "seconds_solver", "states", "choices", "transitions")}
-    return {**record, "summary": [record["verdict"]], "metrics": metrics}
+    return _check_run("storm_check", storm_check_record(_plain(cfg)), out_dir)

@@ -17,27 +17,8 @@ The package establishes and checks relations:
 * :func:`check_stabilisable` — Corollary 4.4 (PBH test);
 * :func:`relation_from_config` — published relations.
 
-Why the search is a bisection on ε for each κ
----------------------------------------------
-For fixed κ the LMIs M ⪰ CᵀC (written C M̄ Cᵀ ⪯ I) and the three contraction
-LMIs do not involve ε; only the input-constraint LMIs α_i(K̄+bL̄)M̄⁻¹(…)ᵀ ≤ 1/ε²
-do.  They never make the SDP infeasible on their own: the contraction LMIs are
-homogeneous in (M̄, K̄, L̄), C M̄ Cᵀ ⪯ I survives scaling M̄ down, and scaling
-(M̄, K̄, L̄) by t < 1 multiplies the left side of the input LMI by t.  Hence SDP
-feasibility is the same for every ε (it is decided by κ alone, cf.
-Corollary 4.4), while the *optimal* M̄ of the log-det objective moves with ε
-(the input LMIs shrink the feasible set as ε grows).  The test of (4.22),
-γ̃(M_ε) ≤ ε(1 − √κ), therefore compares an increasing right side with a left
-side that is constant while the input LMIs are inactive and grows once they
-bind: it switches from false to true at most once in practice, which is what
-the bisection uses.  The bisection is a heuristic for the *search*; every
-relation it returns is certified by :func:`certify` and :func:`verify_relation`.
-
-Every SDP solution is turned into the smallest ε it supports: γ̃ and the
-largest input-feasible ε both scale with ‖M‖^{1/2}, so M is scaled down until
-M ⪰ CᵀC is tight, κ is replaced by the smallest κ satisfying the contraction
-conditions, and ε = γ̃/(1 − √κ) (times 1 + 1e-8); the relation is valid when
-this ε does not exceed the input-feasible bound.
+Why the search is a bisection on ε for each κ, and how each SDP solution becomes the
+smallest ε it supports: see the notes of :mod:`repro.relation.search`.
 """
 
 from __future__ import annotations

@@ -1,21 +1,8 @@
 """Algorithm 1: establishing a relation, and certifying the smallest ε an SDP solution supports.
 
-    R = {(x, x̂) : (x − P x̂)ᵀ M (x − P x̂) ≤ ε²}
-
-A :class:`Relation` carries everything the synthesis and the controller need:
-M, the interface gains K and L, ε, δ, κ, R̃ and the restricted input set Û′.
-
-This module also establishes and checks relations:
-
-* :func:`gamma_terms` — γ0…γ4 of Definition 4.2, exactly (closed forms and
-  maxima over finite sets / box vertices);
-* :func:`input_constraint_alphas` — the polytope (4.19)-(4.21) of Theorem 4.5;
-* :class:`RelationSDP` — the log-det SDP of Corollary 4.6 (cvxpy, Clarabel or SCS);
-* :func:`find_relation` — Algorithm 1 with a κ grid and a bisection on ε,
-  returning a strictly valid, verified relation;
-* :func:`verify_relation` — an independent numerical check of Theorems 4.3 and 4.5;
-* :func:`check_stabilisable` — Corollary 4.4 (PBH test);
-* :func:`relation_from_config` — published relations.
+:func:`find_relation` runs the κ grid and the bisection on ε over :class:`RelationSDP`
+solutions; :func:`certify` turns each solution into the smallest ε it supports.  The
+package :mod:`repro.relation` lists the other pieces (γ terms, constraints, verifier).
 
 Why the search is a bisection on ε for each κ
 ---------------------------------------------
