@@ -771,6 +771,22 @@ def _restrict(values: np.ndarray, factor_shape: tuple[int, ...], deps: frozenset
 
 
 @numba.njit(cache=True)
+def _counting_sort(keys, n_keys, perm):  # pragma: no cover - compiled
+    """``perm`` stably reordered by ``keys[perm]`` (keys in 0 … n_keys − 1), in O(N + n_keys)."""
+    count = np.zeros(n_keys + 1, dtype=np.int64)
+    for m in range(perm.size):
+        count[keys[m] + 1] += 1
+    for v in range(n_keys):
+        count[v + 1] += count[v]
+    out = np.empty(perm.size, dtype=np.int64)
+    for r in range(perm.size):
+        m = perm[r]
+        out[count[keys[m]]] = m
+        count[keys[m]] += 1
+    return out
+
+
+@numba.njit(cache=True)
 def _group_pairs_sorted(a, b, na, nb):  # pragma: no cover - compiled
     """Distinct pairs (a[m], b[m]) in increasing (a, b) order, by two counting sorts (O(N)).
 
@@ -778,25 +794,7 @@ def _group_pairs_sorted(a, b, na, nb):  # pragma: no cover - compiled
     the pairs with a = p are ``first[p] … first[p+1] − 1``.
     """
     N = a.size
-    cb = np.zeros(nb + 1, dtype=np.int64)
-    for m in range(N):
-        cb[b[m] + 1] += 1
-    for v in range(nb):
-        cb[v + 1] += cb[v]
-    by_b = np.empty(N, dtype=np.int64)
-    for m in range(N):
-        by_b[cb[b[m]]] = m
-        cb[b[m]] += 1
-    ca = np.zeros(na + 1, dtype=np.int64)
-    for m in range(N):
-        ca[a[m] + 1] += 1
-    for v in range(na):
-        ca[v + 1] += ca[v]
-    order = np.empty(N, dtype=np.int64)
-    for r in range(N):
-        m = by_b[r]
-        order[ca[a[m]]] = m
-        ca[a[m]] += 1
+    order = _counting_sort(a, na, _counting_sort(b, nb, np.arange(N)))
     ids = np.empty(N, dtype=np.int64)
     pa = np.empty(N, dtype=np.int64)
     pb = np.empty(N, dtype=np.int64)
