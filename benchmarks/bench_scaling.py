@@ -60,7 +60,7 @@ def run_config(n: int, m: int) -> dict:
     u_hat = input_points(game.U, 2.0 / N_U, "u")
     w_hat = input_points(game.W, 1.0 / N_W, "w")
     spec_cfg = dict(name="stay", problem="violation", horizon=HORIZON, states=["q0", "q1"], initial="q0",
-                    accepting=["q1"], labels={"p1": "[-0.8, 0.8]", "p2": "else"}, phi_letter="p2",
+                    accepting=["q1"], labels={"p1": "[-0.8, 0.8]", "p2": "else"}, sink_letter="p2",
                     transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"})
     # numba's start-up and the compiled kernels, on a tiny grid of the same dimension
     tiny = Abstraction(game, UniformGrid(Box(-np.ones(n), np.ones(n)), np.full(n, 0.5)), u_hat, w_hat)

@@ -84,7 +84,7 @@ def main() -> None:
     _ = ab.kernel
     t_kernel = time.perf_counter() - t0
     from repro.automata import Spec
-    warm = Spec(spec.name, spec.dfa, spec.labelling, 1, spec.problem, spec.phi_letter)
+    warm = Spec(spec.name, spec.dfa, spec.labelling, 1, spec.problem, spec.sink_letter)
     synthesize(ab, warm, 0.0, 0.0, store_adversary=False, progress=False)   # compile the kernels
     ours = synthesize(ab, spec, 0.0, 0.0, store_adversary=False, progress=False)
     rss_engine = peak_rss_gib()

@@ -42,16 +42,14 @@ CASES = PAPER_CASES + ("cs1bas",)
 # ---------------------------------------------------------------------------- the cases
 def paper_case(case: str):
     """Abstraction, spec, ε and δ of a quadrotor experiment, composed from the shipped configs."""
-    from hydra import compose, initialize_config_module
-
     from repro.abstraction import abstraction_from_config
+    from repro.config import compose_experiment
     from repro.models import Box, Game
 
-    with initialize_config_module("repro.conf", version_base="1.3"):
-        cfg = compose("config", overrides=[f"experiment=quadrotor_{case}"])
-    game = Game.from_config(cfg.model)
-    ab = abstraction_from_config(game, cfg.abstraction, Box.from_config(cfg.relation.u_prime))
-    return ab, dict(cfg.spec), float(cfg.relation.epsilon), float(cfg.relation.delta)
+    cfg = compose_experiment(f"quadrotor_{case}")
+    game = Game.from_config(cfg["model"])
+    ab = abstraction_from_config(game, cfg["abstraction"], Box.from_config(cfg["abstraction"]["u_prime"]))
+    return ab, dict(cfg["spec"]), float(cfg["relation"]["epsilon"]), float(cfg["relation"]["delta"])
 
 
 def cs1bas_case():
@@ -64,20 +62,16 @@ def cs1bas_case():
     this measures the engine, not a certified bound.
     """
     from repro.abstraction import Abstraction, UniformGrid, input_points
+    from repro.config import compose_experiment
     from repro.models import Box, Game
 
-    A = [[0.6682, 0, 0.02632, 0], [0, 0.6830, 0, 0.02096], [1.0005, 0, -0.000499, 0],
-         [0, 0.8004, 0, 0.1996]]
-    B = [[0.1320], [0.1402], [0.0], [0.0]]
-    c = [[3.3378], [2.9272], [13.0207], [10.4166]]
-    R = np.diag([0.0774, 0.0774, 0.3872, 0.3098])
-    game = Game(A=A, B=B, C=[[1.0, 0.0, 0.0, 0.0]], D=np.zeros((4, 1)), E=np.zeros(4), F=np.zeros(4),
-                R=R, U=Box([15.0], [22.0]), W=Box([0.0], [0.0]), c=np.ravel(c), name="cs1bas")
+    # the model of experiment=arch_cs1bas (conf/model/cs1bas.yaml), read through y = x1
+    game = Game.from_config(compose_experiment("arch_cs1bas", ["model.C=[[1.0,0.0,0.0,0.0]]"])["model"])
     grid = UniformGrid(Box([19.5, 19.5, 31.5, 31.5], [20.5, 20.5, 34.5, 34.5]), [0.025, 0.025, 0.3, 0.3])
     ab = Abstraction(game, grid, input_points(game.U, 0.5, "u"), input_points(game.W, None, "w"))
     spec = dict(name="cs1bas_stay", problem="violation", horizon=6, states=["q0", "q1"],
                 initial="q0", accepting=["q1"], labels={"p1": "[19.5, 20.5]", "p2": "else"},
-                phi_letter="p2", transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"})
+                sink_letter="p2", transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"})
     return ab, spec, 0.0, 0.0
 
 

@@ -120,7 +120,7 @@ def ref_operator_tables(T: np.ndarray, centers_y: np.ndarray, spec, eps: float):
     ``T`` is a dense kernel (n_x, n_u, n_w, n_x + 1).  Robust satisfaction:
     V ← max_û min_ŵ Σ V_eff T̂ with V_eff the min over Q'_ε; worst-case violation:
     V ← min_û max_ŵ with the max over Q'_ε; V = 1 on F, φ goes to φ with the
-    letter ``spec.phi_letter``.  At δ = 0 the paper's operator and the sound one
+    letter ``spec.sink_letter``.  At δ = 0 the paper's operator and the sound one
     coincide.
 
     Returns ``(V, tables)``: V_H over the cells and φ, shape (|Q|, n_x + 1), and
@@ -134,7 +134,7 @@ def ref_operator_tables(T: np.ndarray, centers_y: np.ndarray, spec, eps: float):
     succ = []
     for j in range(n_x + 1):
         if j == n_x:
-            letters = [int(spec.phi_letter)]
+            letters = [int(spec.sink_letter)]
         else:
             near = lab.letters_near(np.atleast_1d(centers_y[j]), eps)
             letters = [a for a in range(len(lab.letters)) if near[a]]

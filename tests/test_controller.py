@@ -13,7 +13,7 @@ from repro.models import Box, Game
 from repro.relation import Relation
 
 REACH = dict(name="reach", problem="satisfaction", states=["q0", "q1"], initial="q0",
-             accepting=["q1"], labels={"t": "[-0.2,0.2]", "o": "else"}, phi_letter="o",
+             accepting=["q1"], labels={"t": "[-0.2,0.2]", "o": "else"}, sink_letter="o",
              transitions={"q0": {"t": "q1", "o": "q0"}, "q1": "q1"})
 
 

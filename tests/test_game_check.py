@@ -96,7 +96,7 @@ def brute_neighbourhood(spec: Spec, letters: Letters, y: np.ndarray, eps: float)
 
 def make_spec(letters: Letters, problem: str, horizon: int, dfa: dict) -> Spec:
     return Spec.from_config(dict(name=f"{problem}_{len(dfa['states'])}", problem=problem, horizon=horizon,
-                                 labels=letters.config(), phi_letter=letters.names[-1], **dfa))
+                                 labels=letters.config(), sink_letter=letters.names[-1], **dfa))
 
 
 def reach(scale: float) -> Letters:

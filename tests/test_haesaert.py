@@ -38,7 +38,7 @@ def reach_avoid(horizon: int) -> Spec:
         name="reach", problem="satisfaction", horizon=horizon, states=["q0", "q1", "q2"],
         initial="q0", accepting=["q1"],
         labels={"p1": ["[-0.6, -0.1)", "(0.1, 0.6]"], "p2": "[-0.1, 0.1]", "p3": "else"},
-        phi_letter="p3", transitions={"q0": {"p1": "q0", "p2": "q1", "p3": "q2"}, "q1": "q1", "q2": "q2"}))
+        sink_letter="p3", transitions={"q0": {"p1": "q0", "p2": "q1", "p3": "q2"}, "q1": "q1", "q2": "q2"}))
 
 
 def two_stage(horizon: int) -> Spec:
@@ -47,7 +47,7 @@ def two_stage(horizon: int) -> Spec:
         name="two_stage", problem="satisfaction", horizon=horizon, states=["q0", "q1", "q2", "q3"],
         initial="q0", accepting=["q2"],
         labels={"a": "(0.2, 0.8]", "b": "[-0.8, -0.2)", "c": "[-0.2, 0.2]", "d": "else"},
-        phi_letter="d",
+        sink_letter="d",
         transitions={"q0": {"a": "q1", "b": "q0", "c": "q0", "d": "q3"},
                      "q1": {"a": "q1", "b": "q2", "c": "q1", "d": "q3"}, "q2": "q2", "q3": "q3"}))
 
@@ -80,7 +80,7 @@ def haesaert_bruteforce(ab: Abstraction, spec: Spec, eps: float, delta: float, H
     nq = dfa.n_states
     F = set(np.flatnonzero(dfa.accepting_mask()).tolist())
     tau_bar = neighbourhood_sets(ab, spec, eps)
-    phi_next = [int(dfa.delta[q, spec.phi_letter]) for q in range(nq)]
+    phi_next = [int(dfa.delta[q, spec.sink_letter]) for q in range(nq)]
     one_F = [1.0 if q in F else 0.0 for q in range(nq)]
     V = [[0.0] * n_x for _ in range(nq)]
     Vphi = [0.0] * nq
@@ -117,7 +117,7 @@ def ours_policy_bruteforce(ab: Abstraction, spec: Spec, eps: float, delta: float
     dfa = spec.dfa
     acc = dfa.accepting_mask()
     tau_bar = neighbourhood_sets(ab, spec, eps)
-    phi_next = dfa.delta[:, spec.phi_letter]
+    phi_next = dfa.delta[:, spec.sink_letter]
     V = np.repeat(acc[:, None].astype(float), n_x, axis=1)
     Vphi = acc.astype(float)
     for n in range(H):
@@ -137,7 +137,7 @@ def start_values(V, V_phi, ab, spec, eps):
     """min_{q'∈Q'_ε(x̂,q)} V(x̂, q') for every (q, x̂): our value at the start, as S uses it."""
     nbh = spec.neighbourhood(ab.game.output(ab.centers), eps)
     out, _ = effective_values(V, V_phi, nbh, spec.dfa.accepting_mask(),
-                              np.asarray(spec.dfa.delta[:, spec.phi_letter]))
+                              np.asarray(spec.dfa.delta[:, spec.sink_letter]))
     return out
 
 
@@ -243,6 +243,6 @@ def test_corollary_5_6_comparison_system(comparison_system):
 def test_refuses_violation_problems():
     spec = Spec.from_config(dict(name="stay", problem="violation", horizon=2, states=["q0", "q1"],
                                  initial="q0", accepting=["q1"], labels={"p1": "[-0.5, 0.5]", "p2": "else"},
-                                 phi_letter="p2", transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
+                                 sink_letter="p2", transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
     with pytest.raises(ValueError, match="satisfaction"):
         haesaert_operator(random_system(0, 1), spec, 0.0, 0.0)

@@ -200,7 +200,7 @@ def test_reach_avoid_spec_of_the_issue():
     spec = _spec("safe U goal")
     assert spec.dfa.n_states == 3 and spec.formula == "safe U goal"
     assert spec.labelling.letters == ("{goal,safe}", "{safe}", "{}")
-    assert spec.labelling.letters[spec.phi_letter] == "{}"
+    assert spec.labelling.letters[spec.sink_letter] == "{}"
     y = np.array([0.0, 0.5, -0.8, 0.81, 5.0])
     assert [spec.labelling.letters[i] for i in spec.labelling.label(y)] == \
         ["{goal,safe}", "{safe}", "{safe}", "{}", "{}"]
@@ -287,8 +287,10 @@ def test_the_outside_needs_a_letter():
     assert err.value.key == "spec.sink_letter"
     spec = _spec("F goal", atoms={"goal": "[0, 1]", "rest": ["(-inf, 0)", "(1, inf)"]}, sink_letter="{rest}")
     assert spec.labelling.letters[spec.sink_letter] == "{rest}"
-    assert spec.phi_letter == spec.sink_letter                      # the deprecated name, for one release
-    old = _spec("F goal", atoms={"goal": "[0, 1]", "rest": ["(-inf, 0)", "(1, inf)"]}, phi_letter="{rest}")
+    with pytest.warns(FutureWarning, match="Spec.phi_letter is deprecated"):
+        assert spec.phi_letter == spec.sink_letter                  # the deprecated name, for one release
+    with pytest.warns(FutureWarning, match="spec.phi_letter is deprecated"):
+        old = _spec("F goal", atoms={"goal": "[0, 1]", "rest": ["(-inf, 0)", "(1, inf)"]}, phi_letter="{rest}")
     assert old.sink_letter == spec.sink_letter
     with pytest.raises(SpecError, match="not a letter"):
         _spec("F goal", sink_letter="{nope}")

@@ -54,7 +54,7 @@ def test_formula_is_language_equivalent_to_the_hand_written_dfa(name, compose_co
     res = equivalence(hand, form)
     assert res.equivalent, res.counterexample
     # φ's letters lie in one refined letter: the outside of the region is the same set for both
-    assert (hand.labelling.letters[hand.phi_letter], form.labelling.letters[form.phi_letter]) in res.refined_letters
+    assert (hand.labelling.letters[hand.sink_letter], form.labelling.letters[form.sink_letter]) in res.refined_letters
 
 
 def _initial_values(setup, spec, result) -> np.ndarray:

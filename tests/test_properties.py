@@ -72,17 +72,17 @@ def make_spec(kind: str, horizon: int, problem: str) -> Spec:
             name="reach", problem=problem, horizon=horizon, states=["q0", "q1", "q2"],
             initial="q0", accepting=["q1"],
             labels={"p1": ["[-0.6, -0.2)", "(0.2, 0.6]"], "p2": "[-0.2, 0.2]", "p3": "else"},
-            phi_letter="p3", transitions={"q0": {"p1": "q0", "p2": "q1", "p3": "q2"}, "q1": "q1", "q2": "q2"}))
+            sink_letter="p3", transitions={"q0": {"p1": "q0", "p2": "q1", "p3": "q2"}, "q1": "q1", "q2": "q2"}))
     if kind == "stay":
         return Spec.from_config(dict(
             name="stay", problem=problem, horizon=horizon, states=["q0", "q1"], initial="q0",
-            accepting=["q1"], labels={"p1": "[-0.6, 0.6]", "p2": "else"}, phi_letter="p2",
+            accepting=["q1"], labels={"p1": "[-0.6, 0.6]", "p2": "else"}, sink_letter="p2",
             transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
     return Spec.from_config(dict(
         name="twice", problem=problem, horizon=horizon, states=["a", "b", "acc", "trap"],
         initial="a", accepting=["acc"],
         labels={"in": "[-0.3, 0.3]", "mid": ["[-0.8, -0.3)", "(0.3, 0.8]"], "out": "else"},
-        phi_letter="out",
+        sink_letter="out",
         transitions={"a": {"in": "b", "mid": "a", "out": "trap"}, "b": {"in": "acc", "mid": "a", "out": "trap"},
                      "acc": "acc", "trap": "trap"}))
 
@@ -214,7 +214,7 @@ def _ours_for_policy(ab: Abstraction, spec: Spec, eps: float, delta: float, poli
     dfa = spec.dfa
     acc = dfa.accepting_mask()
     nbh = spec.neighbourhood(ab.game.output(ab.centers), eps)
-    phi_next = dfa.delta[:, spec.phi_letter]
+    phi_next = dfa.delta[:, spec.sink_letter]
     V = np.repeat(acc[:, None].astype(float), ab.grid.size, axis=1)
     V_phi = acc.astype(float)
     H = policy.shape[0]

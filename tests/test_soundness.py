@@ -136,7 +136,7 @@ def test_leaving_the_region_is_failure_whatever_phi_letter():
     """A satisfaction spec whose outside letter leads to F must not count exits as success."""
     spec = Spec.from_config(dict(
         name="escape", problem="satisfaction", horizon=4, states=["q0", "q1"], initial="q0", accepting=["q1"],
-        labels={"in": "[-0.15, 0.15]", "out": "else"}, phi_letter="out",
+        labels={"in": "[-0.15, 0.15]", "out": "else"}, sink_letter="out",
         transitions={"q0": {"in": "q0", "out": "q1"}, "q1": "q1"}))
     ab = tiny_quadrotor()                 # region y ∈ [−0.2, 0.2]: "out" is reachable inside it and outside
     res = synthesize(ab, spec, 0.0, 0.0)

@@ -13,7 +13,7 @@ from repro.validation import SUMMARY_KEYS, clopper_pearson, monte_carlo
 
 SIGMA = 0.1
 REACH = dict(name="reach", problem="satisfaction", states=["q0", "q1"], initial="q0",
-             accepting=["q1"], labels={"t": "[-0.2,0.2]", "o": "else"}, phi_letter="o",
+             accepting=["q1"], labels={"t": "[-0.2,0.2]", "o": "else"}, sink_letter="o",
              transitions={"q0": {"t": "q1", "o": "q0"}, "q1": "q1"})
 
 
@@ -75,7 +75,7 @@ def test_exact_one_step_violation():
     ab = Abstraction(game=g, grid=ab0.grid, u_hat=np.zeros((1, 1)), w_hat=ab0.w_hat)   # Û′ = {0}
     spec = Spec.from_config(dict(name="psi1", problem="violation", horizon=1, states=["q0", "q1"],
                                  initial="q0", accepting=["q1"],
-                                 labels={"p1": "[-0.7,0.7]", "p2": "else"}, phi_letter="p2",
+                                 labels={"p1": "[-0.7,0.7]", "p2": "else"}, sink_letter="p2",
                                  transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
     syn = synthesize(ab, spec, rel.epsilon, rel.delta, progress=False)
     x0 = 0.69

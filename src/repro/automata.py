@@ -19,6 +19,7 @@ the dimension comes from the model's C, never from the shape of the YAML.
 
 from __future__ import annotations
 
+import warnings
 import itertools
 import math
 import re
@@ -413,6 +414,15 @@ def output_dimension(cfg: Mapping, output_dim: int | None) -> int:
     return int(output_dim if output_dim is not None else (given if given is not None else 1))
 
 
+def sink_letter_given(cfg: Mapping) -> object:
+    """``spec.sink_letter`` of a mapping, or its deprecated spelling ``phi_letter`` (with a FutureWarning)."""
+    if cfg.get("sink_letter") is not None:
+        return cfg["sink_letter"]
+    if cfg.get("phi_letter") is not None:
+        warnings.warn("spec.phi_letter is deprecated: use spec.sink_letter", FutureWarning, stacklevel=3)
+    return cfg.get("phi_letter")
+
+
 @dataclass(frozen=True)
 class Spec:
     """A property (A, H): DFA, labelling, horizon, problem kind and φ's letter.
@@ -445,7 +455,8 @@ class Spec:
 
     @property
     def phi_letter(self) -> int:
-        """Deprecated alias of :attr:`sink_letter`."""
+        """Deprecated alias of :attr:`sink_letter` (one release)."""
+        warnings.warn("Spec.phi_letter is deprecated: use Spec.sink_letter", FutureWarning, stacklevel=2)
         return self.sink_letter
 
     def neighbourhood(self, y_hat: np.ndarray, eps: float) -> np.ndarray:
@@ -506,7 +517,7 @@ class Spec:
         dfa_cfg = dict(cfg)
         dfa_cfg["letters"] = list(labelling.letters)
         dfa = DFA.from_config(dfa_cfg)
-        given = cfg.get("sink_letter") if cfg.get("sink_letter") is not None else cfg.get("phi_letter")
+        given = sink_letter_given(cfg)
         phi = str(given if given is not None else labelling.letters[-1])
         if phi not in labelling.letters:
             raise SpecError(f"sink_letter {phi!r} is not a letter", key="spec.sink_letter",

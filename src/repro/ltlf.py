@@ -44,7 +44,8 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .automata import DFA, Interval, Labelling, Region, Spec, _elementary_pieces, _representative
+from .automata import (DFA, Interval, Labelling, Region, Spec, _elementary_pieces, _representative,
+                       sink_letter_given)
 from .dfa_ops import extension_violations, is_empty, is_universal, minimise, shortest_words
 from .errors import SpecError
 from .schemas import SpecSchema
@@ -857,7 +858,7 @@ def _check_closed(dfa: DFA, text: str, problem: str, formula: Formula, letters: 
 
 def _sink_letter(cfg: Mapping, letters: Letters) -> int:
     names = letters.names
-    given = cfg.get("sink_letter") if cfg.get("sink_letter") is not None else cfg.get("phi_letter")
+    given = sink_letter_given(cfg)
     if given is not None:
         if str(given) not in names:
             raise SpecError(f"sink_letter {given!r} is not a letter of the formula", key="spec.sink_letter",
