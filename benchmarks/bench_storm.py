@@ -48,7 +48,7 @@ def setup():
     cfg = compose_experiment("quadrotor_psi3")
     game = Game.from_config(cfg["model"])
     spec = Spec.from_config(cfg["spec"], output_dim=game.q)
-    full = abstraction_from_config(game, cfg["abstraction"], Box.from_config(cfg["relation"]["u_prime"]))
+    full = abstraction_from_config(game, cfg["abstraction"], Box.from_config(cfg["abstraction"]["u_prime"]))
     ab = Abstraction(game, full.grid, full.u_hat, np.zeros((1, game.p)), u_hat_all=full.u_hat_all)
     return ab, spec
 
