@@ -93,7 +93,7 @@ def test_defaults_have_one_home():
                 defaults.setdefault(f.name, []).append(f.default)
     # keys of nodes that are not schema groups
     not_a_group = {("runner.py", "enabled")}          # report.enabled
-    pattern = re.compile(r'\.get\("([a-z_0-9]+)", ([^()\[\]{}]+?)\)')
+    pattern = re.compile(r'\.get\("([A-Za-z_0-9]+)", ([^()\[\]{}]+?)\)')
     hits = []
     for path in (ROOT / "src" / "repro").rglob("*.py"):
         if path.name == "schemas.py":

@@ -177,9 +177,9 @@ def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, 
     """The arrays and settings the verifier checks a relation against (one home)."""
     return dict(eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
                 w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
-                M_tilde=cfg.get("M_tilde", 1.0),
+                M_tilde=cfg.get("M_tilde", RelationSchema.M_tilde),
                 eps_tilde=None if cfg.get("eps_tilde") is None else float(cfg["eps_tilde"]),
-                chi2_reading=str(cfg.get("chi2_reading") or "sqrt"))
+                chi2_reading=str(cfg.get("chi2_reading") or RelationSchema.chi2_reading))
 
 
 def input_restriction(cfg: Mapping, game_r: Game) -> Box | None:
