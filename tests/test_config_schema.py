@@ -135,3 +135,26 @@ def test_the_pipeline_shim_warns_and_reexports():
         pipeline = importlib.import_module("repro.pipeline")
     from repro import runner, setup
     assert pipeline.run_experiment is runner.run and pipeline.build_setup is setup.build_setup
+
+
+@pytest.mark.parametrize("group,typo", [("model", "nonlinarity"), ("spec", "horizn"), ("abstraction", "etaa"),
+                                        ("relation", "epsilom"), ("reduction", "P_r")])
+def test_a_typo_in_a_mapping_given_from_python_is_refused(group, typo):
+    """From Python, a misspelt key would silently give another system: it is refused, named."""
+    from repro.abstraction import abstraction_from_config
+    from repro.models import Game
+    from repro.reduction import reduction_from_config
+    from repro.relation import relation_from_config
+    from repro.specs import spec_from_config
+    from repro.testing import paper_config
+
+    cfg = paper_config("running_example_psi")
+    cfg[group][typo] = 1
+    game = Game.from_config(cfg["model"]) if group != "model" else None
+    build = {"model": lambda: Game.from_config(cfg["model"]),
+             "spec": lambda: spec_from_config(cfg["spec"]),
+             "abstraction": lambda: abstraction_from_config(game, cfg["abstraction"]),
+             "relation": lambda: relation_from_config(cfg["relation"]),
+             "reduction": lambda: reduction_from_config(game, cfg["reduction"])}[group]
+    with pytest.raises(ConfigError, match=re.escape(f"{group}.{typo}")):
+        build()

@@ -36,6 +36,7 @@ from scipy.special import ndtr, ndtri
 
 from .errors import GridError, NoiseError, DimensionError
 from .models import Box, Game
+from .schemas import AbstractionSchema, check_keys
 
 
 def _cells_along(lo: float, hi: float, eta: float, key: str) -> int:
@@ -1472,6 +1473,7 @@ def band_widths(game: Game, grid: UniformGrid,
 def abstraction_inputs(game: Game, cfg: Mapping, u_prime: Box | None = None
                        ) -> tuple[UniformGrid, np.ndarray, np.ndarray, np.ndarray]:
     """The grid, Û′, Ŵ and Û of an ``abstraction`` block: cheap, nothing of size |X̂| is allocated."""
+    check_keys(AbstractionSchema, cfg, "abstraction")
     if cfg.get("region") is None or cfg.get("eta") is None:
         raise GridError("the abstraction needs a region {lo, hi} and cell sizes eta", key="abstraction",
                         fix="give abstraction.region and abstraction.eta")

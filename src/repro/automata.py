@@ -29,7 +29,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .errors import SpecError
-from .schemas import SpecSchema
+from .schemas import SpecSchema, check_keys
 
 _INTERVAL = re.compile(r"^\s*([\[\(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\]\)])\s*$")
 #: The product sign between the sides of a box: `x` or `×` between a closing and an opening bracket.
@@ -508,6 +508,7 @@ class Spec:
         >>> spec.neighbourhood([[20.45, 20.0]], 0.1)[0, 0].tolist()        # Q'_ε from "ok": both
         [True, True]
         """
+        check_keys(SpecSchema, cfg, "spec")
         problem = check_problem(cfg)
         q = output_dimension(cfg, output_dim)
         if cfg.get("formula") is not None:

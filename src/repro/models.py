@@ -16,7 +16,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .errors import ConfigError, DimensionError, ReproError
-from .schemas import ModelSchema
+from .schemas import ModelSchema, check_keys
 
 #: The nonlinearities known by name, with their global slope bounds.
 NONLINEARITIES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], float, float]] = {
@@ -292,6 +292,7 @@ class Game:
         ...
         repro.errors.DimensionError: [model.B] B has shape (2, 1), expected (1, *) Fix: check the dimensions of the model matrices
         """
+        check_keys(ModelSchema, cfg, "model")
         if cfg.get("A") is None:
             raise ConfigError("the model has no matrix A", key="model.A")
         for name in ("B", "C", "R", "U"):

@@ -21,6 +21,7 @@ import numpy as np
 
 from .errors import ConfigError, DimensionError, RelationError
 from .models import Box, Game, config_matrix
+from .schemas import ReductionSchema, check_keys
 
 #: Relative residual above which an equation of (4.6)-(4.8) counts as unsolvable.
 IMAGE_TOL = 1e-9
@@ -243,6 +244,7 @@ def reduction_from_config(game: Game, cfg: Mapping | None) -> Reduction:
     ``D_r``, ``R_r``, ``U_r`` and ``W_r`` (boxes ``{lo, hi}``).
     """
     cfg = dict(cfg or {})
+    check_keys(ReductionSchema, cfg, "reduction")
     P = cfg.get("P")
     if P is None:
         return identity_reduction(game)

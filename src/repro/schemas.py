@@ -32,14 +32,33 @@ def read(schema: type[S], node: Mapping[str, Any] | None, key: str | None = None
     >>> read(ValidationSchema, {"n_runs": 200}).block_size
     1000
     """
-    names = {f.name for f in dataclasses.fields(schema)}
     given = dict(node or {})
-    unknown = sorted(set(given) - names)
+    check_keys(schema, given, key)
+    return schema(**given)
+
+
+def check_keys(schema: type, node: Mapping[str, Any] | None, key: str | None = None) -> None:
+    """Refuse a key of ``node`` that ``schema`` does not have (a typo would be ignored otherwise).
+
+    Hydra's ``defaults`` list (in YAML files read directly) is allowed.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``<key>.<field>`` and the schema's fields.
+
+    Examples
+    --------
+    >>> check_keys(ModelSchema, {"nonlinarity": "sin"}, "model")
+    Traceback (most recent call last):
+    ...
+    repro.errors.ConfigError: [model.nonlinarity] unknown key 'model.nonlinarity' Fix: use one of ['A', 'B', 'C', 'D', 'E', 'F', 'R', 'U', 'W', 'c', 'name', 'nonlinearity', 'slope_bounds']
+    """
+    names = {f.name for f in dataclasses.fields(schema)}
+    unknown = sorted(set(node or {}) - names - {"defaults"})
     if unknown:
         where = f"{key}.{unknown[0]}" if key else unknown[0]
-        raise ConfigError(f"unknown key {where!r}", key=where,
-                          fix=f"use one of {sorted(names)} (repro.schemas.{schema.__name__})")
-    return schema(**given)
+        raise ConfigError(f"unknown key {where!r}", key=where, fix=f"use one of {sorted(names)}")
 
 
 @dataclass

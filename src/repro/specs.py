@@ -7,6 +7,7 @@ from typing import Mapping
 
 from .automata import Spec, check_problem, output_dimension
 from .ltlf import spec_from_formula
+from .schemas import SpecSchema, check_keys
 
 
 def spec_from_config(cfg: Mapping, output_dim: int | None = None) -> Spec:
@@ -27,6 +28,7 @@ def spec_from_config(cfg: Mapping, output_dim: int | None = None) -> Spec:
     >>> spec.dfa.n_states, spec.formula
     (3, 'safe U goal')
     """
+    check_keys(SpecSchema, cfg, "spec")
     if cfg.get("formula") is None:
         return Spec.from_config(cfg, output_dim=output_dim)
     return spec_from_formula(cfg, output_dimension(cfg, output_dim), check_problem(cfg))

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import ConfigError, DimensionError, RelationError
 from ..models import Box, Game
-from ..schemas import RelationSchema
+from ..schemas import RelationSchema, check_keys
 
 
 @dataclass(frozen=True)
@@ -131,6 +131,7 @@ def relation_from_config(cfg: Mapping, game: Game | None = None, m_hat: int | No
                                  key=f"relation.{name}", fix="check the relation against the model's dimensions")
         return arr
 
+    check_keys(RelationSchema, cfg, "relation")
     for name in ("M", "K", "epsilon"):
         if cfg.get(name) is None:
             raise ConfigError(f"a published relation needs {name}", key=f"relation.{name}",
