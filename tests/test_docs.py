@@ -9,7 +9,7 @@ import pytest
 
 MODULES = ["repro.models", "repro.automata", "repro.synthesis", "repro.relation.verify", "repro.relation.noise",
            "repro.relation.search",
-           "repro.validation", "repro.problem"]
+           "repro.validation", "repro.problem", "repro.schemas", "repro.specs"]
 
 
 @pytest.mark.parametrize("name", MODULES)

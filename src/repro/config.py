@@ -5,7 +5,7 @@
 or outside a Hydra application.  Every group is composed on top of its schema
 (:mod:`repro.schemas`, registered here as ``base_<group>``): the schemas are the one home
 of the defaults, and :func:`validate` returns the merged config with every default filled
-in.  :func:`settings` gives a group as its typed dataclass.  Nothing here instantiates a
+in.  :func:`repro.schemas.read` gives a group as its typed dataclass.  Nothing here instantiates a
 ``_target_``: configs are data.
 
 Deprecated spellings (one release): ``relation.chi2_radius`` → ``relation.chi2_reading``,
@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import re
 import warnings
-from typing import Any, Mapping, TypeVar
+from typing import Any, Mapping
 
 from .errors import ConfigError
 from .schemas import CONFIG_GROUPS, GROUPS, TOP_LEVEL, RunSchema
 
-T = TypeVar("T")
 
 #: Deprecated key → its new home: (group, old key, new group, new key).
 DEPRECATED = (("relation", "chi2_radius", "relation", "chi2_reading"),
@@ -154,21 +153,6 @@ def _move_deprecated(cfg: dict[str, Any]) -> None:
         warnings.warn(f"{group}.{old} is deprecated: use {new_group}.{new}{note}", FutureWarning, stacklevel=4)
         target[new] = node[old]
         node[old] = None
-
-
-def settings(cfg: Mapping[str, Any], group: str, schema: type[T] | None = None) -> T:
-    """A group of a config as its typed schema object, defaults filled in.
-
-    Examples
-    --------
-    >>> settings({"validation": {"n_runs": 200}}, "validation").n_runs, settings({}, "validation").block_size
-    (200, 1000)
-    """
-    from omegaconf import OmegaConf
-
-    schema = schema or GROUPS[group]
-    node = (cfg or {}).get(group) or {}
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), node))
 
 
 def _without_hydra(cfg: Any) -> Any:
