@@ -8,6 +8,7 @@ configured in ``conf/`` (:func:`paper_case`), and tiny grids with brute-force an
 from __future__ import annotations
 
 import math
+from copy import deepcopy
 from dataclasses import replace
 from functools import lru_cache
 from typing import Any
@@ -82,17 +83,14 @@ def paper_case(name: str) -> dict[str, Any]:
 
 
 @lru_cache(maxsize=None)
-def _composed(experiment: str) -> str:
-    import json
-
+def _composed(experiment: str) -> dict[str, Any]:
     from .config import compose_experiment
-    return json.dumps(compose_experiment(experiment))
+    return compose_experiment(experiment)
 
 
 def paper_config(experiment: str) -> dict[str, Any]:
     """The validated config of ``experiment=<experiment>`` (composed once per process; a fresh copy)."""
-    import json
-    return json.loads(_composed(experiment))
+    return deepcopy(_composed(experiment))
 
 
 # ---------------------------------------------------------------------------- tiny systems
