@@ -773,18 +773,23 @@ def _restrict(values: np.ndarray, factor_shape: tuple[int, ...], deps: frozenset
 
 @numba.njit(cache=True)
 def _counting_sort(keys, n_keys, perm):  # pragma: no cover - compiled
-    """``perm`` stably reordered by ``keys[perm]`` (keys in 0 … n_keys − 1), in O(N + n_keys)."""
-    count = np.zeros(n_keys + 1, dtype=np.int64)
+    """``perm`` stably reordered by ``keys[perm]`` (keys in 0 … n_keys − 1), in O(N + n_keys).
+
+    Returns the offsets ``(n_keys + 1,)`` (the entries of key k are ``out[offsets[k]:offsets[k+1]]``)
+    and the reordered ``perm``.
+    """
+    offsets = np.zeros(n_keys + 1, dtype=np.int64)
     for m in range(perm.size):
-        count[keys[m] + 1] += 1
+        offsets[keys[m] + 1] += 1
     for v in range(n_keys):
-        count[v + 1] += count[v]
+        offsets[v + 1] += offsets[v]
+    fill = offsets[:-1].copy()
     out = np.empty(perm.size, dtype=np.int64)
     for r in range(perm.size):
         m = perm[r]
-        out[count[keys[m]]] = m
-        count[keys[m]] += 1
-    return out
+        out[fill[keys[m]]] = m
+        fill[keys[m]] += 1
+    return offsets, out
 
 
 @numba.njit(cache=True)
@@ -795,7 +800,7 @@ def _group_pairs_sorted(a, b, na, nb):  # pragma: no cover - compiled
     the pairs with a = p are ``first[p] … first[p+1] − 1``.
     """
     N = a.size
-    order = _counting_sort(a, na, _counting_sort(b, nb, np.arange(N)))
+    order = _counting_sort(a, na, _csr(b, nb)[1])[1]
     ids = np.empty(N, dtype=np.int64)
     pa = np.empty(N, dtype=np.int64)
     pb = np.empty(N, dtype=np.int64)
@@ -819,18 +824,7 @@ def _group_pairs_sorted(a, b, na, nb):  # pragma: no cover - compiled
 @numba.njit(cache=True)
 def _csr(key, n_keys):  # pragma: no cover - compiled
     """Counting sort: the entries of each key, ascending (offsets ``(K+1,)``, entries ``(N,)``)."""
-    offsets = np.zeros(n_keys + 1, dtype=np.int64)
-    for k in key:
-        offsets[k + 1] += 1
-    for k in range(n_keys):
-        offsets[k + 1] += offsets[k]
-    fill = offsets[:-1].copy()
-    entries = np.empty(key.size, dtype=np.int64)
-    for m in range(key.size):
-        k = key[m]
-        entries[fill[k]] = m
-        fill[k] += 1
-    return offsets, entries
+    return _counting_sort(key, n_keys, np.arange(key.size))
 
 
 #: Keys per tile of the sliding final level (their accumulators stay in L1/L2) and

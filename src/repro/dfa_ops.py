@@ -72,15 +72,7 @@ def is_minimal(dfa: DFA) -> bool:
 
 def after_one_letter(dfa: DFA) -> list[int]:
     """States reachable by a non-empty word."""
-    seen = {int(r) for r in dfa.delta[dfa.initial]}
-    queue = deque(seen)
-    while queue:
-        q = queue.popleft()
-        for r in dfa.delta[q]:
-            if int(r) not in seen:
-                seen.add(int(r))
-                queue.append(int(r))
-    return sorted(seen)
+    return sorted(shortest_words(dfa))
 
 
 def is_empty(dfa: DFA) -> bool:

@@ -168,14 +168,6 @@ class BlockStats:
         return hashlib.sha256("".join(d for _, d in sorted(self.digests)).encode()).hexdigest()
 
 
-def _block_digest(r) -> str:
-    """SHA-256 of a block's per-realisation outcomes (first hit time, faults, first φ time)."""
-    h = hashlib.sha256()
-    for a in (r.hit_time, r.faults, r.phi_time):
-        h.update(np.ascontiguousarray(a, dtype=np.int64).tobytes())
-    return h.hexdigest()
-
-
 def _run_chunk(sim: BlockSimulator, x0: np.ndarray, cell0: int, blocks: Sequence[int], n_runs: int,
                block_size: int, horizon: int, seed: int, n_keep: int) -> BlockStats:
     """Run the stream blocks ``blocks`` and return their merged :class:`BlockStats`.
