@@ -129,27 +129,12 @@ def random_abstraction(seed: int, s: int, nonlinear: bool = False) -> Abstractio
 
 def reach_avoid_spec(horizon: int = 6, problem: str = "satisfaction") -> Spec:
     """Reach [-0.05, 0.05] avoiding |y| > 0.15 (satisfaction), or its violation reading."""
-    if problem == "satisfaction":
-        return Spec.from_config(dict(
-            name="reach", problem="satisfaction", horizon=horizon, states=["q0", "q1", "q2"],
-            initial="q0", accepting=["q1"],
-            labels={"p1": ["[-0.15, -0.05)", "(0.05, 0.15]"], "p2": "[-0.05, 0.05]", "p3": "else"},
-            sink_letter="p3", transitions={"q0": {"p1": "q0", "p2": "q1", "p3": "q2"}, "q1": "q1", "q2": "q2"}))
-    return Spec.from_config(dict(
-        name="stay", problem="violation", horizon=horizon, states=["q0", "q1"], initial="q0",
-        accepting=["q1"], labels={"p1": "[-0.15, 0.15]", "p2": "else"}, sink_letter="p2",
-        transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
+    return reach_spec(0.05, 0.15, horizon) if problem == "satisfaction" else stay_spec(0.15, horizon)
 
 
 def sequence_spec(horizon: int = 5) -> Spec:
     """A ψ3-like DFA: two visits to [-0.1, 0.1] in a row, never |y| > 0.2 (several live states)."""
-    return Spec.from_config(dict(
-        name="twice", problem="satisfaction", horizon=horizon, states=["a", "b", "acc", "trap"],
-        initial="a", accepting=["acc"],
-        labels={"in": "[-0.1, 0.1]", "mid": ["[-0.2, -0.1)", "(0.1, 0.2]"], "out": "else"},
-        sink_letter="out",
-        transitions={"a": {"in": "b", "mid": "a", "out": "trap"}, "b": {"in": "acc", "mid": "a", "out": "trap"},
-                     "acc": "acc", "trap": "trap"}))
+    return twice_spec(0.1, 0.2, horizon)
 
 
 # ---------------------------------------------------------------------------- partial bands (issue 12)
