@@ -64,6 +64,22 @@ def test_solution_views(solved):
     assert mc.plot() is not None
 
 
+def test_simulate_takes_the_run_settings_of_the_cli(solved, monkeypatch):
+    """Solution.simulate passes the validation and executor settings as the CLI's Monte Carlo does."""
+    import repro.validation
+    from repro.setup import monte_carlo_options
+
+    problem, solution = solved
+    seen = {}
+    monkeypatch.setattr(repro.validation, "monte_carlo", lambda *a, **kw: seen.update(kw))
+    settings = {**problem.settings, "executor": {"backend": "dask", "address": "tcp://127.0.0.1:8786"},
+                "validation": {**problem.settings["validation"], "chunk_size": 300}}
+    monkeypatch.setattr(problem, "settings", settings)
+    solution.simulate(x0=[-0.48, 0.45], n_runs=600, seed=3)
+    want = {**monte_carlo_options(settings), "n_runs": 600, "adversary": "uniform", "seed": 3, "latency_steps": 0}
+    assert seen == want and seen["address"] == "tcp://127.0.0.1:8786" and seen["chunk_size"] == 300
+
+
 def test_problem_from_objects_verifies_its_relation():
     cx = repro.Problem.from_experiment("counterexample_assumption_5_2", overrides=["tracking=none"])
     again = repro.Problem(game=cx.game, spec=cx.spec, abstraction=cx.abstraction, relation=cx.relation,

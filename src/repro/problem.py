@@ -32,7 +32,7 @@ from .errors import ConfigError
 from .models import Game
 from .reduction import Reduction, identity_reduction
 from .relation import Relation
-from .schemas import ExecutorSchema, RelationSchema, ValidationSchema, read
+from .schemas import RelationSchema
 from .synthesis import SynthesisResult
 from .validation import MonteCarloResult
 
@@ -238,6 +238,7 @@ class Solution:
         The memory and work budgets are checked first (``resources``).
         """
         from .resources import Budget, check_monte_carlo
+        from .setup import monte_carlo_options
         from .validation import monte_carlo
 
         p = self.problem
@@ -246,13 +247,13 @@ class Solution:
             raise ConfigError("simulate needs x0", key="initial.x0")
         check_monte_carlo(int(n_runs), p.spec.horizon, Budget.from_config(p.settings.get("resources")))
         init = self._initial(x0, x0_hat)
-        ex = read(ExecutorSchema, p.settings.get("executor"), "executor")
-        val = read(ValidationSchema, p.settings.get("validation"), "validation")
-        opts = dict(block_size=int(val.block_size), n_samples=int(val.n_samples), latency_steps=0,
-                    executor=str(executor or ex.backend), n_jobs=ex.n_jobs, n_workers=int(ex.n_workers))
+        opts = monte_carlo_options(p.settings)
+        opts.update(n_runs=int(n_runs), adversary=adversary, seed=int(seed), latency_steps=0)
+        if executor is not None:
+            opts["executor"] = str(executor)
         opts.update(kwargs)
         return monte_carlo(p.game, p.abstraction, p.spec, p.relation, self.result, p.reduction, init.x0, init.cell,
-                           n_runs=int(n_runs), adversary=adversary, seed=int(seed), **opts)
+                           **opts)
 
 
 @dataclass(frozen=True)

@@ -497,17 +497,22 @@ def empirical_record(mc, guarantee: float | None) -> dict[str, Any]:
     return out
 
 
+def monte_carlo_options(cfg: Mapping) -> dict[str, Any]:
+    """The keyword arguments of :func:`repro.validation.monte_carlo` that the ``validation`` and
+    ``executor`` groups set."""
+    val = read(ValidationSchema, cfg.get("validation"), "validation")
+    ex = read(ExecutorSchema, cfg.get("executor"), "executor")
+    return dict(n_runs=int(val.n_runs), adversary=str(val.adversary), seed=int(val.seed), executor=str(ex.backend),
+                n_jobs=ex.n_jobs, chunk_size=val.chunk_size, address=ex.address, block_size=int(val.block_size),
+                n_samples=int(val.n_samples), n_workers=int(ex.n_workers), latency_steps=int(val.latency_steps))
+
+
 def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
              relation: Relation, result: SynthesisResult, init: InitialState):
     """Monte Carlo validation of the refined controller (``validation`` and ``executor`` groups)."""
     from .validation import monte_carlo
 
-    val = read(ValidationSchema, cfg.get("validation"), "validation")
-    ex = read(ExecutorSchema, cfg.get("executor"), "executor")
-    return monte_carlo(
-        game, abstraction, spec, relation, result, reduction, init.x0, init.cell,
-        n_runs=int(val.n_runs), adversary=str(val.adversary), seed=int(val.seed), executor=str(ex.backend),
-        n_jobs=ex.n_jobs, chunk_size=val.chunk_size, address=ex.address, block_size=int(val.block_size),
-        n_samples=int(val.n_samples), n_workers=int(ex.n_workers), latency_steps=int(val.latency_steps))
+    return monte_carlo(game, abstraction, spec, relation, result, reduction, init.x0, init.cell,
+                       **monte_carlo_options(cfg))
 
 
