@@ -178,3 +178,17 @@ def test_plot_trajectories(sys_adv, tmp_path):
     out = plot_trajectories(res, spec, tmp_path / "traj.png", dt=0.05)
     data = open(out, "rb").read()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+def test_phase_plot_limits_cover_each_axis_own_regions():
+    """The phase plot's limits on axis k hold the samples and the regions' bounds on axis k only."""
+    from repro.plots import _limits
+    from repro.specs import spec_from_config
+
+    spec = spec_from_config(dict(
+        name="t", problem="satisfaction", horizon=2, states=["a", "b"], initial="a", accepting=["b"],
+        labels={"g": "[0, 1] x [100, 101]", "h": "[2, 3] x [200, 201]", "o": "else"},
+        transitions={"a": {"g": "b", "h": "a", "o": "a"}, "b": "b"}), output_dim=2)
+    y = np.full((1, 3, 2), 0.5)
+    assert _limits(y[..., 0], spec, 0) == pytest.approx((0 - 0.24, 3 + 0.24))
+    assert _limits(y[..., 1], spec, 1) == pytest.approx((0.5 - 0.08 * 200.5, 201 + 0.08 * 200.5))

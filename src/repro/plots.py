@@ -61,12 +61,7 @@ def plot_trajectories(result, spec, path, *, dt: float | None = None, title: str
         return plot_phase(result, spec, path, title=title)
     y = y[..., output_index]
     t = np.arange(y.shape[1]) * (dt if dt else 1.0)
-    finite = [v for _, rs in zip(spec.labelling.letters, spec.labelling.regions) for r in rs
-              for v in (r.sides[output_index].lo, r.sides[output_index].hi) if math.isfinite(v)]
-    lo = min([float(y.min())] + finite)
-    hi = max([float(y.max())] + finite)
-    pad = 0.08 * (hi - lo or 1.0)
-    lo, hi = lo - pad, hi + pad
+    lo, hi = _limits(y, spec, output_index)
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=150)
     colours = plt.get_cmap("Pastel1").colors
     for i, (name, ivs) in enumerate(_letter_intervals(spec, lo, hi)):
@@ -88,6 +83,15 @@ def plot_trajectories(result, spec, path, *, dt: float | None = None, title: str
     return _finish(fig, path)
 
 
+def _limits(y: np.ndarray, spec, k: int) -> tuple[float, float]:
+    """Axis limits for output k: the samples and every finite bound of the letters' regions, padded 8 %."""
+    finite = [v for rs in spec.labelling.regions for r in rs for v in (r.sides[k].lo, r.sides[k].hi)
+              if math.isfinite(v)]
+    lo, hi = min([float(y.min())] + finite), max([float(y.max())] + finite)
+    pad = 0.08 * (hi - lo or 1.0)
+    return lo - pad, hi + pad
+
+
 def plot_phase(result, spec, path, *, title: str | None = None) -> str:
     """A phase plot of 2-D outputs: sample trajectories in the (y1, y2) plane, the letters' boxes shaded.
 
@@ -99,12 +103,7 @@ def plot_phase(result, spec, path, *, title: str | None = None) -> str:
     from matplotlib.patches import Rectangle
 
     y = np.asarray(result.samples["y"])
-    finite = np.array([[v for v in (r.sides[k].lo, r.sides[k].hi) if math.isfinite(v)]
-                       for k in range(2) for rs in spec.labelling.regions for r in rs], dtype=object)
-    los = [min([float(y[..., k].min())] + [v for f in finite[k::2] for v in f]) for k in range(2)]
-    his = [max([float(y[..., k].max())] + [v for f in finite[k::2] for v in f]) for k in range(2)]
-    pads = [0.08 * (h - lo or 1.0) for lo, h in zip(los, his)]
-    lim = [(lo - p, h + p) for lo, h, p in zip(los, his, pads)]
+    lim = [_limits(y[..., k], spec, k) for k in range(2)]
     fig, ax = plt.subplots(figsize=(5.2, 4.6), dpi=150)
     colours = plt.get_cmap("Pastel1").colors
     for i, (name, regions) in enumerate(zip(spec.labelling.letters, spec.labelling.regions)):
