@@ -158,3 +158,16 @@ def test_a_typo_in_a_mapping_given_from_python_is_refused(group, typo):
              "reduction": lambda: reduction_from_config(game, cfg["reduction"])}[group]
     with pytest.raises(ConfigError, match=re.escape(f"{group}.{typo}")):
         build()
+
+
+def test_the_command_line_warns_of_a_deprecated_key_once(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "repro", "experiment=counterexample_assumption_5_2",
+                           "relation.chi2_radius=sqrt", "validation.enabled=false", "tracking.enabled=false",
+                           f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path, env=dict(os.environ, REPRO_CACHE_DIR=str(tmp_path / "cache")))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("relation.chi2_radius is deprecated") == 1, proc.stderr

@@ -24,6 +24,7 @@ import json
 import os
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import hydra
@@ -135,7 +136,9 @@ def precheck(argv: list[str]) -> None:
             _check_sweep_dir(overrides, search)
             return
         cfg = _compose(overrides, search)
-        validate(cfg)
+        with warnings.catch_warnings():            # the run itself warns of deprecated keys, once
+            warnings.simplefilter("ignore", FutureWarning)
+            validate(cfg)
         check_executor(cfg.get("executor"))
         run_dir = _resolved_or_none(cfg, "hydra.run.dir")
         if run_dir is not None:
@@ -245,7 +248,6 @@ def _container(cfg: DictConfig) -> tuple[dict, ReproError | None]:
 def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
     """Validate and run one composed experiment inside its MLflow run; returns its results."""
     from .runner import run as run_experiment
-    from .config import validate
     from .tracking import Tracker, finish_sweep_parent
 
     plain, problem = _container(cfg)
@@ -253,8 +255,7 @@ def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
         with Tracker(plain, out, sweep) as tracker:
             if problem is not None:
                 raise problem
-            validate(cfg)
-            results = run_experiment(plain, out)
+            results = run_experiment(plain, out)      # validates (a refusal ends the run FAILED)
             tracker.log_results(results)
     finally:
         if sweep is not None:
