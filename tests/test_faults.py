@@ -124,6 +124,23 @@ def test_unwritable_cache_directory_runs_without_caching(tmp_path):
     assert not hit and value.V.shape == (1, 2)
 
 
+def test_full_disk_under_the_cache_warns_about_the_cache(tmp_path, monkeypatch):
+    """A full disk while storing an entry: a warning naming the entry (not the run's outputs)."""
+    import repro.io as rio
+
+    def full(fd, *a, **k):
+        os.close(fd)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(rio.os, "fdopen", full)
+    with pytest.warns(RuntimeWarning, match="cannot store the cache entry") as rec:
+        value, hit = cached("synthesis", "k", tiny_result, {"dir": str(tmp_path / "c")}, kind="SynthesisResult")
+    assert not hit and value.V.shape == (1, 2)
+    message = str(rec[0].message)
+    assert "No space left" in message and "hydra.run.dir" not in message and "manifest" not in message
+    assert not list((tmp_path / "c" / "synthesis").glob("*.tmp"))
+
+
 # ----------------------------------------------------------------------------- run outputs
 def test_outputs_form_one_set_with_a_manifest(compose_config, tmp_path):
     res = run_experiment(compose_config(FAST), tmp_path)

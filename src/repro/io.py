@@ -66,25 +66,24 @@ def write_atomic(path: Path, data: bytes) -> None:
 
     Raises
     ------
-    OutputError
+    OSError
         When the disk is full or the directory is not writable; the temporary file is removed.
+        The callers say what was being written (:class:`RunOutput`: an :class:`OutputError`
+        naming ``hydra.run.dir``; the cache: a warning).
     """
     path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as exc:
-        raise _output_error(path, exc) from None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except OSError as exc:
+    except OSError:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
-        raise _output_error(path, exc) from None
+        raise
 
 
 def _output_error(path: Path, exc: OSError) -> OutputError:
@@ -134,7 +133,10 @@ class RunOutput:
     def write(self, name: str, data: bytes) -> Path:
         """Write one file of the set atomically and record its checksum."""
         path = self.directory / name
-        write_atomic(path, data)
+        try:
+            write_atomic(path, data)
+        except OSError as exc:
+            raise _output_error(path, exc) from None
         self.files[name] = hashlib.sha256(data).hexdigest()
         return path
 
@@ -157,7 +159,11 @@ class RunOutput:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
-            write_atomic(self.directory / MANIFEST, json_bytes({"files": self.files}))
+            path = self.directory / MANIFEST
+            try:
+                write_atomic(path, json_bytes({"files": self.files}))
+            except OSError as exc:
+                raise _output_error(path, exc) from None
 
 
 def manifest_ok(directory: Path) -> bool:
