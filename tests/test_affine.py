@@ -104,8 +104,8 @@ def test_reduction_carries_the_constant_term():
     red = reduce_game(game, P, B_r=[[1.0]])
     c_r, g_c = red.game_r.c, red.g_c
     np.testing.assert_allclose(P @ c_r - game.B @ g_c, game.c, atol=1e-12)
-    assert red.residuals["c"] <= 1e-12 and g_c[0] == pytest.approx(-0.7)
-    with pytest.raises(RelationError, match="image condition c"):
+    assert red.residuals["c"] <= 1e-12 and red.residuals["im c"] <= 1e-12 and g_c[0] == pytest.approx(-0.7)
+    with pytest.raises(RelationError, match="image condition im c"):
         reduce_game(Game(**{**_fields(game), "c": [0.7, 0.2, -0.2]}), P, B_r=[[1.0]])
     red_cfg = reduction_from_config(game, {"P": P.tolist(), "B_r": [[1.0]]})
     np.testing.assert_allclose(red_cfg.g_c, g_c)

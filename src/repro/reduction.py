@@ -94,7 +94,8 @@ def check_image_conditions(A: np.ndarray, B: np.ndarray, D: np.ndarray, E: np.nd
     Returns
     -------
     dict
-        Relative residual of each inclusion (keys ``"im AP"``, ``"im D"``, ``"im E"``).
+        Relative residual of each inclusion (keys ``"im AP"``, ``"im D"``, ``"im E"``, and ``"im c"``
+        for an affine term).
 
     Raises
     ------
@@ -105,7 +106,7 @@ def check_image_conditions(A: np.ndarray, B: np.ndarray, D: np.ndarray, E: np.nd
     res = {"im AP": image_residual(A @ P, PB), "im D": image_residual(D, PB),
            "im E": image_residual(E, PB)}
     if c is not None:
-        res["c"] = image_residual(np.reshape(c, (-1, 1)), PB)
+        res["im c"] = image_residual(np.reshape(c, (-1, 1)), PB)
     for name, r in res.items():
         if r > tol:
             raise RelationError(
