@@ -19,7 +19,7 @@ from .automata import Spec
 from .config import validate
 from .dfa_ops import dfa_record, to_dot
 from .errors import ConfigError
-from .io import RunOutput, json_bytes, json_default, npz_bytes
+from .io import RunOutput, json_bytes, npz_bytes
 from .setup import (Certificate, InitialState, Setup, Timer, build_setup, empirical_record, initial_cells,
                     initial_points, initial_state, memory_gib, monte_carlo_validation, peak_rss_gib,
                     synthesis_stage, unreduced_memory_gib, unreduced_sizes)
@@ -212,10 +212,6 @@ def write_outputs(out_dir: Path, results: Mapping, abstraction: Abstraction, spe
         if "dfa" in results:
             out.write("dfa.dot", to_dot(results["dfa"], spec.name).encode())
         out.write("results.json", json_bytes(results))
-
-
-def _json_default(obj: Any) -> Any:
-    return json_default(obj)
 
 
 def dfa_summary_lines(results: Mapping) -> list[str]:

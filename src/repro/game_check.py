@@ -79,10 +79,10 @@ def require_paynt() -> str:
     return f"paynt {version('paynt')} (payntbind.synthesis.model_check_smg, stormpy {version('stormpy')})"
 
 
-def game_formula(spec: Spec, horizon: int) -> str:
-    """The bounded reachability formula of the game for H Bellman steps (3 moves each)."""
+def game_formula(spec: Spec, steps: int) -> str:
+    """The bounded reachability formula of the game for ``steps`` moves (3 per Bellman step)."""
     opt = "Pmax" if spec.problem == "satisfaction" else "Pmin"
-    return f'<<0>> {opt}=? [F<={3 * int(horizon)} "goal"]'
+    return f'<<0>> {opt}=? [F<={int(steps)} "goal"]'
 
 
 def with_clock(model: ExplicitModel, steps: int) -> ExplicitModel:
@@ -120,11 +120,11 @@ def solve_game(model: ExplicitModel, spec: Spec, horizon: int, init_state: int =
     import payntbind
     import stormpy
 
-    steps = 3 * int(horizon)
+    steps = model.steps_per_bellman * int(horizon)
     t0 = time.perf_counter()
     smg = to_storm(with_clock(model, steps), init_state)
     t1 = time.perf_counter()
-    formula = stormpy.parse_properties(game_formula(spec, horizon))[0].get_raw_formula()
+    formula = stormpy.parse_properties(game_formula(spec, steps))[0].get_raw_formula()
     result = payntbind.synthesis.model_check_smg(smg, formula, only_initial_states=False,
                                                  set_produce_schedulers=False, env=stormpy.Environment())
     flat = np.asarray(result.get_value_vector(), dtype=float)
@@ -236,8 +236,9 @@ def check_game(abstraction: Abstraction, spec: Spec, epsilon: float,
     result = synthesize(abstraction, spec, float(epsilon), 0.0, store_adversary=False, progress=False)
     ours = ProductValues(result.V, result.V_phi)
     inside_failure = float(T.dropped.max()) if T.n_rows else 0.0
-    return GameCheck(solver=solver, formula=game_formula(spec, spec.horizon), states=model.n_states,
-                     choices=model.n_rows, transitions=model.nnz, horizon=3 * spec.horizon,
+    steps = model.steps_per_bellman * spec.horizon
+    return GameCheck(solver=solver, formula=game_formula(spec, steps), states=model.n_states,
+                     choices=model.n_rows, transitions=model.nnz, horizon=steps,
                      bellman_horizon=spec.horizon, max_abs_diff=max_abs_diff(values, ours),
                      seconds_ours=result.seconds, seconds_solver=t_solve, seconds_product=t_product,
                      seconds_storm_build=t_build, tolerance=float(tolerance), dropped_max=inside_failure,

@@ -147,7 +147,7 @@ def relation_from_config(cfg: Mapping, game: Game | None = None, m_hat: int | No
     Rt = None if cfg.get("R_tilde") is None else matrix("R_tilde", K.shape[0], m_hat)
     try:
         eps = float(cfg["epsilon"])
-        delta = float(cfg.get("delta", RelationSchema.delta) if cfg.get("delta") is not None else 0.0)
+        delta = float(RelationSchema.delta if cfg.get("delta") is None else cfg["delta"])
         kappa = None if cfg.get("kappa") is None else float(cfg["kappa"])
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"epsilon, delta and kappa must be numbers: {exc}", key="relation") from None
