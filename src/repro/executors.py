@@ -60,7 +60,7 @@ def parse_dask_address(address: Any) -> tuple[str, str, int]:
     return scheme, m.group("host").strip("[]"), port
 
 
-def _looks_like_handshake(head: bytes, body: bytes) -> bool:
+def _looks_like_handshake(body: bytes) -> bool:
     return b"compression" in body or b"pickle-protocol" in body
 
 
@@ -102,7 +102,7 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
         head, body = b"", b""
     finally:
         sock.close()
-    if not _looks_like_handshake(head, body):
+    if not _looks_like_handshake(body):
         got = f"its first bytes are {head[:8]!r}" if head else f"it sent nothing within {timeout:g} s"
         raise ConfigError(f"{address} is not a Dask scheduler ({got}, not a Dask handshake)",
                           key="executor.address", fix=_ADDRESS_FIX)

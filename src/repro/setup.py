@@ -375,7 +375,7 @@ def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec
     mc = bool(val_cfg.get("enabled")) and str(cfg.get("task") or "synthesis") != "game_check"
     store = read(SynthesisSchema, cfg.get("synthesis"), "synthesis").store_adversary
     if mc:
-        check_settings(val_cfg, cfg.get("executor") or {}, game, spec, store_adversary=store)
+        check_settings(val_cfg, cfg.get("executor") or {}, store_adversary=store)
     val = read(ValidationSchema, val_cfg, "validation")
     budget = Budget.from_config(cfg.get("resources"))
     grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)

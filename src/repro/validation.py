@@ -49,7 +49,7 @@ SUMMARY_KEYS = ("p", "ci_low", "ci_high", "n_runs", "adversary", "breaches_per_s
                 "input_faults", "step_latency_ms")
 
 
-def check_settings(val_cfg: Mapping, ex_cfg: Mapping, game, spec, *, store_adversary: bool = True) -> None:
+def check_settings(val_cfg: Mapping, ex_cfg: Mapping, *, store_adversary: bool = True) -> None:
     """The ``validation`` and ``executor`` settings, checked before any synthesis.
 
     Raises
