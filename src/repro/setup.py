@@ -175,11 +175,11 @@ def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
 
 def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, Any]:
     """The arrays and settings the verifier checks a relation against (one home)."""
+    rs = read(RelationSchema, cfg, "relation")
     return dict(eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
-                w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers,
-                M_tilde=cfg.get("M_tilde", RelationSchema.M_tilde),
-                eps_tilde=None if cfg.get("eps_tilde") is None else float(cfg["eps_tilde"]),
-                chi2_reading=str(cfg.get("chi2_reading") or RelationSchema.chi2_reading))
+                w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers, M_tilde=rs.M_tilde,
+                eps_tilde=None if rs.eps_tilde is None else float(rs.eps_tilde),
+                chi2_reading=str(rs.chi2_reading or RelationSchema.chi2_reading))
 
 
 def input_restriction(cfg: Mapping, game_r: Game) -> Box | None:
@@ -200,17 +200,12 @@ def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: 
         raise ConfigError("a relation config needs either M (published) or eps_range (Algorithm 1)",
                           key="relation", fix="use relation=paper_* or relation=sdp")
     from .relation import find_relation
-    kw = relation_verify_kwargs(cfg, abstraction)
     rs = read(RelationSchema, cfg, "relation")
     return find_relation(
-        game, reduction, eta=kw["eta"], u_prime_points=kw["u_prime_points"],
-        w_hat_points=kw["w_hat_points"], x_hat_points=kw["x_hat_points"],
-        M_tilde=kw["M_tilde"], eps_tilde=kw["eps_tilde"],
-        delta=float(cfg["delta"]), eps_range=list(cfg["eps_range"]),
-        solver=str(rs.solver or solver or SolverSchema.name), chi2_reading=kw["chi2_reading"],
+        game, reduction, **relation_verify_kwargs(cfg, abstraction), delta=float(rs.delta),
+        eps_range=list(rs.eps_range), solver=str(rs.solver or solver or SolverSchema.name),
         kappa_grid=rs.kappa_grid, n_kappa=int(rs.n_kappa), n_refine=int(rs.n_refine), eps_tol=float(rs.eps_tol),
-        R_r="optimal" if rs.R_r is None else rs.R_r,
-        u_prime=u_prime)
+        R_r="optimal" if rs.R_r is None else rs.R_r, u_prime=u_prime)
 
 
 def is_published(relation: Relation) -> bool:
