@@ -499,9 +499,8 @@ def _f2(a, rows: int | None = None, cols: int | None = None) -> np.ndarray:
 def _dynamics(game, phicode: int) -> Dynamics:
     """The compiled kernels' view of a game's drift and noise."""
     c = np.ascontiguousarray
-    offset = np.zeros(game.s) if getattr(game, "c", None) is None else np.ravel(game.c)
     return Dynamics(A=c(game.A), B=c(game.B), E=c(game.E), F=c(game.F), D=c(game.D),
-                    c=c(offset, dtype=float), R=c(game.R), phicode=int(phicode))
+                    c=c(np.ravel(game.c), dtype=float), R=c(game.R), phicode=int(phicode))
 
 
 def labelling_boxes(labelling) -> tuple:
