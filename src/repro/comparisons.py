@@ -302,9 +302,10 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
     controllers = set(cmp_cfg.get("controllers", ["psi1", "psi2"]) or [])
     target = float(cmp_cfg.get("target", 1.0))
     h_override = cmp_cfg.get("horizon")
-    do_mc = bool(cmp_cfg.get("monte_carlo", True)) and bool((cfg.get("validation") or {}).get("enabled", ValidationSchema.enabled))
+    val = read(ValidationSchema, cfg.get("validation"), "validation")
+    do_mc = bool(cmp_cfg.get("monte_carlo", True)) and bool(val.enabled)
     mc_cfg = {"validation": cfg.get("validation") or {}, "executor": cfg.get("executor") or {}}
-    adversary = str(mc_cfg["validation"].get("adversary", ValidationSchema.adversary))
+    adversary = str(val.adversary)
 
     rows = []
     for prop, exp_name in props.items():
@@ -334,7 +335,7 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
         "eta": list(map(float, np.asarray(cmp_cfg.get("eta") or [math.nan]))),
         "target": target,
         "monte_carlo": do_mc,
-        "n_runs": int(read(ValidationSchema, mc_cfg["validation"], "validation").n_runs) if do_mc else 0,
+        "n_runs": int(val.n_runs) if do_mc else 0,
         "adversary": adversary,
         "grid_controller_refinement": "RefinedController with the paper's relation (K, M, ε) and the "
                                       "DP policy (ε = 0, δ = 0 synthesis on the same abstraction)",
