@@ -100,6 +100,9 @@ def check_output_dir(path: str | Path, key: str) -> None:
 def _compose(overrides: list[str], search: list[str]):
     from hydra import compose, initialize_config_module
 
+    from .config import register
+
+    register()                                     # the schemas the groups are composed on
     if search:
         overrides = overrides + [f"hydra.searchpath=[{','.join(search)}]"]
     with initialize_config_module("repro.conf", version_base="1.3"):

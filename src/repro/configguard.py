@@ -164,7 +164,7 @@ def _line_of(text: str, key: str) -> int | None:
     return None
 
 
-def _load_yaml(path: Path, text: str) -> Any:
+def _load_yaml(path: Path) -> Any:
     """Parse a config file as Hydra does (OmegaConf's YAML loader), as plain containers."""
     import yaml
     from omegaconf import OmegaConf
@@ -195,12 +195,17 @@ def scan_file(path: Path, root: Path) -> list[Finding]:
     ConfigError
         When the file does not parse (naming the file and line).
     """
+    return _scan(path, root)[0]
+
+
+def _scan(path: Path, root: Path) -> tuple[list[Finding], Any]:
+    """:func:`scan_file`, and the file's content as plain containers (read and parsed once)."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"cannot read the config file {path}: {exc}", key=str(path),
                           fix="make it a readable UTF-8 YAML file, or remove it") from None
-    data = _load_yaml(path, text)
+    data = _load_yaml(path)
     prefixes = _package_prefixes(path.relative_to(root), text)
     prefixes += [p + d for p in prefixes for d in _defaults_packages(data)]
     found: dict[tuple[str, ...], Finding] = {}      # by the key inside the file
@@ -213,7 +218,7 @@ def scan_file(path: Path, root: Path) -> list[Finding]:
             line = _line_of(text, keys[-1]) if inner else None
             found[inner] = Finding(f"{path}, line {line}" if line else str(path), ".".join(keys), reason)
     outside = [Finding(str(path), f"defaults: {entry}", _OUTSIDE) for entry in _defaults_outside(data)]
-    return list(found.values()) + outside
+    return list(found.values()) + outside, data
 
 
 def yaml_files(folder: Path) -> list[Path]:
@@ -252,15 +257,14 @@ def scan_folder(folder: Path, flag: str) -> tuple[list[Finding], list[Path]]:
         raise ConfigError(f"{folder} is not a folder", key=flag, fix=f"give {flag} a folder of YAML configs")
     findings, search = [], []
     for path in yaml_files(folder):
-        findings += scan_file(path, folder)
-        search += _searchpath_in(path)
+        found, data = _scan(path, folder)
+        findings += found
+        search += _searchpath_in(data)
     return findings, search
 
 
-def _searchpath_in(path: Path) -> list[Path]:
-    from omegaconf import OmegaConf
-
-    cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+def _searchpath_in(cfg: Any) -> list[Path]:
+    """The folders of a config file's ``hydra.searchpath`` (its content as plain containers)."""
     sp = ((cfg or {}).get("hydra") or {}).get("searchpath") if isinstance(cfg, dict) else None
     return [p for p in (_search_folder(s) for s in (sp if isinstance(sp, list) else [])) if p]
 
