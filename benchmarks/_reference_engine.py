@@ -10,8 +10,8 @@ The only addition is ``GaussianGridKernel.dropped_mass_bound`` (this engine's
 own tail bound), which the sound violation operator now requires.
 
 Do not edit it to follow the library: it is the fixed point of comparison.
-:func:`reference_abstraction` wraps a :class:`repro.abstraction.Abstraction`
-so that :func:`repro.synthesis.synthesize` runs on this engine.
+:func:`reference_abstraction` wraps a :class:`repro.core.abstraction.Abstraction`
+so that :func:`repro.core.synthesis.synthesize` runs on this engine.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ import numba
 import numpy as np
 from scipy.special import ndtr
 
-from repro.abstraction import Abstraction, UniformGrid
+from repro.core.abstraction import Abstraction, UniformGrid
+from repro.core.models import Game
 from repro.errors import DimensionError, NoiseError
-from repro.models import Game
 
 #: Number of standard deviations kept on each side of the mean.  The mass
 #: beyond it, Φ(−9) ≈ 1.1e-19, is far below the 1e-12 accuracy we promise.
@@ -243,7 +243,7 @@ class GaussianGridKernel:
         """The in-region mass a row of this engine's 9σ band may lose (union bound over axes).
 
         Not in f9d8a91 itself: the sound worst-case-violation operator of
-        ``repro.synthesis`` adds it as violation, so the pinned engine states its own
+        ``repro.core.synthesis`` adds it as violation, so the pinned engine states its own
         (about 1e-19 per side, and 0 on axes its band always spans).
         """
         total = 0.0

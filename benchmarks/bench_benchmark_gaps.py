@@ -24,9 +24,9 @@ import time
 
 import numpy as np
 
-from repro.config import compose_experiment
-from repro.setup import build_setup, initial_points, initial_state, label_epsilon
-from repro.synthesis import synthesize
+from repro.core.synthesis import synthesize
+from repro.framework.config import compose_experiment
+from repro.framework.stages import build_setup, initial_points, initial_state, label_epsilon
 
 
 def bounds(setup, cfg, eps: float) -> tuple[float, float, float]:
@@ -46,9 +46,9 @@ def chain_scan(n: int, delta: float = 1e-9) -> None:
     """The smallest ε Algorithm 1's SDP solutions support for the integrator chain n, reduced to ŝ = 1, 2."""
     import math
 
-    from repro.abstraction import UniformGrid, input_points
-    from repro.models import Box, Game
-    from repro.reduction import default_R_tilde, reduce_game
+    from repro.core.abstraction import UniformGrid, input_points
+    from repro.core.models import Box, Game
+    from repro.core.reduction import default_R_tilde, reduce_game
     from repro.relation import RelationSDP, certify, input_constraint_alphas
 
     A, B = np.eye(n), np.zeros((n, 1))

@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from repro.config import compose_experiment
-from repro.setup import build_setup
-from repro.synthesis import synthesize
-from repro.validation import monte_carlo
+from repro.core.synthesis import synthesize
+from repro.core.validation import monte_carlo
+from repro.framework.config import compose_experiment
+from repro.framework.stages import build_setup
 
 
 def quadrotor_psi1(horizon: int = 1200):

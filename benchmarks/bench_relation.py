@@ -12,8 +12,8 @@ import argparse
 import resource
 import time
 
+from repro.framework.testing import paper_case
 from repro.relation import find_relation
-from repro.testing import paper_case
 
 ABS_KEYS = ("eta", "u_prime_points", "w_hat_points", "x_hat_points", "M_tilde", "eps_tilde")
 #: the ε search ranges: the paper's, and a wider one for the running example

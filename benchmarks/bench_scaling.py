@@ -38,7 +38,7 @@ N_U, N_W, HORIZON = 5, 3, 3
 
 def chain_game(n: int):
     """x_k⁺ = 0.7 x_k + 0.2 x_{k+1} (+ 0.3 u on the first axis, + 0.1 w on the last) + σ ς_k."""
-    from repro.models import Box, Game
+    from repro.core.models import Box, Game
 
     A = 0.7 * np.eye(n) + 0.2 * np.eye(n, k=1)
     B = np.zeros((n, 1))
@@ -50,10 +50,10 @@ def chain_game(n: int):
 
 
 def run_config(n: int, m: int) -> dict:
-    from repro.abstraction import Abstraction, UniformGrid, input_points
-    from repro.automata import Spec
-    from repro.models import Box
-    from repro.synthesis import synthesize
+    from repro.core.abstraction import Abstraction, UniformGrid, input_points
+    from repro.core.models import Box
+    from repro.core.synthesis import synthesize
+    from repro.spec.automata import Spec
 
     game = chain_game(n)
     grid = UniformGrid(Box(-np.ones(n), np.ones(n)), np.full(n, 2.0 / m))

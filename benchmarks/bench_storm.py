@@ -2,10 +2,10 @@
 
 ψ3 on its paper grid (80 × 55 cells, Û′ = 13 inputs, H = 40) with Ŵ = {0}, ε = 0
 and δ = 0: the robust-satisfaction operator is then ``Pmax=? [F<=40 "goal"]`` on
-the product MDP, which :mod:`repro.product` builds sparsely from the band rule
+the product MDP, which :mod:`repro.crosscheck.product` builds sparsely from the band rule
 (entries below ``--drop-below``, 1e-13 by default, go to the losing sink with the
 band's tail and the exit to φ).  Storm (stormpy) solves it; our engine runs
-:func:`repro.synthesis.synthesize` on the same abstraction.
+:func:`repro.core.synthesis.synthesize` on the same abstraction.
 
     python benchmarks/bench_storm.py                      # drop below 1e-13
     python benchmarks/bench_storm.py --drop-below 0       # the full band (more memory)
@@ -40,10 +40,10 @@ def peak_rss_gib() -> float:
 
 def setup():
     """ψ3's full-size abstraction with Ŵ = {0}, the spec, and the paper's Û′."""
-    from repro.abstraction import Abstraction, abstraction_from_config
-    from repro.automata import Spec
-    from repro.models import Box, Game
-    from repro.config import compose_experiment
+    from repro.core.abstraction import Abstraction, abstraction_from_config
+    from repro.core.models import Box, Game
+    from repro.framework.config import compose_experiment
+    from repro.spec.automata import Spec
 
     cfg = compose_experiment("quadrotor_psi3")
     game = Game.from_config(cfg["model"])
@@ -62,9 +62,15 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON record only")
     args = parser.parse_args()
 
-    from repro.product import (active_states, band_transitions, estimate_entries, product_mdp, read_values,
-                               to_storm)
-    from repro.synthesis import synthesize
+    from repro.core.synthesis import synthesize
+    from repro.crosscheck.product import (
+        active_states,
+        band_transitions,
+        estimate_entries,
+        product_mdp,
+        read_values,
+        to_storm,
+    )
 
     ab, spec = setup()
     assert spec.problem == "satisfaction"
@@ -83,7 +89,7 @@ def main() -> None:
     t0 = time.perf_counter()
     _ = ab.kernel
     t_kernel = time.perf_counter() - t0
-    from repro.automata import Spec
+    from repro.spec.automata import Spec
     warm = Spec(spec.name, spec.dfa, spec.labelling, 1, spec.problem, spec.sink_letter)
     synthesize(ab, warm, 0.0, 0.0, operator="paper", store_adversary=False, progress=False)   # compile
     ours = synthesize(ab, spec, 0.0, 0.0, operator="paper", store_adversary=False, progress=False)  # plain recursion

@@ -5,7 +5,7 @@ Every (case, engine) runs in its own process so that its peak RSS is its own; th
 runs are interleaved (ψ1 old, ψ1 new, ψ2 old, …) and repeated, so that old and
 new see the same machine load.  The old engine is the pinned copy of f9d8a91
 (``benchmarks/_reference_engine.py``); both run under the same
-``repro.synthesis.synthesize``.
+``repro.core.synthesis.synthesize``.
 
     python benchmarks/bench_synthesis.py                  # all cases, once
     python benchmarks/bench_synthesis.py --repeat 3       # best of three per cell
@@ -42,9 +42,9 @@ CASES = PAPER_CASES + ("cs1bas",)
 # ---------------------------------------------------------------------------- the cases
 def paper_case(case: str):
     """Abstraction, spec, ε and δ of a quadrotor experiment, composed from the shipped configs."""
-    from repro.abstraction import abstraction_from_config
-    from repro.config import compose_experiment
-    from repro.models import Box, Game
+    from repro.core.abstraction import abstraction_from_config
+    from repro.core.models import Box, Game
+    from repro.framework.config import compose_experiment
 
     cfg = compose_experiment(f"quadrotor_{case}")
     game = Game.from_config(cfg["model"])
@@ -61,9 +61,9 @@ def cs1bas_case():
     "stay in [19.5, 20.5]² for 6 steps" is exactly: never leave the region.  ε = δ = 0:
     this measures the engine, not a certified bound.
     """
-    from repro.abstraction import Abstraction, UniformGrid, input_points
-    from repro.config import compose_experiment
-    from repro.models import Box, Game
+    from repro.core.abstraction import Abstraction, UniformGrid, input_points
+    from repro.core.models import Box, Game
+    from repro.framework.config import compose_experiment
 
     # the model of experiment=arch_cs1bas (conf/model/cs1bas.yaml), read through y = x1
     game = Game.from_config(compose_experiment("arch_cs1bas", ["model.C=[[1.0,0.0,0.0,0.0]]"])["model"])
@@ -81,9 +81,8 @@ def warm_engine(engine: str) -> None:
     pays numba's one-off start-up (about half a second per process)."""
     sys.path.insert(0, str(HERE))
     from _reference_engine import reference_abstraction
-
-    from repro.abstraction import Abstraction, UniformGrid, input_points
-    from repro.models import Box, Game
+    from repro.core.abstraction import Abstraction, UniformGrid, input_points
+    from repro.core.models import Box, Game
 
     for A, R in (([[1.0, 0.05], [0.0, 1.0]], np.eye(2) * 0.02), ([[0.5, 0.1], [0.2, 0.4]], np.eye(2) * 0.2)):
         game = Game(A=A, B=[[0.01], [0.5]], C=[[1.0, 0.0]], D=[[0.001], [0.05]], E=[0.0, 0.0],
@@ -99,9 +98,8 @@ def warm_engine(engine: str) -> None:
 def run_case(case: str, engine: str, values_path: str | None) -> dict:
     sys.path.insert(0, str(HERE))
     from _reference_engine import reference_abstraction
-
-    from repro.automata import Spec
-    from repro.synthesis import synthesize
+    from repro.core.synthesis import synthesize
+    from repro.spec.automata import Spec
 
     warm_engine(engine)
     ab, spec_cfg, eps, delta = cs1bas_case() if case == "cs1bas" else paper_case(case)

@@ -28,8 +28,8 @@ def _digest(a) -> str:
 
 
 def algorithm1() -> dict:
+    from repro.framework.testing import paper_case
     from repro.relation import find_relation
-    from repro.testing import paper_case
 
     keys = ("eta", "u_prime_points", "w_hat_points", "x_hat_points", "M_tilde", "eps_tilde")
     cases = {"running_example/sqrt": ("running_example", dict(delta=1e-3, eps_range=[0.01, 2.0])),
@@ -83,7 +83,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.compare:
         return compare(args.compare)
-    from repro.provenance import environment
+    from repro.framework.provenance import environment
 
     env = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                                           "OPENBLAS_CORETYPE")}

@@ -16,7 +16,7 @@
 
 # %%
 import repro
-from repro.models import Box
+from repro.core.models import Box
 
 # %% [markdown]
 # ## The game: x⁺ = 0.9 x + u + w + 0.1 ς with an adversary w ∈ [−0.05, 0.05]
@@ -68,7 +68,7 @@ mc.to_pandas().head()                         # per step: first hits, first exit
 # experiment) that give this run: `python -m repro --config-dir <folder> experiment=<name>`.
 
 # %%
-import tempfile                                # noqa: E402
+import tempfile  # noqa: E402
 
 folder = tempfile.mkdtemp()
 print("python -m repro --config-dir", folder, "experiment=" + problem.to_config(folder).stem)

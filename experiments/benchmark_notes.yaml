@@ -1,6 +1,6 @@
 # Measured notes on our rows of reports/benchmarks.md: why a row falls short, what closes the gap, and what it
 # costs.  Each note carries the command that measured it (`measured_by`); a note on a (benchmark, variant) this
-# suite does not run becomes a row "not run".  Read by repro.benchmarks_report.load_notes.
+# suite does not run becomes a row "not run".  Read by repro.report.benchmarks.load_notes.
 notes:
   - benchmark: bas4d
     variant: arch19_std
@@ -59,7 +59,7 @@ notes:
     note: >-
       Not run: Algorithm 1 has no solution on the grid for ŝ = 1, and for ŝ = 2 the smallest ε supported is 1.2e5
       (γ2 = 68); the experiment itself would not get that far, because the specification's letters for a 10-D
-      output are the 9¹⁰ elementary boxes of the atoms (repro.automata), beyond memory.
+      output are the 9¹⁰ elementary boxes of the atoms (repro.spec.automata), beyond memory.
     measured_by: python benchmarks/bench_benchmark_gaps.py --chain 10
   - benchmark: anaesthesia
     variant: fully_automated

@@ -2,7 +2,7 @@
 # Every number carries its source: repository@commit file and line, or paper and table. `variant` names the
 # model as that tool defines it (see conf/model/arch_*.yaml); rows of different variants are never compared.
 # bound_kind: "max over x0" = the tool reports the best bound over a set of initial states; "at x0" = at one state.
-# Read by repro.benchmarks_report; a row without `source` is refused.
+# Read by repro.report.benchmarks; a row without `source` is refused.
 rows:
   # --- BAS 4-D (CS1) ---------------------------------------------------------------------------------------------
   - benchmark: bas4d

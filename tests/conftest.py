@@ -82,7 +82,7 @@ def _private_cache(tmp_path_factory):
 @pytest.fixture
 def compose_config():
     """compose_config(overrides) → the composed DictConfig of ``repro.conf``."""
-    from repro.config import register
+    from repro.framework.config import register
 
     register()
 

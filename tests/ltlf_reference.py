@@ -1,6 +1,6 @@
 """A direct evaluator of LTLf on finite traces, written from the definitions, for the tests.
 
-It shares only the syntax tree with :mod:`repro.ltlf` (no negation normal form, no
+It shares only the syntax tree with :mod:`repro.spec.ltlf` (no negation normal form, no
 progression, no automaton): a trace is a list of letters, each the set of atoms true at
 that step, and ``holds(f, trace, i)`` follows De Giacomo and Vardi's semantics (IJCAI 2013)
 with the bounded operators of the issue (``F[a,b]`` needs the step to exist, ``G[a,b]`` is
@@ -9,8 +9,7 @@ its dual).
 
 from __future__ import annotations
 
-from repro.ltlf import (Always, And, Atom, Const, Eventually, Iff, Implies, Next, Not, Or, Release, Until,
-                        WeakNext)
+from repro.spec.ltlf import Always, And, Atom, Const, Eventually, Iff, Implies, Next, Not, Or, Release, Until, WeakNext
 
 
 def holds(f, trace, i: int = 0) -> bool:

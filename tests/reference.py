@@ -1,6 +1,6 @@
 """A transition model and Bellman operator written from scratch (issue 12).
 
-Nothing here imports :mod:`repro.abstraction` or :mod:`repro.synthesis`.  The
+Nothing here imports :mod:`repro.core.abstraction` or :mod:`repro.core.synthesis`.  The
 reference takes from the code under test only the *inputs* of the model: the
 game's matrices, the box and cell sizes of the grid and the input points Û′, Ŵ.
 Everything else is the mathematics of Section 4.1 written out:
@@ -111,7 +111,7 @@ def ref_kernel(game, grid, u_hat, w_hat) -> np.ndarray:
 
 
 def ref_kernel_of(ab) -> np.ndarray:
-    """:func:`ref_kernel` for the inputs of an :class:`~repro.abstraction.Abstraction`."""
+    """:func:`ref_kernel` for the inputs of an :class:`~repro.core.abstraction.Abstraction`."""
     return ref_kernel(ab.game, ab.grid, ab.u_hat, ab.w_hat)
 
 

@@ -1,4 +1,4 @@
-"""Brute-force references of the tests; the systems they run on live in :mod:`repro.testing`.
+"""Brute-force references of the tests; the systems they run on live in :mod:`repro.framework.testing`.
 
 Every operator and backend must match the plain-loop references below on these.
 """
@@ -7,11 +7,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from repro.abstraction import Abstraction
-from repro.automata import Spec
-from repro.testing import (partial_band_1d, partial_band_2d, partial_band_shift, quadrotor_game,  # noqa: F401
-                           random_abstraction, random_game, reach_avoid_spec, reach_spec, sequence_spec, stay_spec,
-                           tiny_quadrotor, twice_spec)
+from repro.core.abstraction import Abstraction
+from repro.framework.testing import (  # noqa: F401
+    partial_band_1d,
+    partial_band_2d,
+    partial_band_shift,
+    quadrotor_game,
+    random_abstraction,
+    random_game,
+    reach_avoid_spec,
+    reach_spec,
+    sequence_spec,
+    stay_spec,
+    tiny_quadrotor,
+    twice_spec,
+)
+from repro.spec.automata import Spec
 
 
 def brute_force_operator(abstraction: Abstraction, spec: Spec, eps: float, delta: float,

@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 
-from repro.abstraction import Abstraction, GaussianGridKernel, UniformGrid, input_points, shift_axes
-from repro.errors import GridError, NoiseError, DimensionError
-from repro.models import Box, Game
-
 from reference import ref_means, ref_phi_mass, ref_sigma
+from repro.core.abstraction import Abstraction, GaussianGridKernel, UniformGrid, input_points, shift_axes
+from repro.core.models import Box, Game
+from repro.errors import DimensionError, GridError, NoiseError
 from systems import partial_band_1d, quadrotor_game, random_abstraction, tiny_quadrotor
 
 

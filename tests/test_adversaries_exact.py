@@ -27,11 +27,11 @@ from scipy.special import ndtr
 from scipy.stats import beta, binom
 
 from reference import ref_kernel_of, ref_operator_tables
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.models import Box, Game
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.models import Box, Game
+from repro.core.synthesis import synthesize
+from repro.core.validation import clopper_pearson, monte_carlo
 from repro.relation import Relation
-from repro.synthesis import synthesize
-from repro.validation import clopper_pearson, monte_carlo
 from systems import reach_spec, stay_spec
 
 SIGMA = 0.1

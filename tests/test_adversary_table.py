@@ -19,11 +19,19 @@ import numpy as np
 import pytest
 
 from reference import ref_kernel_of, ref_operator_tables
-from repro.abstraction import Abstraction, input_points
-from repro.models import Box
-from repro.synthesis import synthesize
-from systems import (partial_band_2d, partial_band_shift, random_abstraction, reach_avoid_spec,
-                     sequence_spec, stay_spec, tiny_quadrotor, twice_spec)
+from repro.core.abstraction import Abstraction, input_points
+from repro.core.models import Box
+from repro.core.synthesis import synthesize
+from systems import (
+    partial_band_2d,
+    partial_band_shift,
+    random_abstraction,
+    reach_avoid_spec,
+    sequence_spec,
+    stay_spec,
+    tiny_quadrotor,
+    twice_spec,
+)
 
 #: the engine's expectations may differ from the reference by ≤ 1e-10 (band truncation)
 TOL = 1e-9

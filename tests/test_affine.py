@@ -10,16 +10,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from systems import brute_force_operator
-
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.models import Box, Game
+from repro.core.reduction import identity_reduction, reduce_game, reduction_from_config
+from repro.core.synthesis import synthesize
+from repro.core.validation import monte_carlo
 from repro.errors import RelationError
-from repro.models import Box, Game
-from repro.reduction import identity_reduction, reduce_game, reduction_from_config
 from repro.relation import Relation, verify_relation
-from repro.synthesis import synthesize
-from repro.validation import monte_carlo
+from repro.spec.automata import Spec
+from systems import brute_force_operator
 
 A = np.array([[0.6, 0.1], [0.0, 0.7]])
 B = np.array([[0.5], [0.3]])

@@ -66,8 +66,8 @@ def test_solution_views(solved):
 
 def test_simulate_takes_the_run_settings_of_the_cli(solved, monkeypatch):
     """Solution.simulate passes the validation and executor settings as the CLI's Monte Carlo does."""
-    import repro.validation
-    from repro.setup import monte_carlo_options
+    import repro.core.validation
+    from repro.framework.stages import monte_carlo_options
 
     problem, solution = solved
     seen = {}
@@ -79,7 +79,7 @@ def test_simulate_takes_the_run_settings_of_the_cli(solved, monkeypatch):
         seen.update(kw)
         raise Stop
 
-    monkeypatch.setattr(repro.validation, "monte_carlo", fake)
+    monkeypatch.setattr(repro.core.validation, "monte_carlo", fake)
     settings = {**problem.settings, "executor": {"backend": "dask", "address": "tcp://127.0.0.1:8786"},
                 "validation": {**problem.settings["validation"], "chunk_size": 300}}
     monkeypatch.setattr(problem, "settings", settings)

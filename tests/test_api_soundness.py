@@ -16,13 +16,13 @@ import pytest
 from scipy.stats import beta
 
 import repro
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.models import Box, Game
+from repro.core.reduction import identity_reduction
 from repro.errors import ReproError
-from repro.models import Box, Game
-from repro.reduction import identity_reduction
+from repro.framework.testing import paper_case
 from repro.relation import Relation, find_relation
-from repro.testing import paper_case
+from repro.spec.automata import Spec
 
 
 def line_game(noise: float = 0.01, c: float = 0.0) -> Game:
@@ -170,7 +170,7 @@ def test_a_tampered_cached_relation_is_reverified_and_refused(tmp_path):
     """Algorithm 1's relation rewritten with M × 0.01 and its checksums recomputed: re-verified, refused."""
     import hashlib
 
-    from repro.io import _entry_digest
+    from repro.framework.io import _entry_digest
 
     over = ["relation=sdp", "cache.enabled=true"]
     repro.Problem.from_experiment("quadrotor_psi3", over, cache_dir=tmp_path)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from repro.automata import Interval, Labelling, Spec
 from repro.errors import SpecError
+from repro.spec.automata import Interval, Labelling, Spec
 
 PSI3 = dict(
     name="psi3", problem="satisfaction", horizon=40, states=["q0", "q1", "q2", "q3", "q4", "q5"],

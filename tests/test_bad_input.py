@@ -75,7 +75,7 @@ def run_in_process(args, root, env, monkeypatch, capsys) -> tuple[int, str]:
     """The console entry point (``repro …``) in this process: its exit status and stderr.
 
     A refusal happens before Hydra's app or in it; either way ``main`` exits through SystemExit,
-    and the environment is read when it is used (``repro.environment``), so the module's store
+    and the environment is read when it is used (``repro.base.environment``), so the module's store
     and cache apply.  One process for every case: seconds each instead of an interpreter start.
     """
     from repro.__main__ import main
@@ -175,7 +175,7 @@ IN_PROCESS = {
 @pytest.mark.parametrize("case", sorted(IN_PROCESS))
 def test_refused_in_process_with_key_and_fix(case, compose_config):
     from repro.errors import ReproError
-    from repro.experiment import run_experiment
+    from repro.tasks.runner import run as run_experiment
 
     overrides, key, phrase = IN_PROCESS[case]
     with pytest.raises(ReproError) as err:
@@ -188,8 +188,8 @@ def test_refused_in_process_with_key_and_fix(case, compose_config):
 def test_translation_work_is_bounded(monkeypatch):
     """Long X / N chains and bounds nested in G make automata with very many states: the translation
     stops after ``MAX_WORK`` operations with a message naming spec.formula (here a small budget)."""
-    from repro import ltlf
     from repro.errors import SpecError
+    from repro.spec import ltlf
 
     monkeypatch.setattr(ltlf, "MAX_WORK", 2000)
     with pytest.raises(SpecError, match="more than 2,000 decision-diagram operations") as err:
@@ -202,7 +202,7 @@ def test_x0_on_the_closed_boundary_is_inside(compose_config, tmp_path):
     """initial.x0 on the region's corners was refused as "outside the region" (round-off in the
     projection), from the CLI and from guarantee_at: a point on the closed boundary is inside."""
     import repro
-    from repro.experiment import run_experiment
+    from repro.tasks.runner import run as run_experiment
 
     overrides = ["experiment=quadrotor_psi3", "spec.horizon=2", "validation.enabled=false", "tracking=none",
                  "initial.x0_hat=null"]

@@ -11,13 +11,20 @@ import numpy as np
 import pytest
 import yaml
 
-from repro.benchmarks_report import (COLUMNS, attach_notes, build_benchmarks_report, default_published_path,
-                                     falls_short, load_notes, load_published)
-from repro.config import compose_experiment
 from repro.errors import ConfigError, RelationError
-from repro.experiment import run_experiment
-from repro.testing import reach_avoid_spec, tiny_quadrotor
-from repro.unbounded import interval_iteration, is_unbounded, resolve_horizon
+from repro.framework.config import compose_experiment
+from repro.framework.testing import reach_avoid_spec, tiny_quadrotor
+from repro.report.benchmarks import (
+    COLUMNS,
+    attach_notes,
+    build_benchmarks_report,
+    default_published_path,
+    falls_short,
+    load_notes,
+    load_published,
+)
+from repro.tasks.runner import run as run_experiment
+from repro.tasks.unbounded import interval_iteration, is_unbounded, resolve_horizon
 
 FAST = ["validation.n_runs=200", "validation.block_size=100", "tracking=none", "executor.backend=serial"]
 
@@ -75,10 +82,10 @@ def test_the_suite_lists_every_benchmark_experiment():
 @pytest.mark.parametrize("name", sorted(REFUSED_RELATION_ONLY))
 def test_benchmarks_refused_at_the_relation_stage(name):
     """Algorithm 1 on the experiment's game, reduction and abstraction, without building its specification."""
-    from repro.abstraction import abstraction_from_config
-    from repro.models import Game
-    from repro.reduction import reduction_from_config
-    from repro.setup import build_relation
+    from repro.core.abstraction import abstraction_from_config
+    from repro.core.models import Game
+    from repro.core.reduction import reduction_from_config
+    from repro.framework.stages import build_relation
     cfg = compose_experiment(f"benchmarks/{name}", FAST + REFUSED_RELATION_ONLY[name])
     game = Game.from_config(cfg["model"])
     reduction = reduction_from_config(game, cfg["reduction"])
@@ -139,8 +146,8 @@ def test_bas7d_shift_is_an_equilibrium_and_the_property_is_shifted_exactly():
 
 
 def test_bas7d_reduction_meets_remark_4_1_and_gives_independent_abstract_noise():
-    from repro.models import Game
-    from repro.reduction import reduction_from_config
+    from repro.core.models import Game
+    from repro.core.reduction import reduction_from_config
     cfg = compose_experiment("benchmarks/bas7d_sreachtools")
     game = Game.from_config(cfg["model"])
     red = reduction_from_config(game, cfg["reduction"])
@@ -175,7 +182,7 @@ def test_patrol_robot_move_box_lies_in_the_true_move_set():
 
 
 def test_interval_iteration_brackets_and_lower_iterates_are_the_finite_horizon_values():
-    from repro.synthesis import synthesize
+    from repro.core.synthesis import synthesize
     ab = tiny_quadrotor()
     spec = reach_avoid_spec(horizon=1)
     it = interval_iteration(ab, spec, 0.05, 0.0, threshold=1e-9, max_steps=40)

@@ -34,7 +34,7 @@ def test_synthesis_benchmark_cases(case, cells, inputs):
 
 
 def test_cs1bas_benchmark_case_is_the_shipped_model():
-    from repro.config import compose_experiment
+    from repro.framework.config import compose_experiment
     ab, spec, _, _ = bench("synthesis").cs1bas_case()
     shipped = compose_experiment("arch_cs1bas")["model"]
     np.testing.assert_array_equal(ab.game.A, np.asarray(shipped["A"], float))

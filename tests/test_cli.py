@@ -53,10 +53,10 @@ def test_main_command_writes_the_contract(tmp_path):
     # the written V is the synthesis of the composed problem, axes as documented
     from hydra import compose, initialize_config_module
 
-    from repro.abstraction import abstraction_from_config
-    from repro.automata import Spec
-    from repro.models import Box, Game
-    from repro.synthesis import synthesize
+    from repro.core.abstraction import abstraction_from_config
+    from repro.core.models import Box, Game
+    from repro.core.synthesis import synthesize
+    from repro.spec.automata import Spec
     with initialize_config_module("repro.conf", version_base="1.3"):
         cfg = compose("config", overrides=["experiment=quadrotor_psi3", "spec.horizon=3"])
     ab = abstraction_from_config(Game.from_config(cfg.model), cfg.abstraction,

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from repro.configguard import ALLOW_ENV, check_argv, findings_of, scan_overrides
 from repro.errors import ConfigError, LockTimeout
+from repro.framework.configguard import ALLOW_ENV, check_argv, findings_of, scan_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "src" / "repro" / "conf"
@@ -292,7 +292,7 @@ BAD_ENV = {"REPRO_LOCK_TIMEOUT": ["nan", "abc", "0", "-1", "inf", "1e300"], "REP
 
 @pytest.mark.parametrize("name,value", [(n, v) for n, vs in sorted(BAD_ENV.items()) for v in vs])
 def test_bad_environment_values_are_refused_naming_the_variable(name, value):
-    from repro.environment import check_environment
+    from repro.base.environment import check_environment
 
     with pytest.raises(ConfigError) as err:
         check_environment({name: value})
@@ -300,12 +300,12 @@ def test_bad_environment_values_are_refused_naming_the_variable(name, value):
 
 
 def test_environment_is_read_at_use_and_the_cli_refuses_it(tmp_path, monkeypatch, capsys):
-    """Every REPRO_* variable is read through repro.environment, when it is used (importing never
+    """Every REPRO_* variable is read through repro.base.environment, when it is used (importing never
     fails on a bad value: ``REPRO_LOCK_TIMEOUT=abc`` raised ValueError at import); the command line
     exits 2 naming it, before any work; the lock code no longer waits for ever on nan."""
     from repro import __main__ as cli_main
-    from repro.environment import check_environment, seconds
-    from repro.locks import file_lock
+    from repro.base.environment import check_environment, seconds
+    from repro.framework.locks import file_lock
 
     readers = []                      # no module reads a REPRO_* variable itself (at import or later)
     for path in (ROOT / "src" / "repro").rglob("*.py"):
@@ -329,8 +329,8 @@ def test_environment_is_read_at_use_and_the_cli_refuses_it(tmp_path, monkeypatch
 
 
 def test_nan_lock_timeout_with_the_store_lock_held_does_not_wait(store, tmp_path, monkeypatch):
-    from repro import tracking
-    from repro.locks import file_lock
+    from repro.framework import tracking
+    from repro.framework.locks import file_lock
 
     monkeypatch.setenv("REPRO_LOCK_TIMEOUT", "nan")
     with file_lock(tracking.store_lock(store)):
@@ -344,7 +344,7 @@ def test_nan_lock_timeout_with_the_store_lock_held_does_not_wait(store, tmp_path
 def test_unreachable_tracking_server_is_probed_once(tmp_path, monkeypatch, http_listener):
     """MLFLOW_TRACKING_URI on a port where nothing listens: a warning at once, the run untracked
     (instead of minutes of retries); a server that answers (any HTTP status) passes the probe."""
-    from repro.tracking import StoreUnreachable, Tracker, TrackingWarning, probe_server
+    from repro.framework.tracking import StoreUnreachable, Tracker, TrackingWarning, probe_server
 
     monkeypatch.setenv("REPRO_LOCK_DIR", str(tmp_path / "locks"))
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{free_port()}")
@@ -458,7 +458,7 @@ def test_every_literal_key_in_a_message_is_a_config_key():
     """Messages name real keys: each ``key="group.field"`` in the sources is a schema field."""
     import dataclasses
 
-    from repro.schemas import GROUPS, TOP_LEVEL
+    from repro.base.schemas import GROUPS, TOP_LEVEL
 
     known = set(TOP_LEVEL) | set(GROUPS)
     known |= {f"{g}.{f.name}" for g, s in GROUPS.items() for f in dataclasses.fields(s)}
@@ -588,8 +588,8 @@ def _runs_named(name: str):
 def test_tracker_marks_how_a_run_ended(store, tmp_path, exc, status):
     import mlflow
 
-    from repro.interrupts import Terminated
-    from repro.tracking import Tracker
+    from repro.framework.interrupts import Terminated
+    from repro.framework.tracking import Tracker
 
     raised = {"terminated": Terminated(signal.SIGTERM), "interrupt": KeyboardInterrupt(),
               "error": ConfigError("bad", key="relation.delta")}[exc]
@@ -605,7 +605,7 @@ def test_tracker_marks_how_a_run_ended(store, tmp_path, exc, status):
 def test_running_run_of_a_dead_process_is_marked_killed(store):
     import mlflow
 
-    from repro.tracking import _open_store, process_tags
+    from repro.framework.tracking import _open_store, process_tags
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
@@ -624,7 +624,7 @@ def test_running_run_of_a_dead_process_is_marked_killed(store):
 
 @pytest.mark.parametrize("fault", ["corrupt", "path through a file"])
 def test_broken_store_warns_and_runs_untracked(fault, tmp_path, monkeypatch):
-    from repro.tracking import Tracker, TrackingWarning
+    from repro.framework.tracking import Tracker, TrackingWarning
 
     monkeypatch.setenv("REPRO_LOCK_DIR", str(tmp_path / "locks"))
     if fault == "corrupt":
@@ -692,8 +692,8 @@ def test_read_only_store_warns_and_runs_untracked(tmp_path):
 
 
 def test_store_lock_times_out_naming_its_holder(store, tmp_path, monkeypatch):
-    from repro import tracking
-    from repro.locks import file_lock, user_lock_dir
+    from repro.framework import tracking
+    from repro.framework.locks import file_lock, user_lock_dir
 
     monkeypatch.setenv("REPRO_LOCK_TIMEOUT", "0.3")
     lock = tracking.store_lock(store)
@@ -715,7 +715,7 @@ def test_interrupted_sweep_ends_its_parent_and_running_children(store, tmp_path)
     import mlflow
 
     from repro.__main__ import end_sweep_runs
-    from repro.tracking import process_tags
+    from repro.framework.tracking import process_tags
 
     mlflow.set_experiment("repro")
     client = mlflow.tracking.MlflowClient()
@@ -741,8 +741,8 @@ def _tracked_run(store: str, tmp_path: Path, name: str) -> tuple[str, Path]:
     """A finished tracked run of experiment ``name`` with a complete run set (its files also logged)."""
     import mlflow
 
-    from repro.io import RunOutput, json_bytes, npz_bytes
-    from repro.tracking import Tracker
+    from repro.framework.io import RunOutput, json_bytes, npz_bytes
+    from repro.framework.tracking import Tracker
 
     run_dir = tmp_path / name
     with RunOutput(run_dir) as out:
@@ -770,7 +770,7 @@ def test_report_names_a_broken_run_and_reads_the_mlflow_copy(store, tmp_path, ca
     and uses the run's intact MLflow artifact copy."""
     import mlflow
 
-    from repro.report import main as report_main
+    from repro.report.paper import main as report_main
 
     run_id, run_dir = _tracked_run(store, tmp_path, "report-broken")
     claims = _claims_file(tmp_path, "report-broken")
@@ -796,7 +796,7 @@ def test_report_names_a_broken_run_and_reads_the_mlflow_copy(store, tmp_path, ca
     ("claims: 3\n", "has no list 'claims'"), ("claims:\n  - {id: a}\n", "claim #0 misses"),
     ("claims:\n  - {id: a, experiment: e, paper: 1, check: nearly, path: x}\n", "unknown check 'nearly'")])
 def test_report_refuses_a_bad_claims_file(tmp_path, capsys, text, phrase):
-    from repro.report import main as report_main
+    from repro.report.paper import main as report_main
 
     path = tmp_path / "claims.yaml"
     if text is not None:
@@ -808,7 +808,7 @@ def test_report_refuses_a_bad_claims_file(tmp_path, capsys, text, phrase):
 
 
 def test_file_lock_timeout_and_private_lock_dir(tmp_path, monkeypatch):
-    from repro.locks import file_lock, user_lock_dir
+    from repro.framework.locks import file_lock, user_lock_dir
 
     with file_lock(tmp_path / "x.lock"):
         with pytest.raises(LockTimeout, match=rf"held by pid={os.getpid()} .*since="):
@@ -833,7 +833,7 @@ def test_file_lock_timeout_and_private_lock_dir(tmp_path, monkeypatch):
     ("tcp://host:0", False), ("tcp://host:70000", False), ("tcp://ho st:1", False),
 ])
 def test_dask_address_format(address, ok):
-    from repro.validation import check_executor
+    from repro.core.validation import check_executor
 
     cfg = {"backend": "dask", "address": address}
     if ok:
@@ -845,7 +845,7 @@ def test_dask_address_format(address, ok):
 
 
 def test_executor_backend_and_workers_checked():
-    from repro.validation import check_executor
+    from repro.core.validation import check_executor
 
     for cfg, key in [({"backend": "spark"}, "executor.backend"), ({"backend": "loky", "n_jobs": "all"}, "executor.n_jobs"),
                      ({"backend": "dask", "n_workers": 0}, "executor.n_workers")]:
@@ -859,7 +859,7 @@ def test_executor_backend_and_workers_checked():
 def test_dask_probe_fails_fast_and_accepts_a_scheduler(http_listener):
     from dask.distributed import LocalCluster
 
-    from repro.executors import connect_client, probe_scheduler
+    from repro.core.executors import connect_client, probe_scheduler
 
     silent = socket.socket()
     silent.bind(("127.0.0.1", 0))

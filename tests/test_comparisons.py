@@ -11,9 +11,14 @@ import sys
 import numpy as np
 import pytest
 
-from repro.comparisons import (GRID_BOUND_COLUMNS, HAESAERT_COLUMNS, experiment_groups,
-                               run_compare_grid_bound, run_compare_haesaert)
-from repro.runner import run as run_experiment
+from repro.tasks.comparisons import (
+    GRID_BOUND_COLUMNS,
+    HAESAERT_COLUMNS,
+    experiment_groups,
+    run_compare_grid_bound,
+    run_compare_haesaert,
+)
+from repro.tasks.runner import run as run_experiment
 
 
 def read_csv(path):

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from repro.config import compose_experiment, validate
+from repro.base.schemas import GROUPS, RelationSchema, ValidationSchema, read
 from repro.errors import ConfigError
-from repro.schemas import GROUPS, RelationSchema, ValidationSchema, read
+from repro.framework.config import compose_experiment, validate
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_EXPERIMENTS = ["running_example_psi", "quadrotor_psi1", "quadrotor_psi2", "quadrotor_psi3",
@@ -59,7 +59,7 @@ def test_a_deprecated_key_moves_to_its_new_home_with_a_warning(old, new, value):
 
 def test_the_deprecated_key_is_read_by_the_run_as_the_new_one():
     """chi2_radius=literal and chi2_reading=literal give the same relation check."""
-    from repro.setup import build_setup
+    from repro.framework.stages import build_setup
 
     new = compose_experiment("quadrotor_psi1", ["relation.chi2_reading=literal"])
     old = compose_experiment("quadrotor_psi1")
@@ -112,7 +112,7 @@ def test_defaults_have_one_home():
 @pytest.mark.parametrize("name", PAPER_EXPERIMENTS)
 def test_relation_sdp_runs_on_every_paper_experiment(name, tmp_path):
     """Algorithm 1 finds a relation that verifies with the experiment's Û′, δ and ε range."""
-    from repro.setup import build_setup
+    from repro.framework.stages import build_setup
 
     cfg = compose_experiment(name, ["relation=sdp", f"cache.dir={tmp_path}"])
     setup = build_setup(cfg)
@@ -126,27 +126,16 @@ def test_relation_sdp_runs_on_every_paper_experiment(name, tmp_path):
     assert rel.u_prime is not None and rel.u_prime.lo.tolist() == cfg["abstraction"]["u_prime"]["lo"]
 
 
-def test_the_pipeline_shim_warns_and_reexports():
-    import importlib
-    import sys
-
-    sys.modules.pop("repro.pipeline", None)
-    with pytest.warns(DeprecationWarning, match="repro.pipeline is deprecated"):
-        pipeline = importlib.import_module("repro.pipeline")
-    from repro import runner, setup
-    assert pipeline.run_experiment is runner.run and pipeline.build_setup is setup.build_setup
-
-
 @pytest.mark.parametrize("group,typo", [("model", "nonlinarity"), ("spec", "horizn"), ("abstraction", "etaa"),
                                         ("relation", "epsilom"), ("reduction", "P_r")])
 def test_a_typo_in_a_mapping_given_from_python_is_refused(group, typo):
     """From Python, a misspelt key would silently give another system: it is refused, named."""
-    from repro.abstraction import abstraction_from_config
-    from repro.models import Game
-    from repro.reduction import reduction_from_config
+    from repro.core.abstraction import abstraction_from_config
+    from repro.core.models import Game
+    from repro.core.reduction import reduction_from_config
+    from repro.framework.build import spec_from_config
+    from repro.framework.testing import paper_config
     from repro.relation import relation_from_config
-    from repro.specs import spec_from_config
-    from repro.testing import paper_config
 
     cfg = paper_config("running_example_psi")
     cfg[group][typo] = 1

@@ -5,12 +5,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
-from repro.controller import RefinedController
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.controller import RefinedController
+from repro.core.models import Box, Game
 from repro.errors import NoiseError, ReproError
-from repro.models import Box, Game
 from repro.relation import Relation
+from repro.spec.automata import Spec
 
 REACH = dict(name="reach", problem="satisfaction", states=["q0", "q1"], initial="q0",
              accepting=["q1"], labels={"t": "[-0.2,0.2]", "o": "else"}, sink_letter="o",
@@ -187,7 +187,7 @@ def test_the_interface_slope_is_the_mean_value_slope_even_when_F_e_is_tiny():
 
     from flint import arb, ctx
 
-    from repro.controller import _slope
+    from repro.core.controller import _slope
 
     rng = np.random.default_rng(5)
     old = ctx.prec

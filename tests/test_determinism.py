@@ -17,11 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from repro.abstraction import abstraction_from_config
-from repro.models import Game
-from repro.runner import run as run_experiment
-
 from reference import ref_means, ref_phi_mass, ref_row, ref_sigma
+from repro.core.abstraction import abstraction_from_config
+from repro.core.models import Game
+from repro.tasks.runner import run as run_experiment
 
 #: the content cache is off so that every run recomputes the relation check and the synthesis
 BASE = ["experiment=quadrotor_psi3", "spec.horizon=4", "validation.n_runs=3000", "cache.enabled=false"]

@@ -7,10 +7,10 @@ import importlib
 
 import pytest
 
-MODULES = ["repro.models", "repro.automata", "repro.synthesis", "repro.relation.verify", "repro.relation.noise",
+MODULES = ["repro.core.models", "repro.spec.automata", "repro.core.synthesis", "repro.relation.verify", "repro.relation.noise",
            "repro.relation.record",
            "repro.relation.search",
-           "repro.validation", "repro.problem", "repro.schemas", "repro.specs"]
+           "repro.core.validation", "repro.api", "repro.base.schemas", "repro.framework.build"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -26,13 +26,19 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
-import repro.abstraction as abstraction_module
-from repro.abstraction import (DROPPED_MASS_TOLERANCE, Abstraction, GaussianGridKernel, UniformGrid,
-                               band_truncation, input_points, shift_axes)
+import repro.core.abstraction as abstraction_module
+from repro.core.abstraction import (
+    DROPPED_MASS_TOLERANCE,
+    Abstraction,
+    GaussianGridKernel,
+    UniformGrid,
+    band_truncation,
+    input_points,
+    shift_axes,
+)
+from repro.core.models import Box, Game
+from repro.core.synthesis import synthesize
 from repro.errors import GridError
-from repro.models import Box, Game
-from repro.synthesis import synthesize
-
 from systems import random_abstraction, reach_avoid_spec, sequence_spec, tiny_quadrotor
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))

@@ -9,8 +9,17 @@ import pytest
 from flint import arb, fmpq
 from scipy.special import chdtri
 
-from repro.relation.exact import (ceil_bits, chi2_radius_upper, definiteness, float_above, lambda_max_upper,
-                                  precision, q, qmat, upper_float)
+from repro.relation.exact import (
+    ceil_bits,
+    chi2_radius_upper,
+    definiteness,
+    float_above,
+    lambda_max_upper,
+    precision,
+    q,
+    qmat,
+    upper_float,
+)
 
 
 @pytest.mark.parametrize("seed", range(8))

@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 
 import repro
-from repro.controller import RefinedController
+from repro.core.controller import RefinedController
 from repro.errors import ConfigError, RelationError
-from repro.export import c_double, c_identifier
-from repro.io import json_default
+from repro.export.controller import c_double, c_identifier
+from repro.framework.io import json_default
 
 N_STEPS = 10_000
 CASES = {"running_example": ("running_example_psi", ["spec.horizon=8"]),
@@ -320,7 +320,7 @@ print(json.dumps({"importable": importable, "guarantee": ctrl.certificate["guara
 
 # ----------------------------------------------------------------------------- refusals
 def test_an_unverified_relation_is_not_exported(tmp_path):
-    from repro.testing import counterexample
+    from repro.framework.testing import counterexample
 
     game, reduction, relation, abstraction, spec = counterexample(horizon=5)
     with pytest.warns(UserWarning):
@@ -336,7 +336,7 @@ def test_an_unverified_relation_is_not_exported(tmp_path):
 
 
 def test_bad_format_and_missing_x0_are_refused(tmp_path):
-    from repro.testing import counterexample
+    from repro.framework.testing import counterexample
 
     game, reduction, relation, abstraction, spec = counterexample(horizon=5)
     solution = repro.Problem(game=game, spec=spec, abstraction=abstraction, reduction=reduction,

@@ -14,13 +14,21 @@ import zipfile
 import numpy as np
 import pytest
 
-from repro.cache import cached
+from repro.core.resources import Budget, ResourceError, Sizes, check_memory, estimate_gib
+from repro.core.synthesis import SynthesisResult
 from repro.errors import ReproError
-from repro.io import (EntryError, OutputError, RunOutput, _entry_digest, load_entry, manifest_ok, read_run,
-                      save_entry)
-from repro.runner import run as run_experiment
-from repro.resources import Budget, ResourceError, Sizes, check_memory, estimate_gib
-from repro.synthesis import SynthesisResult
+from repro.framework.cache import cached
+from repro.framework.io import (
+    EntryError,
+    OutputError,
+    RunOutput,
+    _entry_digest,
+    load_entry,
+    manifest_ok,
+    read_run,
+    save_entry,
+)
+from repro.tasks.runner import run as run_experiment
 
 FAST = ["experiment=counterexample_assumption_5_2", "validation.n_runs=200", "validation.latency_steps=0",
         "tracking=none", "spec.horizon=5"]
@@ -129,7 +137,7 @@ def test_unwritable_cache_directory_runs_without_caching(tmp_path):
 
 def test_full_disk_under_the_cache_warns_about_the_cache(tmp_path, monkeypatch):
     """A full disk while storing an entry: a warning naming the entry (not the run's outputs)."""
-    import repro.io as rio
+    import repro.framework.io as rio
 
     def full(fd, *a, **k):
         os.close(fd)
@@ -159,7 +167,7 @@ def test_full_disk_is_an_exit_2_error_and_leaves_no_set_that_looks_complete(comp
                                                                            monkeypatch):
     run_experiment(compose_config(FAST + ["spec.horizon=8"]), tmp_path)       # an older complete set (H = 8)
     assert read_run(tmp_path)["sizes"]["horizon"] == 8
-    import repro.io as rio
+    import repro.framework.io as rio
     real = rio.os.fdopen
 
     def full(fd, *a, **k):
@@ -214,7 +222,7 @@ def test_a_held_cache_lock_times_out_naming_its_holder(tmp_path, monkeypatch):
     waits ``REPRO_LOCK_TIMEOUT`` seconds, warns naming the holder and computes without the cache."""
     import time
 
-    from repro.locks import file_lock
+    from repro.framework.locks import file_lock
 
     monkeypatch.setenv("REPRO_LOCK_TIMEOUT", "0.2")
     stem = tmp_path / "synthesis" / "k"
@@ -232,7 +240,7 @@ def test_a_held_cache_lock_times_out_naming_its_holder(tmp_path, monkeypatch):
 @pytest.mark.parametrize("umask", [0o022, 0o027])
 def test_outputs_follow_the_users_umask(tmp_path, umask):
     """results.json, values.npz, ... were 0600 (the temporary file's mode) while the PNGs were 0644."""
-    from repro.io import write_atomic
+    from repro.framework.io import write_atomic
 
     old = os.umask(umask)
     try:
@@ -254,9 +262,9 @@ def test_report_files_are_written_atomically(tmp_path, monkeypatch):
     now every earlier file keeps its bytes and the error names the file (exit 2 from the CLI)."""
     import matplotlib.figure
 
-    from repro.dfa_ops import dfa_record
-    from repro.report import build_report
-    from repro.specs import spec_from_config
+    from repro.framework.build import spec_from_config
+    from repro.report.paper import build_report
+    from repro.spec.dfa_ops import dfa_record
 
     spec = spec_from_config(dict(name="reach_avoid", problem="satisfaction", horizon=5, formula="safe U goal",
                                  atoms={"goal": "[-0.3, 0.3]", "safe": "[-0.8, 0.8]"}))
@@ -308,14 +316,14 @@ class _FlakyCluster:
 
 @pytest.fixture(scope="module")
 def counterexample_mc():
-    from repro.synthesis import synthesize
-    from repro.testing import counterexample
+    from repro.core.synthesis import synthesize
+    from repro.framework.testing import counterexample
 
     game, red, rel, ab, spec = counterexample(horizon=5)
     res = synthesize(ab, spec, rel.epsilon, rel.delta, operator="paper")
     args = (game, ab, spec, rel, res, red, [0.0])
     kw = dict(n_runs=4000, block_size=500, chunk_size=1000, latency_steps=0, seed=3)
-    from repro.validation import monte_carlo
+    from repro.core.validation import monte_carlo
     return args, kw, monte_carlo(*args, executor="serial", **kw)
 
 
@@ -328,7 +336,7 @@ def test_dask_chunks_lost_to_the_cluster_are_retried(counterexample_mc):
     from distributed.client import FutureCancelledError
     from distributed.scheduler import KilledWorker
 
-    from repro.validation import monte_carlo
+    from repro.core.validation import monte_carlo
 
     args, kw, serial = counterexample_mc
     faults = [None, KilledWorker("chunk-1", SimpleNamespace(address="tcp://w1"), 3),
@@ -344,8 +352,8 @@ def test_dask_chunks_lost_to_the_cluster_are_retried(counterexample_mc):
 def test_dask_cluster_gone_is_a_clear_error_and_a_chunk_bug_is_not_retried(counterexample_mc):
     from distributed.client import FutureCancelledError
 
+    from repro.core.validation import monte_carlo
     from repro.errors import ExecutorError
-    from repro.validation import monte_carlo
 
     args, kw, _ = counterexample_mc
     gone = _FlakyCluster([FutureCancelledError(f"c{i}", "scheduler-connection-lost") for i in range(4)], workers=0)

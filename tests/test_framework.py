@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from repro.abstraction import abstraction_from_config
-from repro.automata import Spec
+from repro.core.abstraction import abstraction_from_config
+from repro.core.models import Game
+from repro.core.reduction import reduction_from_config
 from repro.errors import ConfigError
-from repro.models import Game
-from repro.reduction import reduction_from_config
-from repro.config import validate
+from repro.framework.config import validate
+from repro.spec.automata import Spec
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "src" / "repro" / "conf"
@@ -121,7 +121,7 @@ def test_sweep_tracking_and_report(tmp_path):
     assert len(failed) == 1 and "initial" in failed.iloc[0]["tags.error"]
     # the report reads the tracked runs back
     rep = subprocess.run([sys.executable, "-m", "repro.report", "--out", str(tmp_path / "reports"),
-                          "--claims", str(ROOT / "experiments" / "claims.yaml")],
+                          "--claims", str(ROOT / "src" / "repro" / "data" / "claims.yaml")],
                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
     assert rep.returncode == 0, rep.stderr
     md = (tmp_path / "reports" / "paper_reproduction.md").read_text()
@@ -135,7 +135,7 @@ def test_sweep_tracking_and_report(tmp_path):
                              "reproduced": str(states), "check": "approx ± 0", "status": "pass"}, rows[key]
     psi3 = children[children["tags.repro.experiment"] == "quadrotor_psi3"].iloc[0]
     # "P_f for ψ3 (%)": the row holds percentages (issue 26), the check reads the fraction
-    from repro.report_html import percent_value
+    from repro.report.html import percent_value
     assert rows["T4.psi3.Pf"]["reproduced"] == percent_value(psi3["metrics.P_f"]) and rows["T4.psi3.Pf"]["paper"] == "98.750"
     assert psi3["metrics.P_f"] < 0.9875 - 0.001 and rows["T4.psi3.Pf"]["status"] == "FAIL"
     assert rows["T5.psi1.eta1"]["status"] == "not run"           # compare_grid_bound was not swept
@@ -150,7 +150,7 @@ def test_paper_task_in_miniature(compose_config, tmp_path, monkeypatch):
     """experiment=paper: sub-experiments as child runs, then the report (miniature)."""
     import mlflow
 
-    from repro.runner import run as run_experiment
+    from repro.tasks.runner import run as run_experiment
 
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"

@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from repro.configguard import check_argv
 from repro.errors import ReproError
+from repro.framework.configguard import check_argv
 
 #: Per example: far above what a bounded input takes (milliseconds), far below a hang.
 DEADLINE = datetime.timedelta(seconds=10)
@@ -118,7 +118,7 @@ ATOMS = {"safe": "[-1, 1]", "goal": "[-0.2, 0.2]", "other": "[0.5, 2]"}
 @FUZZ
 @given(text=st.one_of(_text(LTL_PIECES, 40), st.text(max_size=80)))
 def test_ltlf_parser_on_random_text(text):
-    from repro.ltlf import parse
+    from repro.spec.ltlf import parse
 
     try:
         parse(text, ATOMS)
@@ -142,7 +142,7 @@ def _formulas(depth: int):
 @given(formula=_formulas(12), problem=st.sampled_from(["satisfaction", "violation"]))
 def test_ltlf_translation_of_random_formulas(formula, problem):
     """Well-formed formulas: a Spec, or a refusal (trivial, not closed under extension, too big)."""
-    from repro.ltlf import spec_from_formula
+    from repro.spec.ltlf import spec_from_formula
 
     try:
         spec = spec_from_formula({"horizon": 5, "atoms": ATOMS, "formula": formula}, 1, problem)
@@ -157,7 +157,7 @@ def test_ltlf_translation_of_random_formulas(formula, problem):
 def test_ltlf_long_chains(n, op):
     """Chains short and long (the issue's 600 X and 5000 &): a Spec or a refusal naming spec.formula.
     (Chains of 26–100 X or N are translated within the work budget, in seconds: tests/test_bad_input.py.)"""
-    from repro.ltlf import spec_from_formula
+    from repro.spec.ltlf import spec_from_formula
 
     text = (op.strip() + " ") * n + "goal" if op.strip() in ("X", "!", "N") else op.join(["safe"] * n) + " & F goal"
     try:

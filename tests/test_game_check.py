@@ -2,9 +2,9 @@
 
 With δ = 0 the robust-satisfaction and worst-case-violation operators are
 bounded reachability in the turn-based stochastic game of
-:func:`repro.product.product_game` (Player I picks û, Player II picks ŵ,
+:func:`repro.crosscheck.product.product_game` (Player I picks û, Player II picks ŵ,
 nature draws x̂′, Player II picks q′ ∈ Q′_ε(x̂′, q)).  paynt solves that game;
-the engine (:func:`repro.synthesis.synthesize`) must give the same values at
+the engine (:func:`repro.core.synthesis.synthesize`) must give the same values at
 every product state to 1e-9.
 
 The small games get their Q′_ε from a brute force written here (the labels'
@@ -24,16 +24,15 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from repro.core.synthesis import synthesize
+from repro.errors import ConfigError
+from repro.framework.config import compose_experiment
+from repro.spec.automata import Spec
+from repro.tasks.runner import run as run_experiment
 from systems import random_abstraction, tiny_quadrotor
 
-from repro.automata import Spec
-from repro.errors import ConfigError
-from repro.config import compose_experiment
-from repro.runner import run as run_experiment
-from repro.synthesis import synthesize
-
 pytest.importorskip("payntbind", reason="test extra missing: paynt (install with pip install -e '.[test]')")
-from repro.game_check import check_game  # noqa: E402
+from repro.crosscheck.game_check import check_game  # noqa: E402
 
 TOL = 1e-9
 INF = math.inf

@@ -20,7 +20,7 @@ from repro.baselines.grid_bound import (
     region_lengths_of,
 )
 from repro.errors import DimensionError, GridError, NoiseError
-from repro.testing import quadrotor_game
+from repro.framework.testing import quadrotor_game
 
 # ---- the quadrotor of Section 6.1 (model data, not results) ---------------
 QUAD = quadrotor_game()

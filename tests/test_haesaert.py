@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 import yaml
 
-from repro.abstraction import Abstraction, UniformGrid, abstraction_from_config, input_points
-from repro.automata import Spec
 from repro.baselines import haesaert_operator
 from repro.baselines.haesaert import effective_values
-from repro.models import Box, Game
-from repro.synthesis import synthesize
-from repro.testing import paper_case, paper_config
+from repro.core.abstraction import Abstraction, UniformGrid, abstraction_from_config, input_points
+from repro.core.models import Box, Game
+from repro.core.synthesis import synthesize
+from repro.framework.testing import paper_case, paper_config
+from repro.spec.automata import Spec
 
 CONF = Path(__file__).resolve().parents[1] / "src" / "repro" / "conf"
 

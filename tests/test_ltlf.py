@@ -14,13 +14,40 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ltlf_reference import accepts, holds
-from repro.automata import DFA, Interval, Region
-from repro.dfa_ops import (equivalence, extension_violations, is_minimal, minimise, refinement, region_text,
-                           to_dot, dfa_record)
 from repro.errors import SpecError
-from repro.specs import spec_from_config
-from repro.ltlf import (Always, And, Atom, Const, Eventually, Iff, Implies, Next, Not, Or, Release, Until,
-                        WeakNext, letters_of_atoms, merge_boxes, nnf, parse, parse_atoms, translate)
+from repro.framework.build import spec_from_config
+from repro.spec.automata import DFA, Interval, Region
+from repro.spec.dfa_ops import (
+    dfa_record,
+    equivalence,
+    extension_violations,
+    is_minimal,
+    minimise,
+    refinement,
+    region_text,
+    to_dot,
+)
+from repro.spec.ltlf import (
+    Always,
+    And,
+    Atom,
+    Const,
+    Eventually,
+    Iff,
+    Implies,
+    Next,
+    Not,
+    Or,
+    Release,
+    Until,
+    WeakNext,
+    letters_of_atoms,
+    merge_boxes,
+    nnf,
+    parse,
+    parse_atoms,
+    translate,
+)
 
 ATOMS = ("a", "b", "c")
 VALUATIONS = [frozenset(s) for r in range(4) for s in itertools.combinations(ATOMS, r)]

@@ -42,9 +42,9 @@ def test_bad_formula_exits_2_with_the_key(override, key, message, tmp_path):
 
 
 def test_report_draws_each_dfa(tmp_path):
-    from repro.dfa_ops import dfa_record
-    from repro.specs import spec_from_config
-    from repro.report import build_report
+    from repro.framework.build import spec_from_config
+    from repro.report.paper import build_report
+    from repro.spec.dfa_ops import dfa_record
 
     small = spec_from_config(dict(name="reach_avoid", problem="satisfaction", horizon=5, formula="safe U goal",
                                   atoms={"goal": "[-0.3, 0.3]", "safe": "[-0.8, 0.8]"}))

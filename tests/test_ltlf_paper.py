@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from repro.dfa_ops import equivalence
-from repro.specs import spec_from_config
-from repro.runner import run as run_experiment
-from repro.setup import build_setup
-from repro.synthesis import synthesize
+from repro.core.synthesis import synthesize
+from repro.framework.build import spec_from_config
+from repro.framework.stages import build_setup
+from repro.spec.dfa_ops import equivalence
+from repro.tasks.runner import run as run_experiment
 
 #: spec name → the experiment that uses it, the formula's minimal DFA size, the overrides of the
 #: coarsened run (the running example and the comparison system are small already).

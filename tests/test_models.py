@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from repro.core.models import Box, Game
 from repro.errors import ConfigError, DimensionError
-from repro.models import Box, Game
 
 
 def test_dimension_errors_name_the_matrix():

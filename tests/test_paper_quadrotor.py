@@ -14,7 +14,7 @@ The paper's numbers are targets here, never constants in the code.  Three source
 
 import pytest
 
-from repro.runner import run as run_experiment
+from repro.tasks.runner import run as run_experiment
 
 #: Table 4 (P_f, %) and Table 2 (dense kernel and policy memory, GiB) as printed.
 PAPER = {

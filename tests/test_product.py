@@ -1,4 +1,4 @@
-"""The sparse transition rows shared by the Storm and paynt products (repro.product).
+"""The sparse transition rows shared by the Storm and paynt products (repro.crosscheck.product).
 
 They are checked against the dense kernel on tiny grids: every kept entry is
 the dense kernel's entry, the exit mass is φ's column, and the dropped mass is
@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
+from repro.core.abstraction import Abstraction, UniformGrid, band_truncation, input_points
+from repro.core.models import Box, Game
+from repro.crosscheck.product import band_transitions, estimate_entries, product_game, product_mdp
 from systems import quadrotor_game, random_abstraction, reach_avoid_spec, tiny_quadrotor
-
-from repro.abstraction import Abstraction, UniformGrid, band_truncation, input_points
-from repro.models import Box, Game
-from repro.product import band_transitions, estimate_entries, product_game, product_mdp
 
 
 def wide_noise_quadrotor() -> Abstraction:

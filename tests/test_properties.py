@@ -32,11 +32,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from reference import ref_kernel_of
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
 from repro.baselines import haesaert
-from repro.models import Box, Game
-from repro.synthesis import _saddle, synthesize
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.models import Box, Game
+from repro.core.synthesis import _saddle, synthesize
+from repro.spec.automata import Spec
 
 TOL = 1e-12
 SETTINGS = dict(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -1,4 +1,4 @@
-"""Tests of the model-order reduction of Section 4.1 (repro.reduction)."""
+"""Tests of the model-order reduction of Section 4.1 (repro.core.reduction)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from repro.core.models import Box, Game
+from repro.core.reduction import (
+    check_image_conditions,
+    default_R_tilde,
+    identity_reduction,
+    reduce_game,
+    reduced_noise,
+    reduction_from_config,
+)
 from repro.errors import ConfigError, RelationError
-from repro.models import Box, Game
-from repro.reduction import (check_image_conditions, default_R_tilde, identity_reduction, reduce_game,
-                             reduced_noise, reduction_from_config)
 
 CONF = Path(__file__).resolve().parents[1] / "src" / "repro" / "conf"
 

@@ -9,14 +9,25 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from repro.core.models import Box, Game
+from repro.core.reduction import identity_reduction, reduce_game, reduced_noise
 from repro.errors import RelationError
-from repro.models import Box, Game
-from repro.reduction import identity_reduction, reduce_game, reduced_noise
-from repro.testing import paper_case
-from repro.relation import (CHI2_READINGS, SDP_STATUSES, RelationSDP, chi2_radius, epsilon_grid,
-                            check_stabilisable, constraint_polytope, find_relation, gamma_terms,
-                            input_constraint_alphas, relation_from_config, remove_redundant,
-                            verify_relation)
+from repro.framework.testing import paper_case
+from repro.relation import (
+    CHI2_READINGS,
+    SDP_STATUSES,
+    RelationSDP,
+    check_stabilisable,
+    chi2_radius,
+    constraint_polytope,
+    epsilon_grid,
+    find_relation,
+    gamma_terms,
+    input_constraint_alphas,
+    relation_from_config,
+    remove_redundant,
+    verify_relation,
+)
 
 CONF = Path(__file__).resolve().parents[1] / "src" / "repro" / "conf"
 ABS_KEYS = ("eta", "u_prime_points", "w_hat_points", "x_hat_points", "M_tilde", "eps_tilde")
@@ -147,7 +158,7 @@ def test_constraint_polytope_quadrotor(quad):
 
 
 def test_constraint_polytope_brute_force(running):
-    from repro.reduction import default_R_tilde
+    from repro.core.reduction import default_R_tilde
     g, red = running["game"], running["reduction"]
     Rt = default_R_tilde(g.B, red.P, red.game_r.B)
     A, b = constraint_polytope(g, red, Rt, running["x_hat_points"], running["u_prime_points"])
@@ -326,7 +337,8 @@ def test_published_comparison_not_positive_definite(comparison):
 
 # ----------------------------------------------------------------------------- homogeneity
 
-from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st
 
 
 @settings(max_examples=20, deadline=None)

@@ -11,18 +11,18 @@ from __future__ import annotations
 import copy
 import os
 import shutil
-from markupsafe import escape
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
+from markupsafe import escape
 
-from repro.config import compose_experiment
-from repro.experiment import run_experiment
+from repro.framework.config import compose_experiment
 from repro.plots import plot_values, slice_through
-from repro.report import build_report
-from repro.report_html import claims_display, mlflow_link, percent, percent_value
+from repro.report.html import claims_display, mlflow_link, percent, percent_value
+from repro.report.paper import build_report
+from repro.tasks.runner import run as run_experiment
 
 CHROMIUM = os.environ.get("REPRO_CHROMIUM", "/usr/bin/chromium")
 #: The launch flags for a closed network (no background connections, no sandbox as root).

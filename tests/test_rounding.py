@@ -14,9 +14,9 @@ import pytest
 from flint import arb, ctx
 from scipy.special import ndtr
 
-from repro.abstraction import NDTR_REL, U_ROUND
-from repro.synthesis import synthesize
-from repro.testing import partial_band_2d, partial_band_shift, stay_spec, tiny_quadrotor
+from repro.core.abstraction import NDTR_REL, U_ROUND
+from repro.core.synthesis import synthesize
+from repro.framework.testing import partial_band_2d, partial_band_shift, stay_spec, tiny_quadrotor
 
 
 def _phi_exact(z: arb) -> arb:
@@ -102,7 +102,7 @@ def test_the_output_rounding_bound_covers_the_exact_outputs_of_the_cell_centres(
     """Q'_ε is sized around the exact ĥ(x̂) = Ĉx̂: the synthesis widens ε by ‖fl(Ĉx̂) − Ĉx̂‖, computed exactly."""
     from fractions import Fraction
 
-    from repro.models import Box, Game
+    from repro.core.models import Box, Game
 
     g = Game(A=np.eye(2) * 0.5, B=np.eye(2), C=[[0.1, 0.2], [0.3, -0.7]], D=[[0.0], [0.0]], E=[0.0, 0.0],
              F=[0.0, 0.0], R=np.eye(2) * 0.1, U=Box([-1.0, -1.0], [1.0, 1.0]), W=Box([0.0], [0.0]))

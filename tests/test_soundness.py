@@ -15,22 +15,27 @@ import numpy as np
 import pytest
 from scipy.stats import beta, chi2, norm
 
-from systems import brute_force_operator, quadrotor_game, reach_avoid_spec, tiny_quadrotor
-
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
-from repro.controller import RefinedController
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.controller import RefinedController
+from repro.core.models import Box, Game
+from repro.core.reduction import identity_reduction, reduce_game
+from repro.core.synthesis import synthesize
+from repro.core.validation import monte_carlo
 from repro.errors import ConfigError, DimensionError, RelationError
-from repro.models import Box, Game
-from repro.config import compose_experiment
-from repro.runner import run as run_experiment
-from repro.setup import build_setup, empirical_record
-from repro.reduction import identity_reduction, reduce_game
-from repro.relation import (Relation, chi2_radius, covering_radius, relation_from_config,
-                            repair_relation, verify_relation)
-from repro.synthesis import synthesize
-from repro.tracking import metrics_of
-from repro.validation import monte_carlo
+from repro.framework.config import compose_experiment
+from repro.framework.stages import build_setup, empirical_record
+from repro.framework.tracking import metrics_of
+from repro.relation import (
+    Relation,
+    chi2_radius,
+    covering_radius,
+    relation_from_config,
+    repair_relation,
+    verify_relation,
+)
+from repro.spec.automata import Spec
+from repro.tasks.runner import run as run_experiment
+from systems import brute_force_operator, quadrotor_game, reach_avoid_spec, tiny_quadrotor
 
 
 # --------------------------------------------------------------------------------------------
@@ -205,8 +210,9 @@ def test_published_relations_are_repaired_minimally(experiment, mode):
 def test_repair_scans_because_validity_is_not_monotone():
     """The comparison system at its printed ε: a shift verifies only in a window of t."""
     st = build_setup(compose_experiment("compare_haesaert", ["tracking=none"]))
-    from repro.setup import relation_verify_kwargs
     from dataclasses import replace
+
+    from repro.framework.stages import relation_verify_kwargs
     kw = relation_verify_kwargs(compose_experiment("compare_haesaert")["relation"], st.abstraction)
     M0 = np.asarray(compose_experiment("compare_haesaert")["relation"]["M"], float)
     rel0 = replace(st.relation, M=M0, epsilon=0.2466, verification=None)

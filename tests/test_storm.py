@@ -3,11 +3,11 @@
 In the MDP special case (Ŵ a single point, ε = 0, δ = 0) the robust
 satisfaction operator is Storm's ``Pmax=? [F<=H "accept"]`` and the
 worst-case violation operator ``Pmin=? [F<=H "accept"]`` on the explicit
-product MDP of :mod:`repro.storm_check` (built sparsely by :mod:`repro.product`
+product MDP of :mod:`repro.crosscheck.storm_check` (built sparsely by :mod:`repro.crosscheck.product`
 from the band rule, not from the engine's factorised operator nor the dense kernel).  Storm's value at product state (x̂, q) counts
 step 0, and the engine's V_H(x̂, q) is the value after q has read x̂'s label,
 so the two are compared state by state with no shift (see the module
-docstring of :mod:`repro.storm_check`).
+docstring of :mod:`repro.crosscheck.storm_check`).
 """
 
 from __future__ import annotations
@@ -18,17 +18,16 @@ import numpy as np
 import pytest
 import yaml
 
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.models import Box, Game
+from repro.core.synthesis import synthesize
+from repro.crosscheck.product import cell_letters
+from repro.crosscheck.storm_check import build_product
+from repro.spec.automata import Spec
 from systems import quadrotor_game, reach_avoid_spec, sequence_spec
 
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
-from repro.models import Box, Game
-from repro.product import cell_letters
-from repro.storm_check import build_product
-from repro.synthesis import synthesize
-
 stormpy = pytest.importorskip("stormpy", reason="test extra missing: stormpy (install with pip install -e '.[test]')")
-from repro.storm_check import storm_bounded_reachability  # noqa: E402
+from repro.crosscheck.storm_check import storm_bounded_reachability  # noqa: E402
 
 SPEC_DIR = Path(__file__).parents[1] / "src" / "repro" / "conf" / "spec"
 TOL = 1e-9

@@ -3,11 +3,20 @@
 import numpy as np
 import pytest
 
-from repro.synthesis import synthesize
-
-from systems import (brute_force_operator, partial_band_1d, partial_band_2d, partial_band_shift,
-                     random_abstraction, reach_avoid_spec, reach_spec, sequence_spec, stay_spec, tiny_quadrotor,
-                     twice_spec)
+from repro.core.synthesis import synthesize
+from systems import (
+    brute_force_operator,
+    partial_band_1d,
+    partial_band_2d,
+    partial_band_shift,
+    random_abstraction,
+    reach_avoid_spec,
+    reach_spec,
+    sequence_spec,
+    stay_spec,
+    tiny_quadrotor,
+    twice_spec,
+)
 
 CASES = [
     ("quadrotor-sat", tiny_quadrotor, lambda: reach_avoid_spec(5, "satisfaction"), 0.0, 0.0),

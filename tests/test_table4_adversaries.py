@@ -6,7 +6,7 @@ here ψ3 and ψ run at full size with 10⁴ realisations per strategy.
 
 import pytest
 
-from repro.runner import run as run_experiment
+from repro.tasks.runner import run as run_experiment
 
 ADVERSARIES = ["uniform", "extremes", "worst_case", "greedy"]
 

@@ -9,11 +9,11 @@ import pytest
 import yaml
 
 import repro
-from repro.config import compose_experiment
+from repro.core.models import Box
 from repro.errors import ReproError
-from repro.experiment import run_experiment
-from repro.models import Box
-from repro.specs import spec_from_config
+from repro.framework.build import spec_from_config
+from repro.framework.config import compose_experiment
+from repro.tasks.runner import run as run_experiment
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "user_config"
 

@@ -2,7 +2,7 @@
 
 ``reference.py`` recomputes T̂(x̂' | x̂, û, ŵ) from the model's equations, σ from
 R Rᵀ and ``scipy.stats.norm`` cell masses, sharing no code with
-:mod:`repro.abstraction`.  Compared here:
+:mod:`repro.core.abstraction`.  Compared here:
 
 * ``dense_kernel()`` entry by entry (no truncation there: only rounding differs);
 * the fast operator ``expect`` on random value functions, within 1e-10 (the fast path
@@ -24,8 +24,7 @@ import pytest
 from scipy.stats import binom, chi2
 
 from reference import ref_centers, ref_kernel_of, ref_mean, ref_means, ref_sigma
-from systems import (partial_band_1d, partial_band_2d, partial_band_shift, random_abstraction,
-                     tiny_quadrotor)
+from systems import partial_band_1d, partial_band_2d, partial_band_shift, random_abstraction, tiny_quadrotor
 
 #: dense_kernel vs the reference: rounding only.  μ differs by ~1e-16 (another order of
 #: summation) and moves a cell mass by up to 1e-16 times the density 1/(σ√(2π)) ≈ 100 at σ = 0.004.

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy.special import ndtr
 
-from repro.abstraction import Abstraction, UniformGrid, input_points
-from repro.automata import Spec
-from repro.models import Box, Game
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
+from repro.core.models import Box, Game
+from repro.core.synthesis import synthesize
+from repro.core.validation import SUMMARY_KEYS, clopper_pearson, monte_carlo
 from repro.relation import Relation
-from repro.synthesis import synthesize
-from repro.validation import SUMMARY_KEYS, clopper_pearson, monte_carlo
+from repro.spec.automata import Spec
 
 SIGMA = 0.1
 REACH = dict(name="reach", problem="satisfaction", states=["q0", "q1"], initial="q0",
@@ -182,8 +182,8 @@ def test_plot_trajectories(sys_adv, tmp_path):
 
 def test_phase_plot_limits_cover_each_axis_own_regions():
     """The phase plot's limits on axis k hold the samples and the regions' bounds on axis k only."""
+    from repro.framework.build import spec_from_config
     from repro.plots import _limits
-    from repro.specs import spec_from_config
 
     spec = spec_from_config(dict(
         name="t", problem="satisfaction", horizon=2, states=["a", "b"], initial="a", accepting=["b"],

@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from repro.models import Box, Game
-from repro.reduction import reduce_game, reduced_noise
+from repro.core.models import Box, Game
+from repro.core.reduction import reduce_game, reduced_noise
+from repro.framework.testing import paper_case
 from repro.relation import Relation, epsilon_grid, find_relation, gamma_terms, relation_from_config, verify_relation
-from repro.testing import paper_case
 
 ABS_KEYS = ("eta", "u_prime_points", "w_hat_points", "x_hat_points", "M_tilde", "eps_tilde")
 QUAD_PUBLISHED = dict(M=[[1.7699, 0.5494], [0.5494, 0.3920]], K=[[-0.4294, -0.2773]], L=None,

@@ -9,15 +9,107 @@ From Python, in three lines::
 See :class:`Problem`, :class:`Solution`, :func:`run` and the README.
 """
 
-from ._version import __version__
+import importlib as _importlib
+import importlib.abc as _importlib_abc
+import importlib.util as _importlib_util
+import sys as _sys
+import types as _types
+import warnings as _warnings
 
-from .abstraction import Abstraction
-from .automata import Spec
-from .errors import ReproError
-from .models import Game
-from .problem import Problem, RunResult, Solution, run
-from .relation import Relation, find_relation, verify_relation
-from .validation import MonteCarloResult
+from repro._version import __version__
+from repro.api import Problem, RunResult, Solution, run
+from repro.core.abstraction import Abstraction
+from repro.core.models import Game
+from repro.core.validation import MonteCarloResult
+from repro.errors import ReproError
+from repro.relation import Relation, find_relation, verify_relation
+from repro.spec.automata import Spec
 
 __all__ = ["__version__", "Abstraction", "Game", "MonteCarloResult", "Problem", "ReproError", "Relation", "RunResult",
            "Solution", "Spec", "find_relation", "run", "verify_relation"]
+
+
+# ---------------------------------------------------------------------------------------------
+# The old module paths (``repro.abstraction``, ``repro.synthesis``, …), for one release.  Before the
+# layers became packages every module sat at the top level; importing one by its old name gives a
+# stand-in that forwards every attribute to the module's new home and warns (FutureWarning), as
+# renamed config keys do.  Nothing is copied: ``repro.abstraction.Abstraction is
+# repro.core.abstraction.Abstraction``.
+MOVED_MODULES: dict[str, str] = {
+    "abstraction": "repro.core.abstraction",
+    "adversaries": "repro.core.adversaries",
+    "automata": "repro.spec.automata",
+    "benchmark_suite": "repro.tasks.runner",
+    "benchmarks_report": "repro.report.benchmarks",
+    "cache": "repro.framework.cache",
+    "check_tasks": "repro.tasks.check_tasks",
+    "comparisons": "repro.tasks.comparisons",
+    "config": "repro.framework.config",
+    "configguard": "repro.framework.configguard",
+    "controller": "repro.core.controller",
+    "controller_runtime": "repro.export.runtime",
+    "dfa_ops": "repro.spec.dfa_ops",
+    "environment": "repro.base.environment",
+    "executors": "repro.core.executors",
+    "experiment": "repro.tasks.experiment",
+    "game_check": "repro.crosscheck.game_check",
+    "interrupts": "repro.framework.interrupts",
+    "io": "repro.framework.io",
+    "locks": "repro.framework.locks",
+    "ltlf": "repro.spec.ltlf",
+    "models": "repro.core.models",
+    "problem": "repro.api",
+    "product": "repro.crosscheck.product",
+    "progress": "repro.base.progress",
+    "provenance": "repro.framework.provenance",
+    "reduction": "repro.core.reduction",
+    "report_html": "repro.report.html",
+    "resources": "repro.core.resources",
+    "runner": "repro.tasks.runner",
+    "schemas": "repro.base.schemas",
+    "setup": "repro.framework.stages",
+    "specs": "repro.framework.build",
+    "storm_check": "repro.crosscheck.storm_check",
+    "synthesis": "repro.core.synthesis",
+    "testing": "repro.framework.testing",
+    "tracking": "repro.framework.tracking",
+    "unbounded": "repro.tasks.unbounded",
+    "validation": "repro.core.validation",
+}
+
+
+class _MovedModule(_types.ModuleType):
+    """Stand-in for a module under its pre-0.x name: attributes are read from the new module."""
+
+    def __init__(self, name: str, target: str) -> None:
+        super().__init__(name, f"Moved to {target}.")
+        self.__dict__["_target"] = target
+
+    def __getattr__(self, attr: str):
+        return getattr(_importlib.import_module(self.__dict__["_target"]), attr)
+
+    def __dir__(self) -> list[str]:
+        return dir(_importlib.import_module(self.__dict__["_target"]))
+
+
+class _MovedModuleFinder(_importlib_abc.MetaPathFinder, _importlib_abc.Loader):
+    """Finds ``repro.<old name>`` for each key of :data:`MOVED_MODULES` (and nothing else)."""
+
+    def find_spec(self, fullname: str, path=None, target=None):
+        if fullname.startswith("repro.") and fullname[6:] in MOVED_MODULES:
+            return _importlib_util.spec_from_loader(fullname, self)
+        return None
+
+    def create_module(self, spec):
+        new = MOVED_MODULES[spec.name[6:]]
+        _warnings.warn(f"{spec.name} moved to {new}; import it from there (the old path goes in the next "
+                       f"release)", FutureWarning, stacklevel=2)
+        _importlib.import_module(new)
+        return _MovedModule(spec.name, new)
+
+    def exec_module(self, module) -> None:
+        return None
+
+
+if not any(isinstance(f, _MovedModuleFinder) for f in _sys.meta_path):
+    _sys.meta_path.append(_MovedModuleFinder())

@@ -4,10 +4,10 @@ A Hydra application (``version_base="1.3"``) composing the config groups under
 ``repro/conf``.  Before Hydra starts, :func:`main`
 
 1. refuses config files and overrides that would make Hydra run code, YAML that
-   does not parse and config folders that do not exist (:mod:`repro.configguard`;
+   does not parse and config folders that do not exist (:mod:`repro.framework.configguard`;
    ``REPRO_ALLOW_CONFIG_CODE=1`` lets code through);
 2. composes the overrides once and checks them against the schemas
-   (:mod:`repro.schemas`), the executor (:func:`repro.validation.check_executor`)
+   (:mod:`repro.base.schemas`), the executor (:func:`repro.core.validation.check_executor`)
    and the run directory (:func:`check_output_dir`), so that an unknown key, a
    wrong type, a missing config or an unusable folder is refused before any work.
 
@@ -31,8 +31,8 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from .config import composition_error as hydra_error
-from .errors import ConfigError, ReproError
+from repro.errors import ConfigError, ReproError
+from repro.framework.config import composition_error as hydra_error
 
 #: Environment variable naming the file where sweep jobs report how they ended (set by :func:`main`).
 SWEEP_REPORT_ENV = "REPRO_SWEEP_REPORT"
@@ -50,7 +50,7 @@ def _record_failure(argv: list[str], err: ReproError) -> None:
     try:
         import warnings
 
-        from .tracking import record_failure
+        from repro.framework.tracking import record_failure
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             record_failure(argv, err.describe())
@@ -60,7 +60,7 @@ def _record_failure(argv: list[str], err: ReproError) -> None:
 
 def check_env() -> None:
     """Refuse a ``REPRO_*`` environment variable that cannot be used (exit 2), before anything else."""
-    from .environment import check_environment
+    from repro.base.environment import check_environment
 
     try:
         check_environment()
@@ -70,7 +70,7 @@ def check_env() -> None:
 
 def guard_configs(argv: list[str]) -> None:
     """Refuse config code, missing config folders and malformed YAML (exit 2), before Hydra starts."""
-    from .configguard import check_argv, describe_allowed
+    from repro.framework.configguard import check_argv, describe_allowed
 
     try:
         allowed = check_argv(argv)
@@ -144,7 +144,7 @@ def _limits(folder: Path) -> tuple[int, int]:
 def _compose(overrides: list[str], search: list[str]):
     from hydra import compose, initialize_config_module
 
-    from .config import register
+    from repro.framework.config import register
 
     register()                                     # the schemas the groups are composed on
     if search:
@@ -169,9 +169,9 @@ def precheck(argv: list[str]) -> None:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from .configguard import hydra_args
-    from .config import validate
-    from .validation import check_executor
+    from repro.core.validation import check_executor
+    from repro.framework.config import validate
+    from repro.framework.configguard import hydra_args
 
     args = hydra_args(argv)
     if args is None or _skip_precheck(args):
@@ -255,7 +255,7 @@ def _report_line(record: dict) -> None:
 
 def _open_sweep_report() -> Path | None:
     """Create the sweep report file (per-user directory) and name it in the environment."""
-    from .locks import user_lock_dir
+    from repro.framework.locks import user_lock_dir
 
     try:
         fd, name = tempfile.mkstemp(prefix="sweep-", suffix=".jsonl", dir=user_lock_dir())
@@ -300,8 +300,8 @@ def _container(cfg: DictConfig) -> tuple[dict, ReproError | None]:
 
 def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
     """Validate and run one composed experiment inside its MLflow run; returns its results."""
-    from .runner import run as run_experiment
-    from .tracking import Tracker, finish_sweep_parent
+    from repro.framework.tracking import Tracker, finish_sweep_parent
+    from repro.tasks.runner import run as run_experiment
 
     plain, problem = _container(cfg)
     try:
@@ -321,7 +321,7 @@ def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def app(cfg: DictConfig) -> None:
     """Run one composed experiment, track it and print its summary (a refused sweep job returns)."""
-    from .interrupts import raise_on_signals
+    from repro.framework.interrupts import raise_on_signals
 
     out = Path(HydraConfig.get().runtime.output_dir)
     sweep = _sweep_dir()
@@ -334,7 +334,7 @@ def app(cfg: DictConfig) -> None:
             print(f"repro: error: job #{HydraConfig.get().job.num}: {err.describe()}", file=sys.stderr)
             _job_report(False, err)
             return
-    from .experiment import summary_lines
+    from repro.tasks.experiment import summary_lines
 
     if sweep is not None:
         _job_report(True)
@@ -354,7 +354,7 @@ def end_sweep_runs(report: Path, message: str) -> list[str]:
     list of str
         The run ids marked KILLED.
     """
-    from .tracking import end_interrupted_sweep
+    from repro.framework.tracking import end_interrupted_sweep
 
     try:
         rows = [json.loads(line) for line in report.read_text().splitlines() if line.strip()]
@@ -372,7 +372,7 @@ def end_sweep_runs(report: Path, message: str) -> list[str]:
 
 
 def _interrupted(exc: BaseException, report: Path | None = None) -> None:
-    from .interrupts import Terminated, interruption_message
+    from repro.framework.interrupts import Terminated, interruption_message
 
     message = interruption_message(exc)
     where = "its MLflow run is marked KILLED"
@@ -386,10 +386,10 @@ def _interrupted(exc: BaseException, report: Path | None = None) -> None:
 
 def main() -> None:
     """Console entry point (``repro``)."""
-    from .configguard import hydra_args
-    from .interrupts import Terminated, raise_on_signals
-    from .config import register
-    from .tracking import DRIVER_PID_ENV
+    from repro.framework.config import register
+    from repro.framework.configguard import hydra_args
+    from repro.framework.interrupts import Terminated, raise_on_signals
+    from repro.framework.tracking import DRIVER_PID_ENV
 
     argv = sys.argv[1:]
     check_env()

@@ -41,7 +41,7 @@ def plot_trajectories(result, spec, path, *, dt: float | None = None, title: str
     Parameters
     ----------
     result
-        A :class:`~repro.validation.MonteCarloResult` (its ``samples["y"]``, shape (n, H+1, q)).
+        A :class:`~repro.core.validation.MonteCarloResult` (its ``samples["y"]``, shape (n, H+1, q)).
     spec
         The property; its labelling's intervals are shaded (scalar outputs), the letter of φ
         (the outside) left white.
@@ -277,7 +277,7 @@ def dfa_layout(record) -> dict[str, tuple[float, float]]:
 
 
 def draw_dfa(record, path, *, title: str | None = None) -> str:
-    """Draw a DFA (a :func:`repro.dfa_ops.dfa_record`) as PNG with networkx and matplotlib.
+    """Draw a DFA (a :func:`repro.spec.dfa_ops.dfa_record`) as PNG with networkx and matplotlib.
 
     Accepting states have a double ring, the initial state an incoming arrow; each edge is
     labelled with its letters.  No graphviz binary is needed.
@@ -287,7 +287,7 @@ def draw_dfa(record, path, *, title: str | None = None) -> str:
     import matplotlib.pyplot as plt
     import networkx as nx
 
-    from .dfa_ops import edge_labels
+    from repro.spec.dfa_ops import edge_labels
 
     edges = edge_labels(record)
     graph = nx.DiGraph()

@@ -2,8 +2,8 @@
 
 The baseline of Section 6.4 and of Lemma 5.5 / Corollary 5.6, on the same
 finite abstraction D̂ and with the same transition operator
-(:meth:`repro.abstraction.Abstraction.expect`) as our operator
-(:func:`repro.synthesis.synthesize`), so that the two computations differ only
+(:meth:`repro.core.abstraction.Abstraction.expect`) as our operator
+(:func:`repro.core.synthesis.synthesize`), so that the two computations differ only
 in the Bellman operator::
 
     V_0(x̂, q)     = 0
@@ -12,7 +12,7 @@ in the Bellman operator::
     S(x̂0)         = min_{q0'∈τ̄(q0,x̂0)} W_H(x̂0, q0')
 
 with τ̄(q, x̂') = {τ(q, α) : α ∈ L(N_ε(ĥ(x̂')))} — exactly the set Q'_ε(x̂', q)
-of our operator (:meth:`repro.automata.Spec.neighbourhood`).  Eq. (41) is the
+of our operator (:meth:`repro.spec.automata.Spec.neighbourhood`).  Eq. (41) is the
 policy-evaluation form (û = ρ_{H−k−1}(x̂, q) given); eq. (42) takes the max over
 û ∈ Û′ explicitly.  δ is subtracted after the max and the truncation is at 0.
 
@@ -44,9 +44,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..abstraction import Abstraction
-from ..automata import Spec
-from ..synthesis import OperatorResult, neighbourhood_extreme
+from repro.core.abstraction import Abstraction
+from repro.core.synthesis import OperatorResult, neighbourhood_extreme
+from repro.spec.automata import Spec
 
 __all__ = ["HaesaertResult", "haesaert_operator", "haesaert_step", "effective_values"]
 
@@ -55,7 +55,7 @@ __all__ = ["HaesaertResult", "haesaert_operator", "haesaert_step", "effective_va
 class HaesaertResult(OperatorResult):
     """Value functions of the Haesaert–Soudjani operator after H steps (an :class:`OperatorResult`).
 
-    Attributes (besides :class:`~repro.synthesis.OperatorResult`'s)
+    Attributes (besides :class:`~repro.core.synthesis.OperatorResult`'s)
     -----------------------------------------------------------------
     S
         S(x̂0) of eq. (43) for every start cell, shape ``(n_cells,)`` (q0 = the DFA's initial state).

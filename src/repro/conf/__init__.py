@@ -6,6 +6,6 @@ are stored in Hydra's ConfigStore when this package is imported, which
 so that any composition of these files finds them.
 """
 
-from ..config import register
+from repro.framework.config import register
 
 register()

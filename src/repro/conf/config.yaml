@@ -1,6 +1,6 @@
 # Top-level config of `python -m repro`. Pick an experiment: experiment=quadrotor_psi3.
 defaults:
-  - base_config        # the schema of the top level (repro.schemas.RunSchema): the groups' own bases
+  - base_config        # the schema of the top level (repro.base.schemas.RunSchema): the groups' own bases
   - model: quadrotor
   - reduction: identity
   - spec: psi3
@@ -15,7 +15,7 @@ defaults:
   - experiment: null
   - override hydra/launcher: joblib   # sweeps (-m) run in parallel
 
-# Top-level keys and their defaults are in repro.schemas.RunSchema: name, task (synthesis,
+# Top-level keys and their defaults are in repro.base.schemas.RunSchema: name, task (synthesis,
 # game_check, storm_check; comparisons and paper set their own), check (drop_below, atol), cache
 # (enabled, dir: $REPRO_CACHE_DIR or ./.cache/repro), resources (max_memory_gib: 70 % of the
 # available RAM, max_mc_steps: 1e10).

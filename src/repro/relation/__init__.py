@@ -24,15 +24,21 @@ smallest ε it supports: see the notes of :mod:`repro.relation.search`.
 
 from __future__ import annotations
 
-from .constraints import (box_halfspaces, constraint_polytope, input_constraint_alphas, input_feasible_epsilon,
-                          interface_offsets, remove_redundant)
-from .gamma import cell_vertices, closed_loop, gamma_terms, is_nonlinear, slope_values
-from .noise import CHI2_READINGS, chi2_radius, covering_radius, effective_eps_tilde
-from .record import Relation, check_relation_numbers, relation_from_config
-from .repair import REPAIR_GRID, repair_relation
-from .sdp import SDP_STATUSES, RelationSDP, SDPResult, check_stabilisable, is_stabilisable
-from .search import SAFETY, certify, contraction_kappas, default_kappa_grid, epsilon_grid, find_relation
-from .verify import reduction_residuals, verify_relation
+from repro.relation.constraints import (
+                          box_halfspaces,
+                          constraint_polytope,
+                          input_constraint_alphas,
+                          input_feasible_epsilon,
+                          interface_offsets,
+                          remove_redundant,
+)
+from repro.relation.gamma import cell_vertices, closed_loop, gamma_terms, is_nonlinear, slope_values
+from repro.relation.noise import CHI2_READINGS, chi2_radius, covering_radius, effective_eps_tilde
+from repro.relation.record import Relation, check_relation_numbers, relation_from_config
+from repro.relation.repair import REPAIR_GRID, repair_relation
+from repro.relation.sdp import SDP_STATUSES, RelationSDP, SDPResult, check_stabilisable, is_stabilisable
+from repro.relation.search import SAFETY, certify, contraction_kappas, default_kappa_grid, epsilon_grid, find_relation
+from repro.relation.verify import reduction_residuals, verify_relation
 
 __all__ = ["CHI2_READINGS", "REPAIR_GRID", "SAFETY", "SDP_STATUSES", "Relation", "RelationSDP", "SDPResult",
            "box_halfspaces", "cell_vertices", "certify", "check_relation_numbers", "check_stabilisable",

@@ -7,9 +7,9 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import linprog
 
-from ..errors import RelationError
-from ..models import Box, Game
-from .linalg import _points
+from repro.core.models import Box, Game
+from repro.errors import RelationError
+from repro.relation.linalg import _points
 
 
 def box_halfspaces(box: Box) -> tuple[np.ndarray, np.ndarray]:

@@ -7,10 +7,10 @@ import itertools
 
 import numpy as np
 
-from ..errors import DimensionError
-from ..models import Game
-from .linalg import _msqrt, _points, _tilde_matrix
-from .noise import chi2_radius
+from repro.core.models import Game
+from repro.errors import DimensionError
+from repro.relation.linalg import _msqrt, _points, _tilde_matrix
+from repro.relation.noise import chi2_radius
 
 
 def slope_values(game: Game) -> list[float]:
@@ -46,7 +46,7 @@ def gamma_terms(game: Game, reduction, M: np.ndarray, *, R_tilde: np.ndarray, et
     Parameters
     ----------
     game, reduction
-        Original game and :class:`~repro.reduction.Reduction` (P, B̂_r, S, R̂_r).
+        Original game and :class:`~repro.core.reduction.Reduction` (P, B̂_r, S, R̂_r).
     M
         Weight matrix of the relation.
     R_tilde

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import DimensionError
+from repro.errors import DimensionError
 
 
 def _sym(X: np.ndarray) -> np.ndarray:

@@ -10,9 +10,9 @@ import math
 import numpy as np
 from scipy.special import chdtri
 
-from ..errors import ConfigError, DimensionError, RelationError
-from ..models import Box
-from .linalg import _tilde_matrix
+from repro.core.models import Box
+from repro.errors import ConfigError, DimensionError, RelationError
+from repro.relation.linalg import _tilde_matrix
 
 #: Readings of the chi-square radius of γ2.
 CHI2_READINGS = ("sqrt", "literal")
@@ -54,7 +54,7 @@ def covering_radius_squared(W: Box, w_hat: np.ndarray, M_tilde=1.0):
     """max over w ∈ W of ‖w − Π_w(w)‖²_M̃, exactly (a rational, python-flint ``fmpq``).
 
     Π_w is the Euclidean nearest point of Ŵ.  Ŵ must be a product grid (what
-    :func:`repro.abstraction.input_points` makes) or a single point.  Then the nearest point
+    :func:`repro.core.abstraction.input_points` makes) or a single point.  Then the nearest point
     is the nearest centre per axis, W splits into boxes on which Π_w is constant (cut at W's
     corners and the exact midpoints between centres), and the convex norm attains its
     maximum over each box at a vertex.  Every quantity is the exact rational value of the
@@ -73,7 +73,7 @@ def _covering_radius_squared(lo_b: bytes, hi_b: bytes, shape: tuple[int, int], w
     """:func:`covering_radius_squared` on the arrays' bytes (memoised: the repair verifies ~800 candidates)."""
     from flint import fmpq
 
-    from .exact import q, qmat
+    from repro.relation.exact import q, qmat
 
     W = Box(np.frombuffer(lo_b), np.frombuffer(hi_b))
     w_hat = np.frombuffer(w_b).reshape(shape)
@@ -117,14 +117,14 @@ def covering_radius(W: Box, w_hat: np.ndarray, M_tilde=1.0) -> float:
     Examples
     --------
     >>> import numpy as np
-    >>> from repro.models import Box
+    >>> from repro.core.models import Box
     >>> W = Box([-0.6], [0.6])
     >>> round(covering_radius(W, np.arange(-0.55, 0.6, 0.1).reshape(-1, 1)), 6)   # the quadrotor's Ŵ
     0.05
     >>> covering_radius(W, np.array([[-0.3], [0.3]]))
     0.3
     """
-    from .exact import fmpq_of_arf, float_above, precision, sqrt_ball
+    from repro.relation.exact import float_above, fmpq_of_arf, precision, sqrt_ball
 
     r2 = covering_radius_squared(W, w_hat, M_tilde)
     if r2 == 0:

@@ -18,9 +18,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ConfigError, DimensionError, RelationError
-from ..models import Box, Game, frozen
-from ..schemas import RelationSchema, check_keys
+from repro.base.schemas import RelationSchema, check_keys
+from repro.core.models import Box, Game, frozen
+from repro.errors import ConfigError, DimensionError, RelationError
 
 
 @dataclass(frozen=True)

@@ -7,10 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from .exact import ceil_bits
-from .linalg import _sym
-from .record import Relation
-
+from repro.relation.exact import ceil_bits
+from repro.relation.linalg import _sym
+from repro.relation.record import Relation
 
 #: The repair scan of :func:`repair_relation` (sizes of change t, 100 per decade).
 REPAIR_GRID = np.concatenate([[0.0], np.geomspace(1e-8, 1e-1, 701)])

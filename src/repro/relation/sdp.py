@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError, RelationError
-from ..models import Game
-from .gamma import is_nonlinear, slope_values
-from .linalg import _sym
+from repro.core.models import Game
+from repro.errors import ConfigError, RelationError
+from repro.relation.gamma import is_nonlinear, slope_values
+from repro.relation.linalg import _sym
 
 #: Closed vocabulary of SDP outcomes.
 SDP_STATUSES = ("optimal", "inaccurate", "infeasible", "unbounded", "error")

@@ -56,17 +56,17 @@ import numpy as np
 import scipy.linalg as sla
 from tqdm.auto import tqdm
 
-from ..errors import ConfigError, RelationError
-from ..models import Box, Game
-from ..progress import progress_enabled
-from ..reduction import default_R_tilde, reduced_noise
-from .constraints import input_constraint_alphas, input_feasible_epsilon
-from .gamma import closed_loop, gamma_terms, slope_values
-from .linalg import _sym
-from .noise import effective_eps_tilde
-from .record import Relation
-from .sdp import RelationSDP, check_stabilisable
-from .verify import verify_relation
+from repro.base.progress import progress_enabled
+from repro.core.models import Box, Game
+from repro.core.reduction import default_R_tilde, reduced_noise
+from repro.errors import ConfigError, RelationError
+from repro.relation.constraints import input_constraint_alphas, input_feasible_epsilon
+from repro.relation.gamma import closed_loop, gamma_terms, slope_values
+from repro.relation.linalg import _sym
+from repro.relation.noise import effective_eps_tilde
+from repro.relation.record import Relation
+from repro.relation.sdp import RelationSDP, check_stabilisable
+from repro.relation.verify import verify_relation
 
 #: Relative safety factor used to make returned relations strictly valid.
 SAFETY = 1e-8
@@ -203,7 +203,7 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
     Parameters
     ----------
     game, reduction
-        Original game and its reduction (:mod:`repro.reduction`).
+        Original game and its reduction (:mod:`repro.core.reduction`).
     eta
         Cell sizes per reduced axis.
     u_prime_points, w_hat_points, x_hat_points
@@ -244,9 +244,9 @@ def find_relation(game: Game, reduction, *, eta, u_prime_points, w_hat_points, x
     Examples
     --------
     >>> import numpy as np
-    >>> from repro.abstraction import UniformGrid, input_points
-    >>> from repro.models import Box, Game
-    >>> from repro.reduction import identity_reduction
+    >>> from repro.core.abstraction import UniformGrid, input_points
+    >>> from repro.core.models import Box, Game
+    >>> from repro.core.reduction import identity_reduction
     >>> game = Game(A=[[0.9]], B=[[1.0]], C=[[1.0]], D=[[0.0]], E=[0.0], F=[0.0], R=[[0.1]],
     ...             U=Box([-1.0], [1.0]), W=Box([0.0], [0.0]))
     >>> grid = UniformGrid(Box([-1.0], [1.0]), [0.05])

@@ -13,26 +13,29 @@ from __future__ import annotations
 
 import hashlib
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import scipy.linalg as sla
 from flint import arb, fmpq, fmpq_mat
 
-from ..models import Box, Game
-from ..reduction import default_R_tilde
-from . import exact as X
-from .linalg import _sym, _tilde_matrix
-from .noise import chi2_radius as _chi2_radius
-from .noise import covering_radius, covering_radius_squared
-from .record import Relation
+from repro.core.models import NONLINEARITIES, Box, Game
+from repro.core.reduction import default_R_tilde
+from repro.relation import exact as X
+from repro.relation.linalg import _sym, _tilde_matrix
+from repro.relation.noise import chi2_radius as _chi2_radius
+from repro.relation.noise import covering_radius, covering_radius_squared
+from repro.relation.record import Relation
 
 #: Unit roundoff of float64.
 U_ROUND = 2.0 ** -53
 
-#: φ in ball arithmetic, one entry per nonlinearity of :data:`repro.models.NONLINEARITIES`,
-#: with the bound of |φ| used for the residual term γ5.
-ARB_PHI = {"zero": (lambda a: arb(0), 0.0), "sin": (lambda a: a.sin(), 1.0), "tanh": (lambda a: a.tanh(), 1.0)}
+def arb_phi(name: str) -> tuple[Callable[[arb], arb], float]:
+    """φ of :data:`repro.core.models.NONLINEARITIES` in ball arithmetic, and sup|φ| (for γ5)."""
+    phi = NONLINEARITIES[name]
+    if phi.arb is None:
+        return (lambda a: arb(0)), phi.sup
+    return (lambda a: getattr(a, phi.arb)()), phi.sup
 
 
 def _is_nonlinear(game: Game) -> bool:
@@ -122,7 +125,7 @@ def _input_centre_bounds(game: Game, reduction, x_hat_points) -> tuple[np.ndarra
         fl_err = np.array([[X.upper_float(abs(arb(FP_exact[i, j] - X.q(FP[i, j])))) for j in range(FP.shape[1])]
                            for i in range(FP.shape[0])])
         a_rad = _up(a_rad + _up(_up(np.abs(Xp) @ fl_err.T) * (1 + 4 * U_ROUND)))
-        phi_fn = ARB_PHI[game.nonlinearity][0]
+        phi_fn = arb_phi(game.nonlinearity)[0]
         lip = max(abs(game.slope_bounds[0]), abs(game.slope_bounds[1]))
         uniq, inv = np.unique(a_mid, return_inverse=True)
         with X.precision():
@@ -188,7 +191,7 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
 
     Examples
     --------
-    >>> from repro.testing import counterexample
+    >>> from repro.framework.testing import counterexample
     >>> game, reduction, relation, ab, spec = counterexample()
     >>> ver = verify_relation(game, reduction, relation, eta=[0.1], u_prime_points=ab.u_hat,
     ...                       w_hat_points=ab.w_hat, x_hat_points=ab.centers)
@@ -423,7 +426,7 @@ def reduction_residuals(game: Game, reduction) -> dict[str, float]:
     """Max-abs exact residual of each equation of (4.4)–(4.8), rounded up (0.0 means it holds exactly).
 
     γ5 of :func:`verify_relation` charges what remains to the relation; a caller may refuse
-    residuals above a tolerance (``repro.setup.check_problem``).
+    residuals above a tolerance (``repro.framework.stages.check_problem``).
     """
     out = {}
     for name, R in _residual_matrices(game, reduction).items():
@@ -460,7 +463,7 @@ def _residual_gamma(game: Game, reduction, qM: fmpq_mat, qP: fmpq_mat, Xpts: np.
     total = arb(0)
     if not zero(R_A):
         total += arb(X.quadratic_max(R_A.transpose() * qM * R_A, corners)).sqrt()
-    phi_bound = ARB_PHI[game.nonlinearity][1]
+    phi_bound = arb_phi(game.nonlinearity)[1]
     if not zero(R_E) and phi_bound > 0:
         N = R_E.transpose() * qM * R_E
         t = X.lambda_max_upper(N, X.qscalar_mat(fmpq(1), N.nrows()), float(np.max(np.abs(

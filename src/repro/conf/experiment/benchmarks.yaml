@@ -1,7 +1,7 @@
 # @package _global_
 # The ARCH-COMP stochastic-category benchmarks (issue 23): one experiment per benchmark and variant
 # (conf/experiment/benchmarks/*.yaml), each tracked as a child run, then reports/benchmarks.md and .csv
-# beside the published results of experiments/published_results.yaml (repro.benchmark_suite).
+# beside the published results of experiments/published_results.yaml (repro.tasks.runner).
 name: benchmarks
 task: benchmarks
 experiments:

@@ -1,6 +1,6 @@
 # Monte Carlo validation of the refined controller (Section 6, Table 4). The defaults (10⁵ runs, the
 # uniform adversary, seed 0, blocks of 1000 realisations, 100 kept samples, ...) are the schema's:
-# repro.schemas.ValidationSchema. Adversaries: uniform | lo | hi | extremes | worst_case | greedy.
+# repro.base.schemas.ValidationSchema. Adversaries: uniform | lo | hi | extremes | worst_case | greedy.
 defaults:
   - base_validation
   - _self_

@@ -1,0 +1,574 @@
+"""The Python API: a synthesis problem, its solution and the Monte Carlo of its controller.
+
+    import repro
+    problem = repro.Problem.from_experiment("quadrotor_psi3", overrides=["abstraction.eta=[0.04,0.05]"])
+    problem.relation.verification["valid"]       # the relation it will use, verified at zero tolerance
+    solution = problem.solve()                   # the Bellman operator, cached by content
+    solution.guarantee_at([-0.48, 0.45])         # = results.json `guarantee` of the same run
+    mc = solution.simulate(x0=[-0.48, 0.45], n_runs=10_000, adversary="worst_case", seed=0)
+    mc.p, mc.ci_low, mc.ci_high
+
+Everything goes through the same stages as the command line (:mod:`repro.framework.stages`): the
+relation is verified (a published one repaired), the memory is estimated before any
+allocation, the certificate is the sound operator's, the cache holds data only.  From
+Python the cache lives in the per-user cache directory (``platformdirs``), or wherever
+``cache_dir=`` (or ``$REPRO_CACHE_DIR``) says, never in the current folder.
+:func:`run` is exactly what ``python -m repro`` does, outputs and tracking included.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from repro.base.schemas import RelationSchema
+from repro.core.abstraction import Abstraction
+from repro.core.models import Box, Game
+from repro.core.reduction import Reduction, identity_reduction
+from repro.core.synthesis import SynthesisResult
+from repro.core.validation import MonteCarloResult
+from repro.errors import ConfigError
+from repro.relation import Relation
+from repro.spec.automata import Spec
+
+__all__ = ["Problem", "Solution", "RunResult", "run", "user_cache_dir"]
+
+
+def _point(value, dim: int, key: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key} = {value!r} is not a vector of numbers", key=key,
+                          fix=f"give {dim} numbers") from None
+    if arr.size != dim or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{key} = {arr.tolist()} is not {dim} finite numbers", key=key, fix=f"give {dim} numbers")
+    return arr
+
+
+def _box_block(value, key: str) -> dict[str, list[float]] | None:
+    """A box given as {"lo", "hi"}, a (lo, hi) pair or a Box, as a config block."""
+    if value is None:
+        return None
+    if isinstance(value, Box):
+        return {"lo": value.lo.tolist(), "hi": value.hi.tolist()}
+    if isinstance(value, Mapping):
+        return {"lo": list(np.atleast_1d(np.asarray(value.get("lo"), float))),
+                "hi": list(np.atleast_1d(np.asarray(value.get("hi"), float)))}
+    try:
+        lo, hi = value
+        return {"lo": np.atleast_1d(np.asarray(lo, float)).tolist(), "hi": np.atleast_1d(np.asarray(hi, float)).tolist()}
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key} = {value!r} is not a box", key=key,
+                          fix="give ([lo…], [hi…]), {'lo': [...], 'hi': [...]} or a repro.Box") from None
+
+
+def _abstraction_block(game: Game, reduction: Reduction, grid, inputs, disturbances) -> dict[str, Any]:
+    """The ``abstraction`` config block of the three-line constructor's keywords (each key checked)."""
+    def keys(value, allowed: set[str], name: str) -> dict[str, Any]:
+        if value is None:
+            return {}
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{name}= must be a dict, got {type(value).__name__}", key=name,
+                              fix=f"give {name}=dict({', '.join(sorted(allowed))})")
+        unknown = set(value) - allowed
+        if unknown:
+            raise ConfigError(f"{name} has unknown keys {sorted(unknown)}", key=f"{name}.{sorted(unknown)[0]}",
+                              fix=f"use {sorted(allowed)}")
+        return dict(value)
+
+    g = keys(grid, {"region", "eta"}, "grid")
+    if "region" not in g or "eta" not in g:
+        raise ConfigError("the abstraction needs grid=dict(region=…, eta=…)", key="grid",
+                          fix="give the region of interest and the cell size(s)")
+    u = keys(inputs, {"step", "u_prime"}, "inputs")
+    w = keys(disturbances, {"step"}, "disturbances")
+    game_r = reduction.game_r
+    block: dict[str, Any] = {"region": _box_block(g["region"], "grid.region"), "eta": g["eta"]}
+    if not game_r.U.is_point:
+        if "step" not in u:
+            raise ConfigError("the inputs need a grid step on U", key="inputs.step", fix="give inputs=dict(step=…)")
+        block["u"] = {"lo": game_r.U.lo.tolist(), "hi": game_r.U.hi.tolist(), "eta": u["step"]}
+    if u.get("u_prime") is not None:
+        block["u_prime"] = _box_block(u["u_prime"], "inputs.u_prime")
+    if not game_r.W.is_point:
+        if "step" not in w:
+            raise ConfigError("the disturbances need a grid step on W", key="disturbances.step",
+                              fix="give disturbances=dict(step=…)")
+        block["w"] = {"lo": game_r.W.lo.tolist(), "hi": game_r.W.hi.tolist(), "eta": w["step"]}
+    return block
+
+
+def user_cache_dir() -> Path:
+    """The cache of the Python API: ``$REPRO_CACHE_DIR`` or the per-user cache directory."""
+    from repro.base.environment import folder
+
+    env = folder("REPRO_CACHE_DIR")
+    if env is not None:
+        return env
+    import platformdirs
+    return Path(platformdirs.user_cache_dir("repro"))
+
+
+@dataclass
+class Problem:
+    """A synthesis problem: the game, its reduction, the property, the abstraction and the relation.
+
+    Build it from an experiment (:meth:`from_experiment`), from what a user knows (a game, a
+    spec and the grids: the abstraction and Algorithm 1's relation are built, with the same
+    checks as the command line), or from objects.  The relation is verified at construction
+    (zero tolerance, every condition of Theorems 4.3 and 4.5 and of R_w, decided exactly); a
+    relation that does not verify is refused unless ``allow_unverified``.
+
+    Parameters
+    ----------
+    game, spec
+        The concrete game and the property.
+    abstraction, relation
+        The finite abstraction (its Û′ and Ŵ are the inputs the controller uses) and the
+        relation; None: built from ``grid``, ``inputs``, ``disturbances`` (the abstraction) and by
+        Algorithm 1 with ``delta`` and ``eps_range`` (the relation).
+    grid
+        ``{"region": ([lo…], [hi…]) or {"lo", "hi"}, "eta": cell size(s)}`` of the abstract state.
+    inputs
+        ``{"step": grid step of Û on U, "u_prime": ([lo…], [hi…]) (optional: Û′ ⊆ Û, the inputs
+        the controller may use)}``.
+    disturbances
+        ``{"step": grid step of Ŵ on W}`` (not needed when W is a point).
+    delta, eps_range
+        δ and Algorithm 1's range of ε (when the relation is found).
+    reduction
+        The model-order reduction; None is P = I.
+    x0, x0_hat
+        The initial state of the experiment and its pinned abstract state (optional).
+    settings
+        The config the stages read (``synthesis``, ``validation``, ``executor``, ``resources``,
+        ``relation`` keys such as ``M_tilde``, ``eps_tilde``); defaults are the schemas'.
+    cache_dir
+        Where the content cache lives; None: :func:`user_cache_dir`.
+
+    Examples
+    --------
+    >>> import repro
+    >>> problem = repro.Problem.from_experiment("counterexample_assumption_5_2")
+    >>> problem.relation.verification["valid"]
+    True
+    """
+
+    game: Game
+    spec: Spec
+    abstraction: Abstraction | None = None
+    relation: Relation | None = None
+    reduction: Reduction | None = None
+    x0: np.ndarray | None = None
+    x0_hat: np.ndarray | None = None
+    settings: dict[str, Any] = field(default_factory=dict)
+    cache_dir: Path | None = None
+    repair: dict[str, Any] | None = None
+    allow_unverified: bool = False
+    grid: Mapping[str, Any] | None = None
+    inputs: Mapping[str, Any] | None = None
+    disturbances: Mapping[str, Any] | None = None
+    delta: float = RelationSchema.delta
+    eps_range: Sequence[float] = (0.01, 1.0)
+    _setup: Any = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        for name, kind in (("game", Game), ("spec", Spec), ("reduction", (Reduction, type(None)))):
+            _expect(name, getattr(self, name), kind)
+        if self.reduction is None:
+            self.reduction = identity_reduction(self.game)
+        self._config: dict[str, Any] = {}
+        if self.x0 is not None:
+            self.x0 = _point(self.x0, self.game.s, "x0")
+        if self.abstraction is None or self.relation is None:
+            self._build_missing()
+        self._check_types()
+        if self._setup is None:
+            self._verify()
+        self._pieces = self._content()
+
+    def _build_missing(self) -> None:
+        """The abstraction (from ``grid``, ``inputs``, ``disturbances``) and the relation (Algorithm 1),
+        through the same config parsers and checks as the command line."""
+        from repro.core.abstraction import abstraction_from_config
+        from repro.framework.stages import build_relation, check_before_work, input_restriction
+
+        if self.abstraction is None:
+            self._config["abstraction"] = _abstraction_block(self.game, self.reduction, self.grid, self.inputs,
+                                                             self.disturbances)
+        elif self.grid is not None or self.inputs is not None or self.disturbances is not None:
+            raise ConfigError("give either an abstraction or grid/inputs/disturbances, not both", key="abstraction",
+                              fix="drop abstraction= or the grid keywords")
+        cfg = {"abstraction": self._config.get("abstraction"), "relation": {}}
+        u_prime = None if self.abstraction is not None else input_restriction(cfg, self.reduction.game_r)
+        candidate = self.abstraction or abstraction_from_config(self.reduction.game_r, cfg["abstraction"], u_prime)
+        if self.relation is None:
+            lo, hi = (float(v) for v in self.eps_range)
+            rel_cfg = {"source": "sdp", "delta": float(self.delta), "eps_range": [lo, hi],
+                       **dict(self.settings.get("relation") or {})}
+            rel_cfg.pop("M", None)
+            if self.abstraction is None:          # sizes and budgets before any heavy work
+                check_before_work({**self.settings, "abstraction": cfg["abstraction"]}, self.game, self.reduction,
+                                  self.spec, u_prime)
+            self.relation = build_relation(rel_cfg, self.game, self.reduction, candidate, u_prime=u_prime)
+            self._config["relation"] = rel_cfg
+            if self.relation.R_r is not None:
+                self.reduction = self.reduction.with_R_r(self.relation.R_r)
+                if self.abstraction is None:
+                    candidate = abstraction_from_config(self.reduction.game_r, cfg["abstraction"], u_prime)
+        self.abstraction = candidate
+
+    def _check_types(self) -> None:
+        for name, kind in (("game", Game), ("spec", Spec), ("abstraction", Abstraction), ("relation", Relation),
+                           ("reduction", (Reduction, type(None)))):
+            _expect(name, getattr(self, name), kind)
+
+    def _verify(self) -> None:
+        """Check that the pieces belong together and verify the relation on them (exact, memoised)."""
+        from repro.framework.stages import Setup, check_problem, verified_relation
+
+        check_problem(self.game, self.reduction, self.abstraction, self.relation)
+        rel_cfg = {**dict(self.settings.get("relation") or {}), "allow_unverified": self.allow_unverified}
+        self.relation, repair = verified_relation(rel_cfg, self.game, self.reduction, self.abstraction,
+                                                  self.relation)
+        self.repair = repair if repair is not None else self.repair
+        self._setup = Setup(self.game, self.reduction, self.spec, self.relation, self.abstraction, {}, self.repair)
+
+    # ------------------------------------------------------------------ reading it
+    def describe(self) -> str:
+        """Sizes, the memory estimate and the relation's margins, before any heavy work (also ``repr``)."""
+        from repro.framework.stages import memory_gib
+
+        ab, spec, rel = self.abstraction, self.spec, self.relation
+        ver = rel.verification or {}
+        mem = memory_gib(ab, spec)
+        lines = [f"Problem: game {self.game.name} (s = {self.game.s}, m = {self.game.m}, p = {self.game.p}), "
+                 f"spec {spec.name} ({spec.problem}, H = {spec.horizon}, {spec.dfa.n_states} DFA states)",
+                 f"  abstraction: {ab.grid.size} cells {tuple(ab.grid.shape)} + φ, |Û′| = {ab.u_hat.shape[0]}, "
+                 f"|Ŵ| = {ab.w_hat.shape[0]}, reduction {'none (P = I)' if self.reduction.is_identity else 'P ' + str(self.reduction.P.shape)}",
+                 f"  memory: dense kernel as the paper counts it {mem.get('dense_kernel', 0):.4g} GiB, "
+                 f"policy {mem.get('policy', 0):.4g} GiB",
+                 f"  relation ({rel.source}): ε = {rel.epsilon:.6g}, δ = {rel.delta:g}, "
+                 f"verified ({ver.get('decision', '?')}): {bool(ver.get('valid'))}"]
+        margins = ver.get("margins") or {}
+        if margins:
+            lines.append("  margins: " + ", ".join(f"{k} {v:.3g}" for k, v in margins.items()))
+        if self.x0 is not None:
+            lines.append(f"  x0 = {np.asarray(self.x0).tolist()}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return self.describe()
+
+    def to_config(self, folder: str | Path, name: str | None = None) -> Path:
+        """Write the YAML files that give the same run from the command line; returns the experiment file.
+
+        ``python -m repro --config-dir <folder> experiment=<name>`` then composes this problem's model,
+        spec, abstraction and relation (written out as found and verified, so that the run does not
+        search again) and x0.  Only problems whose abstraction came from ``grid``/``inputs`` (or an
+        experiment) can be written: an abstraction built by hand has no config block.
+        """
+        import yaml
+
+        from repro.spec.dfa_ops import spec_to_config
+
+        block = self._config.get("abstraction") or (self.settings.get("abstraction") if self.settings else None)
+        if not block:
+            raise ConfigError("this problem's abstraction was built by hand and has no config block", key="abstraction",
+                              fix="build the problem with grid=…, inputs=…, disturbances=… to write it as YAML")
+        name = name or f"{self.game.name}_{self.spec.name}"
+        root = Path(folder)
+        rel = self.relation
+        relation = {"source": f"api_{rel.source}", "M": np.asarray(rel.M).tolist(), "K": np.asarray(rel.K).tolist(),
+                    "L": None if rel.L is None else np.asarray(rel.L).tolist(), "epsilon": float(rel.epsilon),
+                    "delta": float(rel.delta), "kappa": None if rel.kappa is None else float(rel.kappa),
+                    "R_tilde": None if rel.R_tilde is None else np.asarray(rel.R_tilde).tolist(),
+                    "R_r": None if rel.R_r is None else np.asarray(rel.R_r).tolist()}
+        files = {f"model/{name}.yaml": self.game.to_config(), f"spec/{name}.yaml": spec_to_config(self.spec),
+                 f"abstraction/{name}.yaml": {k: v for k, v in dict(block).items() if k != "u_prime"},
+                 f"relation/{name}.yaml": relation}
+        reduction = None if self.reduction.is_identity else {"P": np.asarray(self.reduction.P).tolist()}
+        experiment: dict[str, Any] = {
+            "defaults": [{"override /model": name}, {"override /reduction": "identity"},
+                         {"override /spec": name}, {"override /abstraction": name}, {"override /relation": name}],
+            "name": name,
+            "initial": {"x0": None if self.x0 is None else np.asarray(self.x0).tolist(), "x0_hat": None}}
+        if dict(block).get("u_prime") is not None:
+            experiment["abstraction"] = {"u_prime": dict(block)["u_prime"]}
+        if reduction is not None:
+            experiment["reduction"] = reduction
+        for rel_path, data in files.items():
+            path = root / rel_path
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(yaml.safe_dump(data, sort_keys=False))
+        exp = root / "experiment" / f"{name}.yaml"
+        exp.parent.mkdir(parents=True, exist_ok=True)
+        exp.write_text("# @package _global_\n" + yaml.safe_dump(experiment, sort_keys=False))
+        return exp
+
+    def _content(self) -> str:
+        """The content key of everything a certificate of this problem rests on."""
+        from repro.framework.cache import content_key
+
+        rel = self.relation
+        return content_key("problem", self.game, self.reduction, self.spec, self.abstraction.grid,
+                           self.abstraction.u_hat, self.abstraction.w_hat, self.abstraction.game,
+                           [rel.M, rel.K, rel.L, float(rel.epsilon), float(rel.delta), rel.kappa, rel.R_tilde,
+                            rel.R_r])
+
+    def _current(self) -> Any:
+        """The verified setup of the pieces as they are now (re-verified if any was replaced)."""
+        key = self._content()
+        if key != self._pieces or self._setup.relation is not self.relation:
+            self._verify()
+            self._pieces = self._content()
+        return self._setup
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_experiment(cls, name: str, overrides: Sequence[str] = (), *,
+                        cache_dir: str | Path | None = None) -> "Problem":
+        """The problem of ``experiment=<name>`` with Hydra-style ``overrides`` (as on the command line).
+
+        Raises
+        ------
+        ReproError
+            For a bad config (exit 2 on the command line), before any heavy work.
+        """
+        from repro.framework.config import compose_experiment
+        from repro.framework.stages import build_setup, initial_points
+
+        cfg = compose_experiment(name, list(overrides))
+        cache = dict(cfg.get("cache") or {})                # the relation stage caches too: not in the cwd
+        cache["dir"] = str(cache_dir) if cache_dir is not None else (cache.get("dir") or str(user_cache_dir()))
+        cfg["cache"] = cache
+        setup = build_setup(cfg)
+        x0, x0_hat = initial_points(cfg.get("initial") or {})
+        return cls(game=setup.game, spec=setup.spec, abstraction=setup.abstraction, relation=setup.relation,
+                   reduction=setup.reduction, x0=x0, x0_hat=x0_hat, settings=cfg,
+                   cache_dir=None if cache_dir is None else Path(cache_dir), repair=setup.repair,
+                   allow_unverified=bool(cfg["relation"].get("allow_unverified", RelationSchema.allow_unverified)), _setup=setup)
+
+    # ------------------------------------------------------------------ solving
+    @property
+    def verified(self) -> bool:
+        """The relation verifies at zero tolerance on the current pieces (else no guarantee is given)."""
+        return self._current().verified
+
+    def _cache_cfg(self) -> dict[str, Any]:
+        cache = dict(self.settings.get("cache") or {})
+        if self.cache_dir is not None:
+            cache["dir"] = str(self.cache_dir)
+        elif not cache.get("dir"):
+            cache["dir"] = str(user_cache_dir())
+        return cache
+
+    def solve(self, operator: str | None = None) -> "Solution":
+        """Run the Bellman operator (``synthesis.operator``, default sound) and its sound certificate.
+
+        Cached by content: the same problem is solved once.
+        """
+        from repro.framework.stages import check_abstraction_memory, synthesis_stage
+
+        syn = dict(self.settings.get("synthesis") or {})
+        if operator is not None:
+            syn["operator"] = operator
+        check_abstraction_memory(self.abstraction, self.spec, self.settings, with_monte_carlo=False)
+        hits: dict[str, bool] = {}
+        setup = self._current()
+        cert = synthesis_stage(setup, syn, self._cache_cfg(), hits)
+        return Solution(problem=self, result=cert.result, sound=cert.sound, paper=cert.paper, cache_hits=hits,
+                        pieces=self._pieces)
+
+
+@dataclass
+class Solution:
+    """The solution of a :class:`Problem`: values, Markov policy, worst-case adversary, certificate.
+
+    Attributes
+    ----------
+    result
+        The run's operator (its policy drives the controller).
+    sound
+        The sound certificate of that policy (``guarantee`` reads it).
+    paper
+        The paper operator's values when δ > 0 (valid under Assumption 5.2 only), else None.
+    """
+
+    problem: Problem
+    result: SynthesisResult
+    sound: SynthesisResult
+    paper: SynthesisResult | None = None
+    cache_hits: dict[str, bool] = field(default_factory=dict)
+    pieces: str | None = None          # content key of the problem it was solved for
+
+    def _check_current(self) -> None:
+        """Refuse to certify with values that belong to pieces the problem no longer has."""
+        p = self.problem
+        p._current()
+        if self.pieces is not None and p._pieces != self.pieces:
+            raise ConfigError("the problem changed after solve() (its game, reduction, spec, abstraction or "
+                              "relation was replaced): these values certify the old one", key="problem",
+                              fix="call problem.solve() again")
+
+    @property
+    def V(self) -> np.ndarray:
+        """V_H on the grid cells, shape (|Q|, n_1, …, n_s) (values.npz ``V``)."""
+        grid = self.problem.abstraction.grid
+        return self.result.V.reshape(self.problem.spec.dfa.n_states, *grid.shape)
+
+    @property
+    def policy(self) -> np.ndarray:
+        """ρ_k(x̂, q) as indices into Û′, shape (H, |Q|, n_cells) (policy.npz ``policy``)."""
+        return self.result.policy
+
+    def _initial(self, x0, x0_hat=None):
+        from repro.framework.stages import initial_state
+
+        p = self.problem
+        x0 = np.atleast_1d(np.asarray(x0, dtype=float))
+        if x0_hat is None and p.x0_hat is not None and p.x0 is not None and np.array_equal(x0, p.x0):
+            x0_hat = p.x0_hat
+        return initial_state(x0, None if x0_hat is None else np.asarray(x0_hat, float), p.game, p.abstraction,
+                             p.reduction, p.relation, p.spec, self.sound)
+
+    def guarantee_at(self, x0, x0_hat=None) -> float | None:
+        """The certified probability of satisfying the property from x0 (results.json ``guarantee``).
+
+        x̂0 follows the experiment's rule: its pinned ``initial.x0_hat`` when x0 is its
+        ``initial.x0``, else the cell of Π_x((PᵀMP)⁻¹PᵀM x0); ``x0_hat`` pins it.  None when the
+        relation does not verify.
+        """
+        _expect_point("x0", x0)
+        self._check_current()
+        init = self._initial(x0, x0_hat)
+        return self.sound.guarantee(init.value) if self.problem.verified else None
+
+    def to_xarray(self):
+        """V_H as an ``xarray.DataArray`` with dims ``(q, x1, …, xs)`` and the cell centres as coordinates."""
+        import xarray as xr
+
+        p = self.problem
+        grid = p.abstraction.grid
+        dims = ["q"] + [f"x{k + 1}" for k in range(grid.dim)]
+        coords = {"q": list(p.spec.dfa.states), **{f"x{k + 1}": grid.centers_along(k) for k in range(grid.dim)}}
+        return xr.DataArray(self.V, dims=dims, coords=coords, name="V",
+                            attrs={"operator": self.result.operator, "problem": self.result.problem,
+                                   "epsilon": self.result.epsilon, "delta": self.result.delta})
+
+    def to_pandas(self):
+        """V_H as a long ``pandas.DataFrame``: one row per (q, cell) with the cell centre."""
+        return self.to_xarray().to_dataframe().reset_index()
+
+    def plot(self, ax=None):
+        """Heatmaps (2-D) or curves (1-D) of V_H per DFA state; returns the matplotlib figure."""
+        from repro.plots import plot_values
+
+        grid = self.problem.abstraction.grid
+        return plot_values(self.V, self.problem.spec.dfa.states, [grid.centers_along(k) for k in range(grid.dim)])
+
+    def export_controller(self, path, format: str = "npz", *, x0=None, x0_hat=None):
+        """Write the refined controller C̃_ρ and its certificate out of ``repro`` (see :mod:`repro.export.controller`).
+
+        ``format="npz"``: ``<path>.npz`` + ``<path>.py`` (numpy only); ``"c"``: ``<path>.c`` +
+        ``<path>.h`` (C99); both with ``<path>.json``.  Refused when the relation does not verify.
+        """
+        from repro.export.controller import export_controller
+
+        return export_controller(self, path, format, x0=x0, x0_hat=x0_hat)
+
+    def simulate(self, x0=None, n_runs: int = 10_000, adversary: str = "uniform", seed: int = 0, *,
+                 x0_hat=None, executor: str | None = None, **kwargs) -> MonteCarloResult:
+        """Monte Carlo of the refined controller on the concrete game (see :func:`repro.core.validation.monte_carlo`).
+
+        The memory and work budgets are checked first (``resources``).  The result carries the
+        guarantee at that start (``guarantee``) and ``contradicts_guarantee``, set (and warned
+        about) exactly as the command line's ``empirical.contradicts_guarantee``.
+        """
+        from repro.core.resources import Budget, check_monte_carlo
+        from repro.core.validation import ALL_ADVERSARIES, monte_carlo, strongest_adversary, whole_number
+        from repro.framework.stages import empirical_record, monte_carlo_options
+
+        n_runs = whole_number("validation.n_runs", n_runs, 1, "n_runs")
+        seed = whole_number("validation.seed", seed, 0, "seed")
+        self._check_current()
+        p = self.problem
+        x0 = p.x0 if x0 is None else x0
+        if x0 is None:
+            raise ConfigError("simulate needs x0", key="initial.x0", fix="give simulate(x0=[...])")
+        _expect_point("x0", x0)
+        check_monte_carlo(int(n_runs), p.spec.horizon, Budget.from_config(p.settings.get("resources")))
+        init = self._initial(x0, x0_hat)
+        opts = monte_carlo_options(p.settings)
+        opts.update(n_runs=int(n_runs), adversary=adversary, seed=int(seed), latency_steps=0)
+        if executor is not None:
+            opts["executor"] = str(executor)
+        opts.update(kwargs)
+        if opts["adversary"] == ALL_ADVERSARIES:
+            mc = strongest_adversary(lambda adv: monte_carlo(p.game, p.abstraction, p.spec, p.relation, self.result,
+                                                             p.reduction, init.x0, init.cell,
+                                                             **{**opts, "adversary": adv}),
+                                     self.result.adversary is not None)
+        else:
+            mc = monte_carlo(p.game, p.abstraction, p.spec, p.relation, self.result, p.reduction, init.x0, init.cell,
+                             **opts)
+        guarantee = self.sound.guarantee(init.value) if p.verified else None
+        empirical_record(mc, guarantee)             # warns, as the command line does, on a contradiction
+        return replace(mc, guarantee=guarantee)
+
+
+def _expect(name: str, value: Any, kind: type | tuple[type, ...]) -> None:
+    """Refuse an argument of the wrong type, naming it and the type expected."""
+    if not isinstance(value, kind):
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        want = " or ".join("None" if k is type(None) else f"{k.__module__}.{k.__name__}" for k in kinds)
+        raise ConfigError(f"Problem({name}=...) must be a {want}, got {type(value).__name__} {value!r:.60}",
+                          key=name, fix=f"build the {name} object first, or use repro.Problem.from_experiment(...)")
+
+
+def _expect_point(name: str, value: Any) -> None:
+    """Refuse a point that is not a list of numbers, naming the argument."""
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} = {value!r:.60} is not a list of numbers", key=f"initial.{name}",
+                          fix=f"give {name} as a list of numbers, one per state") from None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What :func:`run` produced: the ``results.json`` record and where the run's files are."""
+
+    results: dict[str, Any]
+    out_dir: Path | None
+
+    @property
+    def guarantee(self) -> float | None:
+        """results.json ``guarantee``."""
+        return self.results.get("guarantee")
+
+
+def run(name: str, overrides: Sequence[str] = (), *, out_dir: str | Path | None = None) -> RunResult:
+    """Exactly what ``python -m repro experiment=<name> <overrides>`` does, from Python.
+
+    The run writes its outputs (results.json, values.npz, policy.npz, figures, manifest) into
+    ``out_dir`` (default: ``outputs/<name>/<time>`` like the command line) and is tracked in
+    MLflow as configured.  ``run(...).results`` is the content of results.json.
+    """
+    from repro.framework.config import compose_experiment
+    from repro.framework.tracking import Tracker
+    from repro.tasks.runner import run as run_experiment
+
+    cfg = compose_experiment(name, list(overrides))
+    if out_dir is None:
+        stamp = _dt.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+        out_dir = Path("outputs") / str(cfg.get("name") or name) / stamp
+    out = Path(out_dir)
+    with Tracker(cfg, out) as tracker:
+        results = run_experiment(cfg, out)
+        tracker.log_results(results)
+    return RunResult(results, out)

@@ -1,0 +1,152 @@
+"""The environment variables of ``repro`` (``REPRO_*``), parsed in one place.
+
+Every variable a user may set is listed in :data:`VARIABLES` and read through
+:func:`seconds`, :func:`folder` or :func:`flag` when it is used; a value that cannot be
+used is refused with a :class:`~repro.errors.ConfigError` naming the variable (exit status
+2 on the command line, which calls :func:`check_environment` before anything else).
+Each raw value is parsed once (the parse is cached by the text).
+
+=========================== ======= ===================================================
+variable                    default meaning
+=========================== ======= ===================================================
+``REPRO_LOCK_TIMEOUT``      60      seconds to wait for a lock (MLflow store, sweep parent,
+                                    cache entry) before giving up with the holder's name
+``REPRO_DASK_TIMEOUT``      10      seconds to wait for a Dask scheduler (connect, handshake)
+``REPRO_TRACKING_TIMEOUT``  5       seconds to wait for an ``http(s)://`` MLflow server to
+                                    answer the probe before the run goes on untracked
+``REPRO_CACHE_DIR``         —       the content cache (else ``./.cache/repro``, or the
+                                    per-user cache directory from Python)
+``REPRO_LOCK_DIR``          —       the private per-user lock folder
+``REPRO_ALLOW_CONFIG_CODE`` 0       ``1`` lets config files and overrides name code
+``REPRO_MLFLOW_UI``         —       where the HTML report links the MLflow runs
+                                    (``http://127.0.0.1:5000``, what ``mlflow ui`` serves)
+=========================== ======= ===================================================
+
+Timeouts must be finite numbers of seconds in (0, 10⁶]; flags ``1/true/yes`` or
+``0/false/no`` (or empty).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+from repro.errors import ConfigError
+
+#: The largest timeout accepted (seconds): sockets and sleeps refuse larger ones.
+MAX_SECONDS = 1e6
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One environment variable: its kind (``seconds``, ``folder``, ``flag``), default and meaning."""
+
+    kind: str
+    default: str
+    meaning: str
+
+
+VARIABLES: dict[str, Variable] = {
+    "REPRO_LOCK_TIMEOUT": Variable("seconds", "60", "seconds to wait for a lock"),
+    "REPRO_DASK_TIMEOUT": Variable("seconds", "10", "seconds to wait for a Dask scheduler"),
+    "REPRO_TRACKING_TIMEOUT": Variable("seconds", "5", "seconds to wait for an http(s) MLflow server"),
+    "REPRO_CACHE_DIR": Variable("folder", "", "the content cache"),
+    "REPRO_LOCK_DIR": Variable("folder", "", "the per-user lock folder"),
+    "REPRO_ALLOW_CONFIG_CODE": Variable("flag", "0", "let configs name code"),
+    "REPRO_MLFLOW_UI": Variable("url", "http://127.0.0.1:5000", "where the report links MLflow runs"),
+}
+
+_TRUE = ("1", "true", "yes")
+_FALSE = ("", "0", "false", "no")
+
+
+def _raw(name: str, env: Mapping[str, str] | None) -> str:
+    if name not in VARIABLES:
+        raise KeyError(f"{name} is not a variable of repro.base.environment")
+    return (os.environ if env is None else env).get(name, VARIABLES[name].default)
+
+
+@functools.lru_cache(maxsize=256)
+def _parse(name: str, raw: str) -> float | Path | bool | str | None:
+    kind = VARIABLES[name].kind
+    text = raw.strip()
+    if kind == "seconds":
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and 0 < value <= MAX_SECONDS):
+            raise ConfigError(f"the environment variable {name}={raw!r} is not a number of seconds in "
+                              f"(0, {MAX_SECONDS:g}]", key=name,
+                              fix=f"set {name} to a positive number of seconds (default {VARIABLES[name].default}), "
+                                  f"or unset it")
+        return value
+    if kind == "folder":
+        return Path(text).expanduser() if text else None
+    if kind == "url":
+        if not text.startswith(("http://", "https://")):
+            raise ConfigError(f"the environment variable {name}={raw!r} is not an http(s) address", key=name,
+                              fix=f"set {name} to the address of `mlflow ui` (default {VARIABLES[name].default})")
+        return text.rstrip("/")
+    if text.lower() in _TRUE:
+        return True
+    if text.lower() in _FALSE:
+        return False
+    raise ConfigError(f"the environment variable {name}={raw!r} is neither on nor off", key=name,
+                      fix=f"set {name}=1 (on) or {name}=0 (off), or unset it")
+
+
+def seconds(name: str, env: Mapping[str, str] | None = None) -> float:
+    """A timeout variable in seconds (finite, in (0, :data:`MAX_SECONDS`]).
+
+    Raises
+    ------
+    ConfigError
+        Naming the variable, for a value that is not such a number (``abc``, ``nan``, ``0``, ``-1``).
+    """
+    value = _parse(name, _raw(name, env))
+    assert isinstance(value, float), name
+    return value
+
+
+def folder(name: str, env: Mapping[str, str] | None = None) -> Path | None:
+    """A folder variable (``~`` expanded), None when unset or empty."""
+    value = _parse(name, _raw(name, env))
+    assert value is None or isinstance(value, Path), name
+    return value
+
+
+def flag(name: str, env: Mapping[str, str] | None = None) -> bool:
+    """A flag variable: ``1/true/yes`` is on, ``0/false/no`` or empty off.
+
+    Raises
+    ------
+    ConfigError
+        Naming the variable, for any other value.
+    """
+    value = _parse(name, _raw(name, env))
+    assert isinstance(value, bool), name
+    return value
+
+
+def url(name: str, env: Mapping[str, str] | None = None) -> str:
+    """An http(s) address variable, without a trailing slash."""
+    value = _parse(name, _raw(name, env))
+    assert isinstance(value, str), name
+    return value
+
+
+def check_environment(env: Mapping[str, str] | None = None) -> None:
+    """Parse every variable of :data:`VARIABLES` (the command line calls this first).
+
+    Raises
+    ------
+    ConfigError
+        Naming the first variable whose value cannot be used.
+    """
+    for name in VARIABLES:
+        _parse(name, _raw(name, env))

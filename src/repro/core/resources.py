@@ -1,0 +1,142 @@
+"""Memory and work estimates, checked before any heavy allocation.
+
+A run is refused (exit 2, with the estimate and the keys to change) when its estimated
+peak memory exceeds ``resources.max_memory_gib`` (default: 70 % of the RAM available when
+the run starts) or its Monte Carlo exceeds ``resources.max_mc_steps`` realisation-steps
+(``validation.n_runs`` × H; the default 1e10 is about 40 minutes of the 2-core machine the
+benchmarks ran on, 27 s per 1.2e8 steps for ψ1).
+
+The estimate counts, at 8 bytes per double: the successor means and their rest terms
+(|X̂|·|Û′|·|Ŵ|·s, twice), the band tables of the kernel (at most one band of every axis per
+mean), the expectation of one Bellman step (live DFA states · |X̂|·|Û′|·|Ŵ|), the value
+functions, the policy (2 bytes) and adversary (1 byte) tables of all H steps, and the
+Monte Carlo's buffers of one stream block (its noise H·B·d and uniform samples H·B·p).
+It is an upper bound of what the engine allocates at its peak, not an exact figure.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from repro.base.schemas import ResourcesSchema
+from repro.errors import ConfigError, ReproError
+
+GIB = 2.0 ** 30
+
+#: Default fraction of the available RAM a run may plan to use.
+MEMORY_FRACTION = 0.7
+#: Default Monte Carlo budget in realisation-steps (n_runs × H): the schema's.
+MAX_MC_STEPS = ResourcesSchema.max_mc_steps
+
+
+class ResourceError(ReproError, ValueError):
+    """A run whose estimated memory or work exceeds the configured budget."""
+
+
+def available_memory_gib() -> float:
+    """RAM available to a new allocation, in GiB (psutil, else /proc/meminfo, else sysconf)."""
+    try:
+        import psutil
+        return psutil.virtual_memory().available / GIB
+    except Exception:  # noqa: BLE001 - psutil missing or unusable: fall back
+        pass
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024 / GIB
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / GIB
+
+
+@dataclass(frozen=True)
+class Budget:
+    """The limits of a run (the ``resources`` config block)."""
+
+    max_memory_gib: float
+    max_mc_steps: float
+
+    @classmethod
+    def from_config(cls, cfg: Mapping | None) -> "Budget":
+        """From ``resources.max_memory_gib`` (null: 70 % of available RAM) and ``resources.max_mc_steps``."""
+        cfg = dict(cfg or {})
+        mem = cfg.get("max_memory_gib")
+        steps = cfg.get("max_mc_steps", ResourcesSchema.max_mc_steps)
+        mem = MEMORY_FRACTION * available_memory_gib() if mem is None else float(mem)
+        if not mem > 0:
+            raise ConfigError(f"resources.max_memory_gib = {mem} is not positive", key="resources.max_memory_gib")
+        steps = MAX_MC_STEPS if steps is None else float(steps)
+        if not steps > 0:
+            raise ConfigError(f"resources.max_mc_steps = {steps} is not positive", key="resources.max_mc_steps")
+        return cls(mem, steps)
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """The sizes that drive memory: cells, inputs, adversary inputs, state dimension, DFA, horizon."""
+
+    cells: int
+    inputs: int
+    adversary_inputs: int
+    state_dim: int
+    dfa_states: int
+    live_states: int
+    horizon: int
+    band_widths: tuple[int, ...] = field(default=())
+    noise_dim: int = 1
+    adversary_dim: int = 1
+
+
+def estimate_gib(sizes: Sizes, *, store_adversary: bool = True, block_size: int = 1000,
+                 with_monte_carlo: bool = True) -> dict[str, float]:
+    """Estimated peak memory per part, in GiB (see the module docstring); ``total`` sums them."""
+    n_means = float(sizes.cells) * sizes.inputs * sizes.adversary_inputs
+    parts = {
+        "means": 2.0 * n_means * sizes.state_dim * 8,
+        "kernel_bands": n_means * float(sum(sizes.band_widths) or sizes.state_dim) * 8,
+        "bellman_step": 2.0 * max(sizes.live_states, 1) * n_means * 8,
+        "values": 3.0 * sizes.dfa_states * sizes.cells * 8,
+        "policy": float(sizes.horizon) * sizes.dfa_states * sizes.cells * 2,
+        "adversary": float(sizes.horizon) * sizes.dfa_states * sizes.cells * sizes.inputs
+        if store_adversary else 0.0,
+        "monte_carlo_block": float(sizes.horizon) * block_size * (sizes.noise_dim + sizes.adversary_dim) * 8
+        if with_monte_carlo else 0.0,
+    }
+    out = {k: v / GIB for k, v in parts.items()}
+    out["total"] = sum(out.values())
+    return out
+
+
+def check_memory(sizes: Sizes, budget: Budget, **kw) -> dict[str, float]:
+    """Refuse a run whose estimate exceeds the budget; return the estimate otherwise.
+
+    Raises
+    ------
+    ResourceError
+        With the estimate, its largest parts and the keys that change them.
+    """
+    est = estimate_gib(sizes, **kw)
+    if est["total"] > budget.max_memory_gib:
+        top = sorted(((v, k) for k, v in est.items() if k != "total"), reverse=True)[:3]
+        parts = ", ".join(f"{k} {v:.3g} GiB" for v, k in top)
+        raise ResourceError(
+            f"this run would need about {est['total']:.3g} GiB ({parts}) for {sizes.cells} cells × "
+            f"{sizes.inputs} inputs × {sizes.adversary_inputs} adversary inputs, {sizes.dfa_states} DFA states "
+            f"and H = {sizes.horizon}, more than resources.max_memory_gib = {budget.max_memory_gib:.3g} GiB",
+            key="resources.max_memory_gib",
+            fix="coarsen abstraction.eta, shrink abstraction.region or abstraction.u_prime, shorten spec.horizon, "
+                "set synthesis.store_adversary=false, or raise resources.max_memory_gib")
+    return est
+
+
+def check_monte_carlo(n_runs: int, horizon: int, budget: Budget) -> None:
+    """Refuse a Monte Carlo of more than ``max_mc_steps`` realisation-steps."""
+    steps = float(n_runs) * float(horizon)
+    if steps > budget.max_mc_steps:
+        raise ResourceError(
+            f"the Monte Carlo would simulate {n_runs:.3g} runs × H = {horizon} = {steps:.3g} steps, more than "
+            f"resources.max_mc_steps = {budget.max_mc_steps:.3g} (about 40 minutes per 1e10 on 2 cores)",
+            key="validation.n_runs", fix="lower validation.n_runs, or raise resources.max_mc_steps")

@@ -1,0 +1,338 @@
+"""The Bellman operators of Section 5 on the product D̂ ⊗ A, and a sound variant.
+
+Two operators (``operator``), both over the live DFA states q ∉ F from which F
+can still be reached; V_n(·, q) = 1 for q ∈ F and V_0 = 1_F.
+
+``"sound"`` (the default)::
+
+    robust satisfaction   V_{n+1}(x̂, q) = max_û min_ŵ max(0, Σ_x̂' V_n(x̂', q̲(x̂', q)) T̂(x̂' | x̂, û, ŵ) − δ)
+    worst-case violation  V_{n+1}(x̂, q) = min_û max_ŵ min(1, Σ_x̂' V_n(x̂', q̄(x̂', q)) T̂(x̂' | x̂, û, ŵ) + δ)
+
+``"paper"`` (eqs. (5.9)–(5.11) and (5.17)–(5.19), valid under Assumption 5.2)::
+
+    robust satisfaction   V_{n+1}(x̂, q) = max_û min_ŵ (1 − δ) Σ_x̂' V_n(x̂', q̲(x̂', q)) T̂(x̂' | x̂, û, ŵ)
+    worst-case violation  V_{n+1}(x̂, q) = min_û max_ŵ [(1 − δ) Σ_x̂' V_n(x̂', q̄(x̂', q)) T̂(x̂' | x̂, û, ŵ) + δ]
+
+with q̲ = argmin and q̄ = argmax of V_n(x̂', ·) over Q'_ε(x̂', q).  The two coincide
+when δ = 0.  In both, leaving the region (the absorbing state φ) is failure,
+whatever letter φ carries: the mass T̂(φ | ·) counts 0 in satisfaction and 1 in
+violation, and the band mass the kernel drops (below its tolerance) counts as
+violation too.  DFA states from which F cannot be reached ("dead" states) have
+value 0 exactly; the paper operator's violation recursion gives them
+1 − (1 − δ)^n, which it keeps for reproduction.
+
+Why the sound operator is a bound (proof with the unconditional δ only)
+-----------------------------------------------------------------------
+Let the refined controller C̃_ρ (Definition 5.1) run on the concrete game with
+any strategy of Player II.  Its memory holds x̂ (coupled to x through the shared
+noise ς, Section 3) and the concrete DFA state q.  Let S_n be the probability of
+reaching F within n more steps from the current history.  Claim: if
+(x, x̂) ∈ R and x̂ ≠ φ then S_n ≥ V_n(x̂, q).  It holds for n = 0
+(V_0 = 1_F), for q ∈ F (S = 1) and for dead q (V = 0).  For live q, let
+û = ρ(x̂, q), u = ν(x, x̂, û), w the move of Player II and ŵ = Π_w(w), so
+(w, ŵ) ∈ R_w.  Conditioned on the history and w,
+
+1. S_{n+1} ≥ E[1_{R'} 1_{x̂'≠φ} V_n(x̂', q')] by the induction hypothesis, where R' is
+   the event (x', x̂') ∈ R and q' = τ(q, L(C x'));
+2. on R', ‖C x' − ĥ(x̂')‖ = ‖C(x' − P x̂')‖ ≤ ‖x' − P x̂'‖_M ≤ ε because M ⪰ CᵀC and
+   Ĉ_r = CP, so q' ∈ Q'_ε(x̂', q) and V_n(x̂', q') ≥ V_n(x̂', q̲(x̂', q));
+3. since 0 ≤ V_n ≤ 1, E[1_{R'} f] ≥ E[f] − P(not R') for f = 1_{x̂'≠φ} V_n(x̂', q̲);
+4. the abstract successor of the coupling has the marginal T̂(· | x̂, û, ŵ), so
+   E[f] ≥ Σ_x̂' V_n(x̂', q̲) T̂(x̂' | x̂, û, ŵ) (the φ mass and the dropped band mass count 0);
+5. Theorem 4.5 gives P(not R') ≤ δ over the fresh noise ς, for every (x, x̂) ∈ R and
+   (w, ŵ) ∈ R_w — the unconditional statement, not Assumption 5.2's conditional one.
+
+Hence S_{n+1} ≥ max(0, Σ V_n T̂ − δ) ≥ max(0, min_ŵ Σ V_n T̂ − δ) for the input the
+policy plays, which is the operator evaluated at ρ (``policy=``) and, maximised
+over û, the sound optimal value.  At time 0 the controller starts in
+q̄0 = τ(q0, L(h(x0))) with (x0, x̂0) ∈ R, so P(sat) ≥ V_H(x̂0, q̄0).  The violation
+case is symmetric: P(viol within n+1) ≤ E[1_{R'} V_n(x̂', q') + 1_{not R'}] ≤
+Σ V_n(x̂', q̄) T̂ + T̂(φ) + (dropped mass) + δ, capped at 1.
+
+The paper's operator instead needs Assumption 5.2, P{(x', x̂') ∈ R | x̂'} ≥ 1 − δ
+for every x̂'.  With shared noise and R̂_r invertible, x̂' determines ς, so that
+conditional probability is 0 or 1 and the assumption fails whenever δ > 0 (see the
+counterexample in ``tests/test_soundness.py``).  With δ = 0 the two operators are
+identical, so the paper's operator is then covered by the proof above.
+
+Ties: the truncation at 0 (at 1) can tie several inputs; the input is chosen by the
+untruncated value (the truncation is monotone, so that choice is also optimal), first
+index on exact ties, as ``numpy.argmax`` does.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numba
+import numpy as np
+from threadpoolctl import threadpool_limits
+from tqdm.auto import tqdm
+
+from repro.base.progress import progress_enabled
+from repro.core.abstraction import Abstraction
+from repro.core.operators import OPERATORS, BellmanOperator, operator_named  # noqa: F401  (OPERATORS re-exported)
+from repro.errors import ConfigError, DimensionError
+from repro.spec.automata import Spec
+
+
+@dataclass(kw_only=True)
+class OperatorResult:
+    """What every Bellman operator of the package returns (ours and the baselines).
+
+    Attributes
+    ----------
+    V
+        V_H on the grid cells, shape ``(|Q|, n_cells)``.
+    V_phi
+        V_H at φ (the absorbing state outside the region), shape ``(|Q|,)``.
+    policy
+        ρ_k(x̂, q) as indices into Û′, shape ``(H, |Q|, n_cells)``: the input applied at time k.
+    epsilon, delta
+        The relation's ε and δ used by the operator.
+    seconds
+        Wall time of the value iteration.
+    meta
+        Operator-specific facts (live and dead DFA states, the dropped tail bound, …).
+    """
+
+    V: np.ndarray
+    V_phi: np.ndarray
+    policy: np.ndarray
+    epsilon: float
+    delta: float
+    seconds: float = 0.0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def horizon(self) -> int:
+        """H."""
+        return int(self.policy.shape[0])
+
+    def value_at(self, cell: int, q: int) -> float:
+        """V_H(x̂, q) for a cell index (−1 for φ)."""
+        return float(self.V_phi[q] if cell < 0 else self.V[q, cell])
+
+
+@dataclass(kw_only=True)
+class SynthesisResult(OperatorResult):
+    """Value functions, the Markov policy and the worst-case adversary of :func:`synthesize`.
+
+    Attributes (besides :class:`OperatorResult`'s)
+    ----------------------------------------------
+    problem
+        ``"satisfaction"`` or ``"violation"``.
+    adversary
+        λ*_k(x̂, q, û) as indices into Ŵ, shape ``(H, |Q|, n_cells, |Û′|)``, or None.
+    operator
+        ``"sound"`` or ``"paper"`` (see the module docstring).
+    evaluated
+        True when a given policy was evaluated instead of optimised.
+    """
+
+    problem: str
+    adversary: np.ndarray | None
+    operator: str = "sound"
+    evaluated: bool = False
+
+    def guarantee(self, value: float) -> float:
+        """Probability of satisfying the property implied by an operator value."""
+        return value if self.problem == "satisfaction" else 1.0 - value
+
+
+@numba.njit(parallel=True, cache=True)
+def _saddle(E, scale, offset, maximise, V_out, u_out, w_out):  # pragma: no cover - compiled
+    """Stackelberg saddle of scale·E + offset over (û, ŵ) for every (q, x̂).
+
+    ``maximise``: V = max_û min_ŵ (robust satisfaction), else V = min_û max_ŵ.
+    Ties go to the first index, as ``numpy.argmax`` does.
+    """
+    L, n_x, n_u, n_w = E.shape
+    for idx in numba.prange(L * n_x):
+        q = idx // n_x
+        x = idx % n_x
+        best = -np.inf if maximise else np.inf
+        best_u = 0
+        for u in range(n_u):
+            worst = E[q, x, u, 0]
+            worst_w = 0
+            for w in range(1, n_w):
+                v = E[q, x, u, w]
+                if (v < worst) if maximise else (v > worst):
+                    worst = v
+                    worst_w = w
+            w_out[q, x, u] = worst_w
+            val = scale * worst + offset
+            if (val > best) if maximise else (val < best):
+                best = val
+                best_u = u
+        V_out[q, x] = best
+        u_out[q, x] = best_u
+
+
+def neighbourhood_extreme(V: np.ndarray, nbh: np.ndarray, minimise: bool) -> np.ndarray:
+    """min (q̲) or max (q̄) over q' ∈ Q'_ε(x̂', q) of V(x̂', q').
+
+    Parameters
+    ----------
+    V
+        Values on the cells, shape ``(|Q|, n_cells)``.
+    nbh
+        Q'_ε as a mask ``(n_cells, n_rows, |Q|)`` (rows: the current states q of interest).
+    minimise
+        True for robust satisfaction (eq. (5.11)), False for worst-case violation (5.19).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(n_rows, n_cells)``.
+    """
+    cand = np.where(nbh, V.T[:, None, :], np.inf if minimise else -np.inf)
+    return (cand.min(axis=2) if minimise else cand.max(axis=2)).T
+
+
+def _nearest_zero(points: np.ndarray) -> int:
+    return int(np.argmin(np.linalg.norm(points, axis=1)))
+
+
+def _evaluate(E: np.ndarray, u_idx: np.ndarray, maximise: bool
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Player II's reply to a fixed input: (value of ρ's input (L, n_x), λ* for every û (L, n_x, n_u))."""
+    w_star = np.argmin(E, axis=3) if maximise else np.argmax(E, axis=3)
+    inner = np.take_along_axis(E, w_star[..., None], axis=3)[..., 0]         # (L, n_x, n_u)
+    value = np.take_along_axis(inner, u_idx[..., None].astype(np.int64), axis=2)[..., 0]
+    return value, w_star
+
+
+def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: float, *,
+               operator: str | BellmanOperator = "sound", policy: np.ndarray | None = None,
+               store_adversary: bool = True, progress: bool | None = None) -> SynthesisResult:
+    """Run the robust-satisfaction or worst-case-violation operator for H steps.
+
+    Parameters
+    ----------
+    abstraction
+        The finite abstraction D̂ (grid, Û′, Ŵ and its transition operator).
+    spec
+        The property (A, H) with its labelling and problem kind.
+    epsilon, delta
+        ε of the relation (it sizes Q'_ε) and δ.
+    operator
+        A :class:`~repro.core.operators.BellmanOperator` or its name: ``"sound"`` (default; a
+        bound under Theorem 4.5 alone) or ``"paper"`` (eqs. (5.9)/(5.17), valid under
+        Assumption 5.2); see the module docstring and :mod:`repro.core.operators`.
+    policy
+        A Markov policy ρ, shape ``(H, |Q|, n_cells)`` (indices into Û′), to *evaluate*
+        against the worst-case Player II instead of optimising over û.
+    store_adversary
+        Keep the table λ*_k(x̂, q, û) (|Q|·n_cells·|Û′| entries per step).
+    progress
+        Show a progress bar; default: only on an interactive terminal outside CI.
+
+    Returns
+    -------
+    SynthesisResult
+
+    Examples
+    --------
+    The counterexample to Assumption 5.2 (``experiment=counterexample_assumption_5_2``):
+
+    >>> from repro.framework.testing import counterexample
+    >>> game, reduction, relation, abstraction, spec = counterexample()
+    >>> cell = int(abstraction.grid.locate([0.0])[0])
+    >>> round(float(synthesize(abstraction, spec, relation.epsilon, relation.delta, operator="paper").V[0, cell]), 4)
+    0.1842
+    >>> float(synthesize(abstraction, spec, relation.epsilon, relation.delta).V[0, cell])
+    0.0
+    """
+    op = operator_named(operator)
+    if not 0.0 <= float(delta) < 1.0:
+        raise ConfigError(f"δ = {delta} is not in [0, 1)", key="relation.delta")
+    t0 = time.perf_counter()
+    dfa = spec.dfa
+    nq, n_x, H = dfa.n_states, abstraction.grid.size, spec.horizon
+    n_u, n_w = abstraction.u_hat.shape[0], abstraction.w_hat.shape[0]
+    satisfaction = spec.problem == "satisfaction"
+    if policy is not None:
+        policy = np.asarray(policy)
+        if policy.shape != (H, nq, n_x):
+            raise DimensionError(f"the policy to evaluate has shape {policy.shape}, expected "
+                                 f"{(H, nq, n_x)}", key="synthesis")
+        if policy.size and (policy.min() < 0 or policy.max() >= n_u):
+            raise DimensionError(f"the policy to evaluate has input indices outside [0, {n_u})",
+                                 key="synthesis")
+
+    y_hat = abstraction.game.output(abstraction.centers)
+    # Q'_ε holds every letter within ε of the exact output ĥ(x̂): widen ε by the rounding of ŷ (0 mostly)
+    y_err = abstraction.game.output_rounding(abstraction.centers) if op.charges_rounding else 0.0
+    eps_nbh = float(epsilon) if y_err == 0.0 else float(np.nextafter(float(epsilon) + y_err, np.inf))
+    nbh = spec.neighbourhood(y_hat, eps_nbh)            # (n_x, q, q')
+    accepting = dfa.accepting_mask()
+    live = dfa.can_reach_accepting() & ~accepting
+    dead = ~live & ~accepting
+    live_idx = np.flatnonzero(live)
+    nbh_live = nbh[:, live_idx, :]                       # (n_x, L, q')
+
+    # leaving the region is failure; the kernel's dropped tail mass is violation
+    fail = 0.0 if satisfaction else 1.0
+    tail = 0.0 if satisfaction else float(abstraction.dropped_mass_bound)
+    rounding = float(abstraction.rounding_bound) if op.charges_rounding else 0.0
+    step = op.transform(float(delta), rounding, satisfaction)     # V ← clip(scale·E* + offset, 0, 1)
+    scale, offset = step.scale, step.offset
+
+    V = np.repeat(accepting[:, None].astype(float), n_x, axis=1)
+    V_phi = np.where(accepting, 1.0, np.where(live, fail, 0.0))
+    u_dtype = np.int16 if n_u < 2**15 else np.int32
+    w_dtype = np.int8 if n_w < 2**7 else np.int16
+    out_policy = (policy.astype(u_dtype) if policy is not None else
+                  np.full((H, nq, n_x), _nearest_zero(abstraction.u_hat), dtype=u_dtype))
+    adversary = np.zeros((H, nq, n_x, n_u), dtype=w_dtype) if store_adversary else None
+    V_live = np.empty((live_idx.size, n_x))
+    u_star = np.empty((live_idx.size, n_x), dtype=np.int64)
+    w_star = np.empty((live_idx.size, n_x, n_u), dtype=np.int64)
+    dead_value = 0.0
+    v_phi_live = np.full(live_idx.size, fail)
+
+    show = progress_enabled() if progress is None else progress
+    # BLAS threads spin after each call and starve the compiled kernels: one is enough here.
+    with threadpool_limits(limits=1, user_api="blas"):
+        for n in tqdm(range(H), desc=f"Bellman {spec.name}", disable=not show, leave=False):
+            k = H - n - 1
+            dead_value = op.dead_value(dead_value, delta, satisfaction)
+            if live_idx.size:
+                V_eff = neighbourhood_extreme(V, nbh_live, minimise=satisfaction)   # (L, n_x)
+                E = abstraction.expect(V_eff, v_phi_live)                          # (L, n_x, n_u, n_w)
+                if tail:
+                    E += tail
+                if policy is None:
+                    _saddle(E, 1.0, 0.0, satisfaction, V_live, u_star, w_star)
+                    out_policy[k, live_idx] = u_star
+                else:
+                    V_live[...], w_star[...] = _evaluate(E, policy[k, live_idx], satisfaction)
+                V_live[...] = scale * V_live + offset
+                if step.outward:   # the rounding of that addition, towards the safe side
+                    V_live[...] = np.nextafter(V_live, -np.inf if satisfaction else np.inf)
+                np.clip(V_live, 0.0, 1.0, out=V_live)
+                if adversary is not None:
+                    adversary[k, live_idx] = w_star
+            V_new = np.empty_like(V)
+            V_new[accepting] = 1.0
+            V_new[dead] = dead_value
+            if live_idx.size:
+                V_new[live_idx] = V_live
+            V = V_new
+            V_phi[dead] = dead_value
+
+    return SynthesisResult(problem=spec.problem, V=V, V_phi=V_phi, policy=out_policy,
+                           adversary=adversary, epsilon=float(epsilon), delta=float(delta),
+                           operator=op.name, evaluated=policy is not None,
+                           seconds=time.perf_counter() - t0,
+                           meta={"live_states": [dfa.states[i] for i in live_idx],
+                                 "dead_states": [dfa.states[i] for i in np.flatnonzero(dead)],
+                                 "dropped_mass_bound": tail,
+                                 "rounding_bound_per_step": rounding,
+                                 "output_rounding": y_err,
+                                 "kernel_band_entries": int(abstraction.kernel.band_entries),
+                                 "kernel_seconds": float(getattr(abstraction, "kernel_seconds", 0.0))})

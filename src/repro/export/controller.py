@@ -1,0 +1,259 @@
+"""Export the refined controller C̃_ρ out of ``repro``: an ``.npz`` and a numpy-only module, or C99.
+
+    solution.export_controller("out/ctrl", format="npz")   # out/ctrl.npz, out/ctrl.py, out/ctrl.json
+    solution.export_controller("out/ctrl", format="c")     # out/ctrl.c, out/ctrl.h, out/ctrl.json
+
+Both carry every table :meth:`repro.core.controller.RefinedController.step` reads (the dynamics of
+the game and of the abstraction, the relation's interface, the grid, the labelling, the DFA and
+the policy) and the certificate the guarantee rests on: ε, δ, the relation (M, K, L, R̃ and
+the verifier's margins), the reduction, the grid, the spec, and the guarantee with its x0.
+Both run the step in the same order of floating-point operations as the compiled kernel, so
+they return the same inputs bit for bit (C: built with ``-ffp-contract=off`` and the same libm).
+A controller whose relation is not verified is refused: it certifies nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from repro._version import __version__
+from repro.core.controller import RefinedController
+from repro.errors import ConfigError, RelationError
+from repro.framework.io import json_default, npz_bytes, write_atomic
+from repro.spec.dfa_ops import dfa_record
+
+#: The export formats: ``npz`` (tables + a numpy-only Python module) and ``c`` (C99 source + header).
+FORMATS = ("npz", "c")
+#: The layout version of the exported tables (``controller_runtime.FORMAT_VERSION`` reads it).
+FORMAT_VERSION = 2
+#: File suffixes a user may give with ``path``; they are replaced by each format's own.
+_SUFFIXES = (".npz", ".py", ".c", ".h", ".json")
+#: The tables of :meth:`RefinedController.step_tables` that the C step reads, with their C names.
+_C_DOUBLE = {**{f"{p}{k}": f"{p}{k}" for p in ("plant_", "abstract_") for k in ("A", "B", "E", "F", "D", "c", "R")},
+             "P": "P_red", "M": "M_rel", "Pfit": "Pfit", "K": "K", "L": "L", "Q": "Q", "Rt": "Rt", "G": "G",
+             "g_c": "g_c", "C": "C", "Rpinv": "Rpinv", "u_lo": "u_lo", "u_hi": "u_hi", "u_hat": "u_hat",
+             "w_hat": "w_hat", "centers": "centers", "g_lo": "g_lo", "g_hi": "g_hi", "g_eta": "g_eta",
+             "b_lo": "b_lo", "b_hi": "b_hi", "slope": "slope"}
+
+
+@dataclass(frozen=True)
+class ControllerExport:
+    """What :func:`export_controller` wrote.
+
+    Attributes
+    ----------
+    format
+        ``"npz"`` or ``"c"``.
+    files
+        Role → path: ``tables`` and ``module`` (npz), ``source`` and ``header`` (c), ``certificate``.
+    certificate
+        The certificate record (also in ``files["certificate"]``).
+    """
+
+    format: str
+    files: dict[str, Path]
+    certificate: dict[str, Any]
+
+
+# ----------------------------------------------------------------------------- the certificate
+def _arr(a) -> Any:
+    return None if a is None else np.asarray(a, float).tolist()
+
+
+def certificate_record(solution, controller: RefinedController, init) -> dict[str, Any]:
+    """What the guarantee depends on, as plain data (the ``.json`` beside every export).
+
+    Parameters
+    ----------
+    solution
+        The :class:`repro.Solution` (its problem's relation must verify).
+    controller
+        The controller built from it.
+    init
+        The :class:`repro.framework.stages.InitialState` of the certified x0.
+    """
+    p = solution.problem
+    game, abstraction, spec, relation = p.game, p.abstraction, p.spec, p.relation
+    grid = abstraction.grid
+    sound = solution.sound
+    rel = relation.summary()
+    rel["R_tilde_used"] = _arr(controller.R_tilde)
+    if p.repair is not None:
+        rel["repair"] = p.repair
+    return {
+        "format": "repro.controller", "format_version": FORMAT_VERSION, "repro_version": __version__,
+        "controller": "refined controller C̃_ρ of Definition 5.1 (coupling, DFA, interface ν, φ fallback)",
+        "game": {"name": game.name, "nonlinearity": game.nonlinearity, "s": game.s, "m": game.m, "p": game.p,
+                 "d": game.d, "q": game.q, "U": {"lo": _arr(game.U.lo), "hi": _arr(game.U.hi)},
+                 "W": {"lo": _arr(game.W.lo), "hi": _arr(game.W.hi)}},
+        "epsilon": float(relation.epsilon), "delta": float(relation.delta), "verified": bool(p.verified),
+        "relation": rel,
+        "reduction": {"P": _arr(controller.P), "G": _arr(controller.G), "Q": _arr(controller.Q)},
+        "grid": {"lo": _arr(grid.box.lo), "hi": _arr(grid.box.hi), "eta": _arr(grid.eta),
+                 "shape": [int(n) for n in grid.shape], "cells": int(grid.size),
+                 "u_hat": int(abstraction.u_hat.shape[0]), "w_hat": int(abstraction.w_hat.shape[0])},
+        "spec": {"name": spec.name, "problem": spec.problem, "horizon": int(spec.horizon), "dfa": dfa_record(spec)},
+        "guarantee": {"x0": init.x0.tolist(), "x0_hat": np.asarray(init.x0_hat, float).tolist(),
+                      "x0_cell": int(init.cell), "q0_bar": spec.dfa.states[init.q0_bar],
+                      "value": float(init.value), "guarantee": float(sound.guarantee(init.value)),
+                      "meaning": ("P(the closed loop of C̃_ρ from x0 satisfies the spec) ≥ guarantee "
+                                  "(sound operator; x̂ leaving the grid, φ, counts as failure)"),
+                      "policy_operator": solution.result.operator, "certificate_operator": sound.operator},
+    }
+
+
+# ----------------------------------------------------------------------------- the export
+def _stem(path) -> Path:
+    path = Path(path)
+    return path.with_suffix("") if path.suffix in _SUFFIXES else path
+
+
+def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=None) -> ControllerExport:
+    """Write the refined controller of ``solution`` as ``format`` at ``path`` (a file stem).
+
+    Parameters
+    ----------
+    solution
+        A :class:`repro.Solution`; its relation must verify.
+    path
+        The stem of the files (``out/ctrl`` → ``out/ctrl.npz`` …); a suffix of one of the
+        files is dropped.
+    format
+        ``"npz"``: ``<stem>.npz`` (the tables and the certificate) and ``<stem>.py`` (a
+        module that needs numpy only, :mod:`repro.export.runtime`); ``"c"``: ``<stem>.c``
+        and ``<stem>.h`` (C99, ``static const`` tables, one step function, no allocation).
+        Both also write ``<stem>.json``, the certificate.
+    x0, x0_hat
+        The initial state the guarantee is stated for (default: the problem's ``x0``) and its
+        pinned abstract state, chosen as :meth:`repro.Solution.guarantee_at` chooses it.
+
+    Raises
+    ------
+    RelationError
+        When the relation does not verify (there is no certificate to carry).
+    ConfigError
+        For an unknown format, or when no x0 is known.
+    """
+    fmt = str(format).lower()
+    if fmt not in FORMATS:
+        raise ConfigError(f"unknown controller export format {format!r}", key="format",
+                          fix=f"use one of {list(FORMATS)}")
+    problem = solution.problem
+    if not problem.verified:
+        raise RelationError("the relation does not verify, so its controller certifies nothing and is not exported",
+                            key="relation", fix="export the controller of a verified relation "
+                                                "(relation.allow_unverified runs are for exploration only)")
+    x0 = problem.x0 if x0 is None else x0
+    if x0 is None:
+        raise ConfigError("the export states its guarantee at an initial state, and none is known",
+                          key="initial.x0", fix="pass x0=[...] to export_controller")
+    init = solution._initial(x0, x0_hat)     # the rule of guarantee_at (pinned x̂0 or Π_x)
+    controller = RefinedController(problem.game, problem.abstraction, problem.spec, problem.relation,
+                                   solution.result, problem.reduction)
+    cert = certificate_record(solution, controller, init)
+    stem = _stem(path)
+    tables = controller.step_tables()
+    files = (_write_npz if fmt == "npz" else _write_c)(stem, tables, cert, controller)
+    files["certificate"] = stem.with_suffix(".json")
+    write_atomic(files["certificate"], json.dumps(cert, indent=2, default=json_default).encode())
+    return ControllerExport(format=fmt, files=files, certificate=cert)
+
+
+def _write_npz(stem: Path, tables: Mapping[str, Any], cert: Mapping, controller) -> dict[str, Path]:
+    arrays = {k: np.asarray(v) for k, v in tables.items()}
+    arrays["format_version"] = np.asarray(FORMAT_VERSION)
+    arrays["certificate"] = np.asarray(json.dumps(cert, default=json_default))
+    tab, mod = stem.with_suffix(".npz"), stem.with_suffix(".py")
+    write_atomic(tab, npz_bytes(arrays, compressed=True))
+    runtime = (Path(__file__).parent / "runtime.py").read_text()
+    header = (f"# Generated by repro {__version__} (repro.export.controller) for {tab.name}: the refined controller C̃_ρ.\n"
+              f"# Needs numpy only. Run `python {mod.name}` to print the certificate.\n")
+    write_atomic(mod, (header + runtime).encode())
+    return {"tables": tab, "module": mod}
+
+
+# ----------------------------------------------------------------------------- C
+def c_double(v: float) -> str:
+    """An exact C99 literal of a double (hexadecimal; INFINITY/NAN from math.h)."""
+    v = float(v)
+    if math.isnan(v):
+        return "NAN"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "(-INFINITY)"
+    return v.hex()
+
+
+def _int_type(values: np.ndarray) -> str:
+    lo, hi = (int(values.min()), int(values.max())) if values.size else (0, 0)
+    for ctype, a, b in (("uint8_t", 0, 255), ("uint16_t", 0, 65535), ("int32_t", -2**31, 2**31 - 1)):
+        if a <= lo and hi <= b:
+            return ctype
+    return "int64_t"
+
+
+def c_array(name: str, values, ctype: str | None = None, per_line: int = 8) -> str:
+    """``static const <type> name[n] = {...};`` of a flattened array (one dummy entry when empty)."""
+    a = np.asarray(values)
+    flat = a.ravel()
+    if ctype is None:
+        ctype = "double" if a.dtype.kind == "f" else ("unsigned char" if a.dtype.kind == "b" else _int_type(flat))
+    fmt = c_double if ctype == "double" else (lambda v: str(int(v)))
+    items = [fmt(v) for v in flat] or ["0"]
+    lines = [", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line)]
+    shape = "×".join(str(n) for n in a.shape) or "scalar"
+    return (f"/* {name}: {shape} */\nstatic const {ctype} {name}[{max(len(flat), 1)}] = {{\n    "
+            + ",\n    ".join(lines) + "\n};")
+
+
+def _comment(text: str) -> str:
+    """Text that cannot end a C comment."""
+    return text.replace("*/", "* /")
+
+
+def c_identifier(name: str) -> str:
+    """A C identifier from a file stem (``my-ctrl`` → ``my_ctrl``)."""
+    ident = re.sub(r"\W", "_", name, flags=re.ASCII) or "controller"
+    return ident if not ident[0].isdigit() else f"c_{ident}"
+
+
+def _write_c(stem: Path, tables: Mapping[str, Any], cert: Mapping, controller) -> dict[str, Path]:
+    import jinja2
+
+    prefix = c_identifier(stem.name)
+    env = jinja2.Environment(loader=jinja2.PackageLoader("repro", "templates"), autoescape=False,
+                             keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
+    t = tables
+    arrays = [c_array(cname, t[key]) for key, cname in _C_DOUBLE.items()]
+    arrays += [c_array("g_shape", t["g_shape"], "int64_t"), c_array("b_lo_closed", t["b_lo_closed"]),
+               c_array("b_hi_closed", t["b_hi_closed"]), c_array("b_letter", t["b_letter"], "int32_t"),
+               c_array("tau", t["tau"], "int32_t"), c_array("accepting", t["accepting"]),
+               c_array("policy", t["policy"], per_line=24)]
+    text = json.dumps(cert, default=json_default).encode()          # ASCII: \u escapes
+    arrays.append(c_array("certificate_json", np.frombuffer(text + b"\0", np.uint8), "char", per_line=24))
+    g = cert["game"]
+    guarantee = cert["guarantee"]
+    dims = dict(s=g["s"], m=g["m"], p=g["p"], d=g["d"], q=g["q"], s_hat=int(t["centers"].shape[1]),
+                m_hat=int(t["u_hat"].shape[1]), n_u_hat=int(t["u_hat"].shape[0]), n_w_hat=int(t["w_hat"].shape[0]),
+                n_q=int(t["tau"].shape[0]), n_letters=int(t["tau"].shape[1]), n_boxes=int(t["b_lo"].shape[0]),
+                n_cells=int(t["centers"].shape[0]), horizon=int(t["policy"].shape[0]))
+    x0_c = "{" + ", ".join(c_double(v) for v in guarantee["x0"]) + "}"
+    ctx = dict(stem=stem.name, prefix=prefix, PREFIX=prefix.upper(), version=__version__, dims=dims,
+               tables=arrays, phicode=int(t["phicode"]), u0_idx=int(t["u0_idx"]), q_initial=int(t["q_initial"]),
+               sink_letter=int(t["sink_letter"]), epsilon=c_double(t["epsilon"]),
+               epsilon_text=f"epsilon = {cert['epsilon']:.17g}", delta=c_double(cert["delta"]),
+               delta_text=f"delta = {cert['delta']:.17g}", guarantee=c_double(guarantee["guarantee"]),
+               guarantee_text=f"{guarantee['guarantee']:.17g}", x0_c=x0_c, x0_cell=guarantee["x0_cell"],
+               summary=_comment(f"{cert['game']['name']}: spec {cert['spec']['name']} ({cert['spec']['problem']}), "
+                        f"H = {dims['horizon']}, {dims['n_cells']} cells, |Û'| = {dims['n_u_hat']}; "
+                        f"P_f >= {100 * guarantee['guarantee']:.6g} % from x0 = {guarantee['x0']}"))
+    source, header = stem.with_suffix(".c"), stem.with_suffix(".h")
+    write_atomic(header, env.get_template("controller.h.j2").render(ctx).encode())
+    write_atomic(source, env.get_template("controller.c.j2").render(ctx).encode())
+    return {"source": source, "header": header}

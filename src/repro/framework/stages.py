@@ -1,0 +1,689 @@
+"""The stages of a run up to the synthesis, and what they share with the tasks.
+
+    model ─► reduction ─► spec ─► checks before work (settings, memory, budgets)
+          ─► relation (published and repaired, or Algorithm 1; verified at zero tolerance)
+          ─► abstraction ─► synthesis with its sound certificate ─► initial state
+
+Every stage is a plain function call on the values of the previous ones (:func:`build_setup`,
+:func:`synthesis_stage`, :func:`initial_state`); :mod:`repro.tasks.experiment` composes them into a
+run, :mod:`repro.api` into the Python API.
+"""
+
+from __future__ import annotations
+
+import math
+import resource
+import time
+import warnings
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+from repro.base.schemas import ExecutorSchema, RelationSchema, SolverSchema, SynthesisSchema, ValidationSchema, read
+from repro.core.abstraction import Abstraction, abstraction_from_config, abstraction_inputs, band_widths, cells_along
+from repro.core.models import Box, Game
+from repro.core.reduction import Reduction, reduction_from_config
+from repro.core.synthesis import SynthesisResult, synthesize
+from repro.errors import ConfigError, InitialStateError, RelationError
+from repro.framework.build import spec_from_config
+from repro.framework.cache import cached, content_key
+from repro.framework.config import plain_config
+from repro.relation import Relation, relation_from_config
+from repro.relation.record import check_eps_range, check_M_tilde
+from repro.spec.automata import Spec
+
+GIB = 2.0 ** 30
+BYTES_PER_ENTRY = 4  # the paper stores single-precision floats
+
+
+_plain = plain_config
+
+
+@dataclass
+class Timer:
+    """Wall time per stage, in seconds."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the enclosed block under ``name``."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+
+@dataclass
+class InitialState:
+    """The abstract initial state of a run and the guarantees at it."""
+
+    x0: np.ndarray
+    cell: int
+    x0_hat: np.ndarray
+    q0_bar: int
+    value: float
+    projection_cell: int
+    projection_value: float | None
+    best_cell: int
+    best_value: float
+    related_cells: int
+
+
+def initial_points(init_cfg: Mapping) -> tuple[np.ndarray, np.ndarray | None]:
+    """``initial.x0`` and ``initial.x0_hat`` as arrays (numbers only, each blamed on its own key)."""
+    if init_cfg.get("x0") is None:
+        raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
+    fixes = {"x0": "give initial.x0 as a list of numbers, one per state",
+             "x0_hat": "give initial.x0_hat as a list of numbers, one per abstract state, or null for Π_x"}
+    out = []
+    for key in ("x0", "x0_hat"):
+        value = init_cfg.get(key)
+        if value is None:
+            out.append(None)
+            continue
+        try:
+            out.append(np.atleast_1d(np.asarray(value, dtype=float)))
+        except (TypeError, ValueError):
+            raise InitialStateError(f"initial.{key} = {value!r} is not a list of numbers",
+                                    key=f"initial.{key}", fix=fixes[key]) from None
+    return out[0], out[1]
+
+
+def project_initial(x0: np.ndarray, reduction: Reduction, relation: Relation) -> np.ndarray:
+    """(PᵀMP)⁻¹PᵀM x0: the x̂ minimising ‖x0 − P x̂‖_M (Remark 4.2)."""
+    P, M = reduction.P, relation.M
+    return np.linalg.solve(P.T @ M @ P, P.T @ M @ x0)
+
+
+#: How far (in cell sizes) round-off may put the projection of a point of the closed region outside it.
+SNAP_CELLS = 1e-9
+
+
+def snap_to_region(x_hat: np.ndarray, abstraction: Abstraction) -> np.ndarray:
+    """A point within :data:`SNAP_CELLS` cell sizes outside the closed region, moved onto its boundary.
+
+    The projection (PᵀMP)⁻¹PᵀM x0 of an x0 on the region's boundary can land a few ulps
+    outside it (a point on the closed boundary is inside).  The cell chosen this way is only
+    a candidate: whether it is related to x0 is checked exactly afterwards.
+    """
+    box, eta = abstraction.grid.box, abstraction.grid.eta
+    slack = SNAP_CELLS * eta
+    near = np.all((x_hat >= box.lo - slack) & (x_hat <= box.hi + slack))
+    return np.clip(x_hat, box.lo, box.hi) if near else x_hat
+
+
+@dataclass(frozen=True)
+class InitialCells:
+    """Where a run starts, before any value is known: x̂0's cell, q̄0 and the related cells."""
+
+    x0: np.ndarray
+    cell: int
+    q0_bar: int
+    projection_cell: int
+    related: np.ndarray
+
+
+def initial_cells(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
+                  reduction: Reduction, relation: Relation, spec: Spec) -> InitialCells:
+    """Check the initial state and locate x̂0 (cheap: call it before the synthesis).
+
+    x̂0 is the cell of Π_x((PᵀMP)⁻¹PᵀM x0), or the cell of ``x0_hat`` when it is pinned;
+    q̄0 = τ(q0, L(h(x0))); every cell whose centre x̂ satisfies ‖x0 − P x̂‖_M ≤ ε is related.
+
+    Raises
+    ------
+    InitialStateError
+        If x0 or x0_hat has the wrong dimension or a non-finite coordinate, or the chosen
+        x̂0 is outside the region or not related to x0 (‖x0 − P x̂0‖_M > ε).
+    """
+    if x0.shape != (game.s,):
+        raise InitialStateError(f"x0 has {x0.size} coordinates, the model has {game.s} states",
+                                key="initial.x0", fix=f"give x0 (initial.x0) {game.s} coordinates")
+    if not np.all(np.isfinite(x0)):
+        raise InitialStateError(f"x0 = {x0.tolist()} has a non-finite coordinate", key="initial.x0",
+                                fix="give x0 (initial.x0) finite coordinates (no nan, inf)")
+    if x0_hat is not None:
+        x0_hat = np.asarray(x0_hat, float)
+        if x0_hat.shape != (abstraction.grid.dim,) or not np.all(np.isfinite(x0_hat)):
+            raise InitialStateError(f"x0_hat = {x0_hat.tolist()} is not a point of the abstract state space "
+                                    f"(dimension {abstraction.grid.dim})", key="initial.x0_hat",
+                                    fix=f"give {abstraction.grid.dim} finite coordinates, or null for Π_x")
+    grid, centers = abstraction.grid, abstraction.centers
+    proj = snap_to_region(project_initial(x0, reduction, relation), abstraction)
+    proj_cell = int(grid.locate(proj)[0])
+    chosen = proj if x0_hat is None else x0_hat
+    key = "initial.x0" if x0_hat is None else "initial.x0_hat"
+    cell = int(grid.locate(chosen)[0])
+    if cell < 0:
+        raise InitialStateError(f"the abstract initial state {np.round(chosen, 6).tolist()} lies "
+                                "outside the region of interest", key=key,
+                                fix="pick x0 inside the region abstraction.region (mapped by P)")
+    dist = relation.distance(x0[None, :], centers @ reduction.P.T)
+    related = dist <= relation.epsilon
+    if not related[cell]:
+        raise InitialStateError(
+            f"x0 is not related to the abstract state {centers[cell].tolist()}: "
+            f"‖x0 − P x̂0‖_M = {dist[cell]:.4g} > ε = {relation.epsilon:.4g}", key=key,
+            fix="choose x0_hat in a cell whose centre is within ε of x0 (or null for Π_x)")
+    letter = spec.labelling.label(game.output(x0)[None, :] if spec.labelling.q > 1
+                                  else game.output(x0))[0]
+    q0_bar = int(spec.dfa.delta[spec.dfa.initial, letter])
+    return InitialCells(x0, cell, q0_bar, proj_cell, related)
+
+
+def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
+                  reduction: Reduction, relation: Relation, spec: Spec,
+                  result: SynthesisResult) -> InitialState:
+    """Choose x̂0, compute q̄0 = τ(q0, L(h(x0))) and the guarantees (see :func:`initial_cells`).
+
+    The best guarantee is taken over every related cell: all of them are sound starts.
+    """
+    at = initial_cells(x0, x0_hat, game, abstraction, reduction, relation, spec)
+    values = result.V[at.q0_bar]
+    candidates = np.flatnonzero(at.related)
+    pick = np.argmax if result.problem == "satisfaction" else np.argmin
+    best = int(candidates[pick(values[candidates])])
+    proj = at.projection_cell
+    return InitialState(
+        x0=x0, cell=at.cell, x0_hat=abstraction.centers[at.cell], q0_bar=at.q0_bar,
+        value=float(values[at.cell]), projection_cell=proj,
+        projection_value=float(values[proj]) if proj >= 0 and at.related[proj] else None,
+        best_cell=best, best_value=float(values[best]), related_cells=int(at.related.sum()))
+
+
+def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, Any]:
+    """The arrays and settings the verifier checks a relation against (one home)."""
+    rs = read(RelationSchema, cfg, "relation")
+    M_tilde = check_M_tilde(rs.M_tilde, abstraction.w_hat.shape[1])
+    return dict(eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
+                w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers, M_tilde=M_tilde,
+                eps_tilde=None if rs.eps_tilde is None else float(rs.eps_tilde),
+                chi2_reading=str(rs.chi2_reading or RelationSchema.chi2_reading))
+
+
+def input_restriction(cfg: Mapping, game_r: Game) -> Box | None:
+    """Û′ of a run, ``abstraction.u_prime`` (None: all of Û)."""
+    up = (cfg.get("abstraction") or {}).get("u_prime")
+    return None if up is None else Box.from_config(up, "abstraction.u_prime", dim=game_r.m)
+
+
+def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
+                   solver: str | None = None, u_prime: Box | None = None) -> Relation:
+    """The relation of the run: published (``M`` given, not yet verified) or found by Algorithm 1.
+
+    ``solver`` is the ``solver`` group's choice; ``relation.solver`` overrides it.  Algorithm 1 uses
+    ``relation.R_tilde`` as the interface's input map R̃ when it is given (default (BᵀB)⁻¹BᵀPB̂_r,
+    Remark 4.3), and ``relation.R_r`` as R̂_r (``optimal``, ``reduction`` or a matrix).
+    """
+    if cfg.get("M") is not None:
+        return replace(relation_from_config(cfg, game, reduction.game_r.m), u_prime=u_prime)
+    if cfg.get("eps_range") is None:
+        raise ConfigError("a relation config needs either M (published) or eps_range (Algorithm 1)",
+                          key="relation", fix="use relation=paper_* or relation=sdp")
+    from repro.relation import find_relation
+    rs = read(RelationSchema, cfg, "relation")
+    eps_range = check_eps_range(rs.eps_range)
+    return find_relation(
+        game, reduction, **relation_verify_kwargs(cfg, abstraction), delta=float(rs.delta),
+        eps_range=list(eps_range), solver=str(rs.solver or solver or SolverSchema.name),
+        kappa_grid=rs.kappa_grid, n_kappa=int(rs.n_kappa), n_refine=int(rs.n_refine), eps_tol=float(rs.eps_tol),
+        R_r="optimal" if rs.R_r is None else rs.R_r, u_prime=u_prime,
+        R_tilde=None if rs.R_tilde is None else np.asarray(rs.R_tilde, float))
+
+
+def is_published(relation: Relation) -> bool:
+    """A relation printed in the paper (``source: paper_*``), repaired before use if needed."""
+    return str(relation.source).startswith("paper_")
+
+
+#: Largest exact residual of an equation of (4.4)–(4.8), relative to the size of its terms, that a
+#: problem accepts; the verifier's γ5 charges what remains (least squares leaves ~1e-16).
+REDUCTION_TOL = 1e-9
+
+_GAME_FIELDS = ("A", "B", "C", "D", "E", "F", "c")
+
+
+def check_problem(game: Game, reduction: Reduction, abstraction: Abstraction, relation: Relation) -> None:
+    """Refuse pieces of a problem that do not belong together, naming the mismatch.
+
+    The verifier reads the concrete game and the reduction; the Bellman operator and the
+    controller read ``abstraction.game``.  So the abstraction must be built on the reduced game
+    with the relation's R̂_r, and the reduction must be one of this game: each equation of
+    (4.4)–(4.8) holds up to :data:`REDUCTION_TOL` (relative) in exact arithmetic.
+
+    Raises
+    ------
+    RelationError
+        Naming the piece and what differs.
+    """
+    from repro.relation import reduction_residuals
+
+    if reduction.P.shape[0] != game.s:
+        raise RelationError(f"the reduction's P has {reduction.P.shape[0]} rows, the game {game.s} states",
+                            key="reduction.P", fix="reduce this game (repro.reduce_game(game, P))")
+    scale = max([1.0] + [float(np.max(np.abs(np.asarray(getattr(game, f), float)), initial=0.0))
+                         for f in ("A", "B", "D", "E", "C", "F", "c")])
+    for name, residual in reduction_residuals(game, reduction).items():
+        if residual > REDUCTION_TOL * scale:
+            raise RelationError(
+                f"the reduction is not one of this game: its equation {name} of (4.4)–(4.8) has an exact "
+                f"residual of {residual:.3g}", key="reduction",
+                fix="build the reduction from this game (repro.reduce_game(game, P)); do not edit its matrices")
+    r_game, a_game = reduction.game_r, abstraction.game
+    R_expected = r_game.R if relation.R_r is None else np.asarray(relation.R_r, float).reshape(r_game.R.shape[0], -1)
+    if relation.R_r is not None and not np.array_equal(R_expected, r_game.R):
+        raise RelationError(
+            f"the relation was established with R̂_r = {np.round(R_expected, 6).tolist()}, the reduction has "
+            f"R̂_r = {np.round(r_game.R, 6).tolist()}", key="relation.R_r",
+            fix="use reduction.with_R_r(relation.R_r) and build the abstraction on its game_r")
+    mismatched = [f for f in _GAME_FIELDS if not np.array_equal(np.asarray(getattr(a_game, f), float),
+                                                                 np.asarray(getattr(r_game, f), float))]
+    if not np.array_equal(np.asarray(a_game.R, float), np.asarray(R_expected, float)):
+        mismatched.append("R")
+    if not (np.array_equal(a_game.U.lo, r_game.U.lo) and np.array_equal(a_game.U.hi, r_game.U.hi)):
+        mismatched.append("U")
+    if not (np.array_equal(a_game.W.lo, r_game.W.lo) and np.array_equal(a_game.W.hi, r_game.W.hi)):
+        mismatched.append("W")
+    if (a_game.nonlinearity, tuple(a_game.slope_bounds)) != (r_game.nonlinearity, tuple(r_game.slope_bounds)):
+        mismatched.append("nonlinearity")
+    if mismatched:
+        raise RelationError(
+            f"the abstraction is not built on the reduced game of this problem: {', '.join(mismatched)} differ",
+            key="abstraction", fix="build the abstraction on reduction.game_r (with the relation's R̂_r)")
+
+
+#: Verifications and repairs by content (a cache of the computation, never a token of trust).
+_VERIFIED: dict[str, tuple[Relation, dict[str, Any] | None]] = {}
+
+
+def _verification_key(game: Game, reduction: Reduction, relation: Relation, kw: Mapping) -> str:
+    parts = [relation.M, relation.K, relation.L, float(relation.epsilon), float(relation.delta),
+             None if relation.kappa is None else float(relation.kappa), relation.R_tilde, relation.R_r,
+             relation.u_prime, str(relation.source)]
+    return content_key("verification", game, reduction, parts, dict(kw))
+
+
+def _repaired(relation: Relation, verify, key: str, cache_cfg: Mapping | None
+              ) -> tuple[Relation, dict[str, Any]]:
+    """:func:`repro.relation.repair_relation`, cached by content; a cached result is re-verified."""
+    from repro.relation import repair_relation
+
+    def compute() -> Relation:
+        rel, record = repair_relation(replace(relation, verification=None), verify)
+        return replace(rel, search={"repair": record})
+
+    if cache_cfg is None:
+        rel = compute()
+    else:
+        rel, hit = cached("repair", key, compute, dict(cache_cfg), kind="Relation")
+        if hit:
+            rel = replace(rel, verification=verify(rel))
+            if not rel.verification["valid"] and (rel.search or {}).get("repair", {}).get("repaired"):
+                rel = compute()                        # a cached repair that no longer verifies: redo it
+    record = dict((rel.search or {}).get("repair") or {})
+    return replace(rel, search=relation.search), record
+
+
+def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
+                      relation: Relation, require_verified: bool = True, cache_cfg: Mapping | None = None
+                      ) -> tuple[Relation, dict[str, Any] | None]:
+    """Verify a relation at zero tolerance, every time; repair a published one that fails as printed.
+
+    A ``verification`` the relation already carries is never trusted: the exact verifier runs
+    on this game, reduction and abstraction (its result is memoised by the content of all it
+    reads).  Returns the relation to use (its ``verification`` is that relation's) and the
+    repair record (None when the relation is not a published one).  The repair of a published
+    relation (a scan of hundreds of candidates) is cached on disk by content (``cache_cfg``);
+    a cached repair is verified again before it is used.
+
+    Raises
+    ------
+    RelationError
+        When the relation does not verify (after repair for a published one) and
+        ``relation.allow_unverified`` is not set: with the failed conditions and margins.
+        ``require_verified=False`` (tasks that check the engine and certify nothing, such as
+        ``game_check``) records the verdict and goes on without a warning.
+    """
+    from repro.relation import verify_relation
+
+    kw = relation_verify_kwargs(cfg, abstraction)
+
+    def verify(rel: Relation) -> dict[str, Any]:
+        return verify_relation(game, reduction, rel, **kw)
+
+    key = _verification_key(game, reduction, relation, kw)
+    hit = _VERIFIED.get(key)
+    if hit is not None:
+        relation, repair = replace(hit[0], search=relation.search), hit[1]
+    else:
+        repair = None
+        if is_published(relation):
+            relation, repair = _repaired(relation, verify, key, cache_cfg)
+        else:
+            relation = replace(relation, verification=verify(relation))
+        if len(_VERIFIED) > 256:
+            _VERIFIED.clear()
+        _VERIFIED[key] = (replace(relation, search=None), repair)
+    ver = relation.verification or {}
+    if not ver.get("valid") and require_verified:
+        margins = ver.get("margins", {})
+        failed = ", ".join(f"{k} ({margins.get(k, float('nan')):.3g})" for k in ver.get("failed", []))
+        msg = f"the relation ({relation.source}) does not verify: failed {failed or ver.get('reason')}"
+        closest = (repair or {}).get("closest_attempt")
+        if repair is not None:
+            msg += " as printed, and no repair of printing size verifies"
+            if closest:
+                msg += (f" (closest: M changed by {closest['t']:.3g} with ε raised to {closest['epsilon']:.4g} "
+                        "still fails " + ", ".join(f"{k} ({v:.3g})" for k, v in closest["margins"].items()) + ")")
+        if not bool(cfg.get("allow_unverified", RelationSchema.allow_unverified)):
+            raise RelationError(msg + "; no guarantee can be given", key="relation",
+                                fix="fix the relation (or use relation=sdp); relation.allow_unverified=true "
+                                    "runs anyway and reports value_unverified instead of a guarantee")
+        warnings.warn(msg + ": relation.allow_unverified=true, so the run reports value_unverified "
+                      "and no guarantee", UserWarning, stacklevel=2)
+    return relation, repair
+
+
+def peak_rss_gib() -> float:
+    """Peak resident memory of this process so far, in GiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / GIB
+
+
+def memory_gib(abstraction: Abstraction, spec: Spec) -> dict[str, float]:
+    """Dense kernel and policy memory as the paper counts them (4 bytes per entry)."""
+    policy_entries = abstraction.n_states * spec.dfa.n_states * spec.horizon
+    return {"dense_kernel": abstraction.dense_kernel_entries() * BYTES_PER_ENTRY / GIB,
+            "policy": policy_entries * BYTES_PER_ENTRY / GIB}
+
+
+def unreduced_sizes(cfg: Mapping) -> dict[str, int]:
+    """Grid sizes of the abstraction built without reduction (``unreduced`` block)."""
+    def count(box: Mapping, eta, key: str) -> int:
+        lo, hi = np.asarray(box["lo"], float), np.asarray(box["hi"], float)
+        steps = np.broadcast_to(np.asarray(eta, float), lo.shape)
+        return math.prod(cells_along(a, b, e, key) for a, b, e in zip(lo, hi, steps))
+    return {"states": count(cfg["region"], cfg["eta"], "unreduced.eta") + 1,
+            "inputs": count(cfg["u"], cfg["u"]["eta"], "unreduced.u.eta"),
+            "adversary_inputs": count(cfg["w"], cfg["w"]["eta"], "unreduced.w.eta")}
+
+
+def unreduced_memory_gib(cfg: Mapping) -> float:
+    """Dense kernel memory without reduction, |X̂|²·|Û|·|Ŵ| at 4 bytes (Section 6.1)."""
+    n = unreduced_sizes(cfg)
+    return n["states"] ** 2 * n["inputs"] * n["adversary_inputs"] * BYTES_PER_ENTRY / GIB
+
+
+@dataclass
+class Setup:
+    """Game, reduction, property, verified relation and abstraction of one run.
+
+    ``repair`` is the repair record of a published relation (None otherwise);
+    ``verified`` tells whether the relation verifies at zero tolerance (only
+    ``relation.allow_unverified`` lets an unverified one through).
+    """
+
+    game: Game
+    reduction: Reduction
+    spec: Spec
+    relation: Relation
+    abstraction: Abstraction
+    cache_hits: dict[str, bool] = field(default_factory=dict)
+    repair: dict[str, Any] | None = None
+
+    @property
+    def verified(self) -> bool:
+        """The relation verifies at zero tolerance."""
+        return bool((self.relation.verification or {}).get("valid"))
+
+
+def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool = True) -> Setup:
+    """The stages up to the abstraction: model, reduction, spec, relation, abstraction.
+
+    The relation is the published one (verified at zero tolerance, repaired if it fails
+    as printed) or Algorithm 1's (cached by content, verified); R̂_r follows the relation
+    (eq. (4.17)) and the abstraction is built on the reduced game with it.  Stages are
+    timed under ``model``, ``relation`` and ``abstraction``.  ``require_verified=False``: see
+    :func:`verified_relation`.
+    """
+    from repro.framework.cache import fingerprint
+
+    timer = timer or Timer()
+    with timer.stage("model"):
+        game = Game.from_config(cfg["model"])
+        reduction = reduction_from_config(game, cfg.get("reduction"))
+        spec = spec_from_config(cfg["spec"], output_dim=game.q)
+    rel_cfg = cfg["relation"]
+    u_prime = input_restriction(cfg, reduction.game_r)
+    check_before_work(cfg, game, reduction, spec, u_prime)
+    hits: dict[str, bool] = {}
+    with timer.stage("relation"):
+        candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        if rel_cfg.get("M") is not None:
+            relation = build_relation(rel_cfg, game, reduction, candidate, u_prime=u_prime)
+        else:  # Algorithm 1: cached by the content of everything it reads
+            search = {k: v for k, v in rel_cfg.items() if k not in ("allow_unverified",)}
+            key = content_key("relation", fingerprint(game), fingerprint(reduction),
+                              fingerprint(candidate.grid), candidate.u_hat, candidate.w_hat, search,
+                              cfg.get("solver"))
+            solver = (cfg.get("solver") or {}).get("name")
+            relation, hits["relation"] = cached(
+                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver, u_prime),
+                dict(cfg.get("cache") or {}), kind="Relation")
+        if relation.R_r is not None:
+            reduction = reduction.with_R_r(relation.R_r)
+        relation, repair = verified_relation(rel_cfg, game, reduction, candidate, relation, require_verified,
+                                             cache_cfg=dict(cfg.get("cache") or {}))
+    warn_label_gaps(spec, candidate)
+    with timer.stage("abstraction"):
+        # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
+        abstraction = candidate if relation.R_r is None else \
+            abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+    check_problem(game, reduction, abstraction, relation)
+    return Setup(game, reduction, spec, relation, abstraction, hits, repair)
+
+
+def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec, u_prime: Box | None) -> None:
+    """Every check that needs no heavy work: Monte Carlo settings, memory and work budgets.
+
+    Raises
+    ------
+    ReproError
+        Naming the key (``validation.*``, ``executor.*``, ``resources.*``, the sizes' keys).
+    """
+    from repro.core.resources import Budget, check_memory, check_monte_carlo
+    from repro.core.validation import check_settings
+
+    val_cfg = cfg.get("validation") or {}
+    mc = bool(val_cfg.get("enabled")) and str(cfg.get("task") or "synthesis") != "game_check"
+    store = read(SynthesisSchema, cfg.get("synthesis"), "synthesis").store_adversary
+    if mc:
+        check_settings(val_cfg, cfg.get("executor") or {}, store_adversary=store)
+    val = read(ValidationSchema, val_cfg, "validation")
+    budget = Budget.from_config(cfg.get("resources"))
+    grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)
+    check_memory(run_sizes(reduction.game_r, grid, u_hat, w_hat, spec, game), budget, store_adversary=store,
+                 block_size=int(val.block_size), with_monte_carlo=mc)
+    if mc:
+        check_monte_carlo(int(val.n_runs), spec.horizon, budget)
+
+
+def run_sizes(game_r: Game, grid, u_hat: np.ndarray, w_hat: np.ndarray, spec: Spec, game: Game):
+    """The sizes that drive a run's memory (:class:`repro.core.resources.Sizes`)."""
+    from repro.core.resources import Sizes
+
+    dfa = spec.dfa
+    return Sizes(cells=grid.size, inputs=u_hat.shape[0], adversary_inputs=w_hat.shape[0],
+                 state_dim=grid.dim, dfa_states=dfa.n_states,
+                 live_states=int((dfa.can_reach_accepting() & ~dfa.accepting_mask()).sum()),
+                 horizon=spec.horizon, band_widths=band_widths(game_r, grid), noise_dim=game.d,
+                 adversary_dim=game.p)
+
+
+def check_abstraction_memory(abstraction: Abstraction, spec: Spec, cfg: Mapping, *,
+                             with_monte_carlo: bool = False, game: Game | None = None) -> None:
+    """The memory check of :func:`check_before_work` for an abstraction that is already built."""
+    from repro.core.resources import Budget, check_memory
+
+    store = read(SynthesisSchema, cfg.get("synthesis"), "synthesis").store_adversary
+    sizes = run_sizes(abstraction.game, abstraction.grid, abstraction.u_hat, abstraction.w_hat, spec,
+                      game or abstraction.game)
+    check_memory(sizes, Budget.from_config(cfg.get("resources")), store_adversary=store,
+                 block_size=int(read(ValidationSchema, cfg.get("validation"), "validation").block_size),
+                 with_monte_carlo=with_monte_carlo)
+
+
+def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding box of the outputs ĥ(x̂) = Ĉ_r x̂ over the region of interest (interval arithmetic)."""
+    C = abstraction.game.C
+    box = abstraction.grid.box
+    lo = np.minimum(C * box.lo, C * box.hi).sum(axis=1)
+    hi = np.maximum(C * box.lo, C * box.hi).sum(axis=1)
+    return lo, hi
+
+
+def warn_label_gaps(spec: Spec, abstraction: Abstraction) -> None:
+    """Warn when ``else`` absorbs a bounded gap between the other letters inside the region."""
+    gaps = spec.labelling.gaps(*output_range(abstraction))
+    if gaps:
+        name = spec.labelling.letters[spec.labelling.rest]
+        warnings.warn(f"[spec.labels] the letter {name!r} (else) also labels the bounded set(s) "
+                      f"{', '.join(gaps)} between the other letters, inside the outputs the region "
+                      "can produce; if that is not intended, give those outputs a letter",
+                      UserWarning, stacklevel=2)
+
+
+@dataclass
+class Certificate:
+    """The synthesis results of a run.
+
+    Attributes
+    ----------
+    result
+        The run's operator (``synthesis.operator``): its policy and adversary drive the
+        controller, ``values.npz``, ``policy.npz`` and the Monte Carlo.
+    sound
+        The sound operator's values *for that policy*: ``result`` itself when the run's
+        operator is sound or δ = 0 (the two operators then coincide), else the sound
+        evaluation of the paper operator's policy.  ``guarantee`` comes from here.
+    paper
+        The paper operator's values (eqs. (5.9)/(5.17)) when δ > 0, else None:
+        ``guarantee_paper_operator``, valid under Assumption 5.2 only.
+    """
+
+    result: SynthesisResult
+    sound: SynthesisResult
+    paper: SynthesisResult | None
+
+
+def label_epsilon(relation: Relation) -> float:
+    """The ε that sizes Q'_ε: the relation's, widened by the reduction's output residual (Ĉ_r − CP)
+    when its equation holds only up to rounding (the verifier's ``epsilon_output``)."""
+    out = (relation.verification or {}).get("epsilon_output")
+    return float(relation.epsilon) if out is None else max(float(relation.epsilon), float(out))
+
+
+def notice_compiling() -> None:
+    """"compiling kernels (first run only)…" on stdout when a numba kernel has no cache yet."""
+    from repro.base.progress import compile_notice
+    from repro.core import abstraction, adversaries, controller, synthesis
+
+    compile_notice((abstraction, synthesis, controller, adversaries))
+
+
+def synthesis_stage(setup: Setup, syn_cfg: Mapping, cache_cfg: Mapping,
+                    hits: dict[str, bool] | None = None) -> Certificate:
+    """Synthesise with ``synthesis.operator`` and compute the sound certificate (cached by content)."""
+    from repro.core.operators import operator_named
+    from repro.framework.cache import fingerprint
+
+    op = operator_named(str(syn_cfg.get("operator", SynthesisSchema.operator)))
+    notice_compiling()
+    store = bool(syn_cfg.get("store_adversary", SynthesisSchema.store_adversary))
+    ab, spec, rel = setup.abstraction, setup.spec, setup.relation
+    hits = {} if hits is None else hits
+    eps = label_epsilon(rel)
+    base = (fingerprint(ab), fingerprint(spec), eps, float(rel.delta))
+
+    def compute(op: str, keep: bool, policy: np.ndarray | None) -> SynthesisResult:
+        return synthesize(ab, spec, eps, rel.delta, operator=op, policy=policy, store_adversary=keep)
+
+    def run(op: str, keep: bool, policy: np.ndarray | None = None, tag: str = "synthesis") -> SynthesisResult:
+        key = content_key("synthesis", *base, op, keep, policy)
+        res, hit = cached("synthesis", key, lambda: compute(op, keep, policy), dict(cache_cfg), kind="SynthesisResult")
+        if hit and not _answers(res, op, policy):
+            warnings.warn(f"the cached synthesis {key[:12]}… does not answer this problem (operator, property, "
+                          "ε, δ or shape differ); recomputed", RuntimeWarning, stacklevel=2)
+            res, hit = compute(op, keep, policy), False
+        hits[tag] = hit
+        return res
+
+    def _answers(res: SynthesisResult, op: str, policy: np.ndarray | None) -> bool:
+        """A cached result is used only for the question it answers (its key is checked on load too)."""
+        shape = (spec.dfa.n_states, ab.grid.size)
+        return (res.operator == op and res.problem == spec.problem and res.evaluated == (policy is not None)
+                and res.epsilon == eps and res.delta == float(rel.delta)
+                and res.V.shape == shape and res.policy.shape == (spec.horizon, *shape)
+                and bool(np.all((res.V >= 0) & (res.V <= 1))))
+
+    result = run(op.name, store)
+    if op.certificate:
+        paper = (run(op.compared_with, False, tag="synthesis_paper_operator")
+                 if op.compared_with and rel.delta > 0 else None)
+        return Certificate(result, result, paper)
+    # an operator that is no certificate (the paper's, even at δ = 0: it does not charge the
+    # rounding of Σ V T̂) has its policy evaluated by the operator that certifies it
+    sound = run(op.certified_by, False, result.policy, tag="synthesis_sound_certificate")
+    return Certificate(result, sound, result if rel.delta > 0 else None)
+
+
+def empirical_record(mc, guarantee: float | None) -> dict[str, Any]:
+    """The ``empirical`` block: the Monte Carlo summary, checked against the guarantee.
+
+    A 99 % interval of P_e entirely below a certified lower bound contradicts it: that
+    is a bug report, never noise, so it is flagged and warned about.
+    """
+    out = mc.summary()
+    if "per_adversary" in (getattr(mc, "meta", None) or {}):
+        out["per_adversary"] = mc.meta["per_adversary"]
+    contradicts = guarantee is not None and out["ci_high"] < float(guarantee)
+    out["contradicts_guarantee"] = bool(contradicts)
+    if contradicts:
+        warnings.warn(f"the Monte Carlo's 99 % interval [{out['ci_low']:.6f}, {out['ci_high']:.6f}] of P_e "
+                      f"lies below the guarantee {guarantee:.6f}: the certificate or the simulation is "
+                      "wrong; please report it", RuntimeWarning, stacklevel=2)
+    return out
+
+
+def monte_carlo_options(cfg: Mapping) -> dict[str, Any]:
+    """The keyword arguments of :func:`repro.core.validation.monte_carlo` that the ``validation`` and
+    ``executor`` groups set."""
+    val = read(ValidationSchema, cfg.get("validation"), "validation")
+    ex = read(ExecutorSchema, cfg.get("executor"), "executor")
+    return dict(n_runs=int(val.n_runs), adversary=str(val.adversary), seed=int(val.seed), executor=str(ex.backend),
+                n_jobs=ex.n_jobs, chunk_size=val.chunk_size, address=ex.address, block_size=int(val.block_size),
+                n_samples=int(val.n_samples), n_workers=int(ex.n_workers), latency_steps=int(val.latency_steps))
+
+
+def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
+             relation: Relation, result: SynthesisResult, init: InitialState):
+    """Monte Carlo validation of the refined controller (``validation`` and ``executor`` groups).
+
+    ``validation.adversary=all`` runs each adversary in turn and keeps the smallest P_e
+    (:func:`repro.core.validation.strongest_adversary`), so that the contradiction check meets the
+    strongest one available.
+    """
+    from repro.core.validation import ALL_ADVERSARIES, monte_carlo, strongest_adversary
+
+    notice_compiling()
+    opts = monte_carlo_options(cfg)
+    if opts["adversary"] != ALL_ADVERSARIES:
+        return monte_carlo(game, abstraction, spec, relation, result, reduction, init.x0, init.cell, **opts)
+    return strongest_adversary(
+        lambda adv: monte_carlo(game, abstraction, spec, relation, result, reduction, init.x0, init.cell,
+                                **{**opts, "adversary": adv}), result.adversary is not None)
+
+
