@@ -7,13 +7,13 @@ import math
 import numpy as np
 
 
-def _finish(fig, path):
-    """Write the figure to ``path`` (PNG) and close it, or return it open when ``path`` is None."""
+def _finish(fig, path, dpi: float | None = None):
+    """Write the figure to ``path`` (PNG) and close it, returning the path; return it open when ``path`` is None."""
     if path is None:
         return fig
     import matplotlib.pyplot as plt
 
-    fig.savefig(path, format="png")
+    fig.savefig(path, format="png", **({} if dpi is None else {"dpi": dpi}))
     plt.close(fig)
     return str(path)
 
@@ -199,10 +199,7 @@ def plot_values(V: np.ndarray, states, centers, path=None, *, at=None, title: st
     if title or fixed_text:
         where = f"slice at {fixed_text}" if fixed_text else ""
         fig.suptitle(_wrap("\n".join(s for s in (title, where) if s), fig), fontsize=9)
-    if path is not None:
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path, dpi=110)
 
 
 def plot_guarantee_marginals(G: np.ndarray, centers, path=None, *, at=None, title: str | None = None):
@@ -253,10 +250,7 @@ def plot_guarantee_marginals(G: np.ndarray, centers, path=None, *, at=None, titl
     ax.set_title("mean over " + ", ".join(f"x̂{_sub(k + 1)}" for k in range(2, n)), fontsize=8)
     fig.colorbar(im, ax=ax, shrink=0.8)
     fig.suptitle(_wrap(title or "marginals of the guarantee over the region", fig), fontsize=9)
-    if path is not None:
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path, dpi=110)
 
 
 def dfa_layout(record) -> dict[str, tuple[float, float]]:
