@@ -125,7 +125,7 @@ def _phi(code, z):  # pragma: no cover - compiled
     return math.tanh(z)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _slope(code, fx, fpx, fe, b_lo, b_hi):  # pragma: no cover - compiled
     """b(x, x̂) = (φ(Fx) − φ(FPx̂)) / F(x − Px̂) of (4.15), clamped to [b_lo, b_hi].
 
@@ -139,13 +139,15 @@ def _slope(code, fx, fpx, fe, b_lo, b_hi):  # pragma: no cover - compiled
     for |fe| < 1 (above, the quotient has no cancellation to speak of).  Each is within a few
     ulps of the true slope of the floats as computed; the clamp removes the last ulp outside
     [b_lo, b_hi].  What remains, (b − b_true)·BL(x − Px̂), is ~1e-16·‖BL‖ε, far below the margins
-    a relation is certified with.
+    a relation is certified with.  (For the smallest subnormal fe, h = fe/2 rounds to 0 and
+    sin(h)/h is taken as its limit 1.  The numpy error model lets no division raise, so that a
+    caller's loop carries no exception path.)
     """
     if code == 0 or fe == 0.0:
         return 0.0
     if code == 1:
         h = 0.5 * fe
-        b = math.cos(0.5 * (fx + fpx)) * (math.sin(h) / h)
+        b = math.cos(0.5 * (fx + fpx)) * ((math.sin(h) / h) if h != 0.0 else 1.0)
     elif abs(fe) < 1.0:
         b = (math.sinh(fe) / fe) / (math.cosh(fx) * math.cosh(fpx))
     else:
@@ -160,7 +162,12 @@ def _slope(code, fx, fpx, fe, b_lo, b_hi):  # pragma: no cover - compiled
 @numba.njit(cache=True, inline="always")
 def _interface(x, xh, uh, itf, F, phicode, out):  # pragma: no cover - compiled
     """out = ν(x, x̂, û) of (4.15), with the offset g_c of an affine term."""
-    P, K, L, Q, Rt, G = itf.P, itf.K, itf.L, itf.Q, itf.Rt, itf.G
+    _nu(x, xh, uh, itf.P, itf.K, itf.L, itf.Q, itf.Rt, itf.G, itf.g_c, itf.slope, F, phicode, out)
+
+
+@numba.njit(cache=True, inline="always")
+def _nu(x, xh, uh, P, K, L, Q, Rt, G, g_c, slope, F, phicode, out):  # pragma: no cover - compiled
+    """:func:`_interface` on the arrays themselves (the block kernel hoists them out of its loops)."""
     s = x.shape[0]
     sh = xh.shape[0]
     m = out.shape[0]
@@ -175,7 +182,7 @@ def _interface(x, xh, uh, itf, F, phicode, out):  # pragma: no cover - compiled
         fx += F[0, i] * x[i]
         fpx += F[0, i] * px
     phi_px = _phi(phicode, fpx)
-    b = _slope(phicode, fx, fpx, fe, itf.slope[0], itf.slope[1])
+    b = _slope(phicode, fx, fpx, fe, slope[0], slope[1])
     for r in range(m):
         acc = 0.0
         for i in range(s):
@@ -188,19 +195,24 @@ def _interface(x, xh, uh, itf, F, phicode, out):  # pragma: no cover - compiled
         for j in range(uh.shape[0]):
             acc += Rt[r, j] * uh[j]
         acc += G[r, 0] * phi_px
-        acc += itf.g_c[r]
+        acc += g_c[r]
         out[r] = acc
 
 
 @numba.njit(cache=True, inline="always")
 def _drift(x, u, w, dyn, out):  # pragma: no cover - compiled
     """out = A x + B u + E φ(F x) + D w + c."""
-    A, B, E, F, D = dyn.A, dyn.B, dyn.E, dyn.F, dyn.D
+    _mean(x, u, w, dyn.A, dyn.B, dyn.E, dyn.F, dyn.D, dyn.c, dyn.phicode, out)
+
+
+@numba.njit(cache=True, inline="always")
+def _mean(x, u, w, A, B, E, F, D, c, phicode, out):  # pragma: no cover - compiled
+    """:func:`_drift` on the arrays themselves."""
     n = A.shape[0]
     fx = 0.0
     for j in range(x.shape[0]):
         fx += F[0, j] * x[j]
-    ph = _phi(dyn.phicode, fx)
+    ph = _phi(phicode, fx)
     for i in range(n):
         acc = 0.0
         for j in range(x.shape[0]):
@@ -210,52 +222,59 @@ def _drift(x, u, w, dyn, out):  # pragma: no cover - compiled
         acc += E[i, 0] * ph
         for j in range(w.shape[0]):
             acc += D[i, j] * w[j]
-        acc += dyn.c[i]
+        acc += c[i]
         out[i] = acc
 
 
 @numba.njit(cache=True, inline="always")
 def _locate(p, lo, hi, eta, shape):  # pragma: no cover - compiled
     """Flat cell index of p or -1 (the rule of UniformGrid.locate)."""
+    # one exit only: an early return in an inlined helper keeps reference counts in the caller's loop
     flat = 0
+    outside = False
     for j in range(p.shape[0]):
-        if p[j] == hi[j]:
-            idx = shape[j] - 1
-        else:
-            v = math.floor((p[j] - lo[j]) / eta[j])
-            if not (v >= 0 and v < shape[j]):
-                return -1
-            idx = int(v)
-        flat = flat * shape[j] + idx
-    return flat
+        if not outside:
+            if p[j] == hi[j]:
+                idx = shape[j] - 1
+            else:
+                v = math.floor((p[j] - lo[j]) / eta[j])
+                if not (v >= 0 and v < shape[j]):
+                    outside = True
+                    idx = 0
+                else:
+                    idx = int(v)
+            flat = flat * shape[j] + idx
+    return -1 if outside else flat
 
 
 @numba.njit(cache=True, inline="always")
 def _label(y, blo, bhi, bloc, bhic, bletter, fallback):  # pragma: no cover - compiled
-    """Letter of the output y: the first box that contains it."""
+    """Letter of the output y: the first box that contains it.
+
+    Written without ``break`` or an early return, as :func:`_locate`: an inlined loop with several
+    exits keeps its reference counts inside the caller's loop.
+    """
+    letter = fallback
+    found = False
     for b in range(blo.shape[0]):
-        ok = True
-        for j in range(y.shape[0]):
-            v = y[j]
-            if bloc[b, j]:
-                if not v >= blo[b, j]:
-                    ok = False
-                    break
-            else:
-                if not v > blo[b, j]:
-                    ok = False
-                    break
-            if bhic[b, j]:
-                if not v <= bhi[b, j]:
-                    ok = False
-                    break
-            else:
-                if not v < bhi[b, j]:
-                    ok = False
-                    break
-        if ok:
-            return bletter[b]
-    return fallback
+        if not found:
+            ok = True
+            for j in range(y.shape[0]):
+                if ok:
+                    v = y[j]
+                    if bloc[b, j]:
+                        ok = v >= blo[b, j]
+                    else:
+                        ok = v > blo[b, j]
+                    if ok:
+                        if bhic[b, j]:
+                            ok = v <= bhi[b, j]
+                        else:
+                            ok = v < bhi[b, j]
+            if ok:
+                letter = bletter[b]
+                found = True
+    return letter
 
 
 @numba.njit(cache=True, inline="always")
@@ -325,10 +344,12 @@ def _related(cell, x, centers, Pfit, xh, P, M, eps):  # pragma: no cover - compi
 
 @numba.njit(cache=True, inline="always")
 def _input_fault(u, u_lo, u_hi):  # pragma: no cover - compiled
+    """u ∉ U (up to ``INPUT_TOL``); no early return, so that the inlined loop keeps no reference counts."""
+    bad = False
     for j in range(u.shape[0]):
         if u[j] < u_lo[j] - 1e-9 or u[j] > u_hi[j] + 1e-9:
-            return True
-    return False
+            bad = True
+    return bad
 
 
 @numba.njit(cache=True, inline="always")
@@ -337,19 +358,31 @@ def _track(cell, x, u, w, xn, uh, wh, xh, plant, abstract, tab, mean, vs, xhn): 
     if cell < 0:
         return -1
     _drift(x, u, w, plant, mean)
+    ab = abstract
+    return _successor(x, xn, mean, uh, wh, xh, tab.Rpinv, ab.A, ab.B, ab.E, ab.F, ab.D, ab.c, ab.R, ab.phicode,
+                      tab.g_lo, tab.g_hi, tab.g_eta, tab.g_shape, vs, xhn)
+
+
+@numba.njit(cache=True, inline="always")
+def _successor(x, xn, mean, uh, wh, xh, Rpinv, Ah, Bh, Eh, Fh, Dh, ch, Rh, phicode, g_lo, g_hi, g_eta, g_shape,
+               vs, xhn):  # pragma: no cover - compiled
+    """The abstract successor cell of x̂ under ς = R⁺(x' − mean), mean = A x + B u + E φ(F x) + D w + c.
+
+    ς = R⁺(x' − mean) (``Rpinv``), then Â x̂ + B̂ û + Ê φ(F̂ x̂) + D̂ ŵ + ĉ + R̂ ς located on the grid
+    (−1 = φ); the abstract game's arrays are passed one by one.
+    """
     for r in range(vs.shape[0]):
         acc = 0.0
         for j in range(x.shape[0]):
-            acc += tab.Rpinv[r, j] * (xn[j] - mean[j])
+            acc += Rpinv[r, j] * (xn[j] - mean[j])
         vs[r] = acc
-    _drift(xh, uh, wh, abstract, xhn)
-    Rh = abstract.R
+    _mean(xh, uh, wh, Ah, Bh, Eh, Fh, Dh, ch, phicode, xhn)
     for j in range(xhn.shape[0]):
         acc = xhn[j]
         for r in range(vs.shape[0]):
             acc += Rh[j, r] * vs[r]
         xhn[j] = acc
-    return _locate(xhn, tab.g_lo, tab.g_hi, tab.g_eta, tab.g_shape)
+    return _locate(xhn, g_lo, g_hi, g_eta, g_shape)
 
 
 @numba.njit(cache=True, inline="always")
@@ -371,11 +404,22 @@ def _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y):  # pragma: no cover - com
     return greedy_choice(mu_y, q, greedy)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plant, abstract, itf, tab,
                            policy, adversary, tau, accepting, greedy, n_keep,
                            hit_time, faults, phi_time, breach_count, new_breach, related_count,
                            keep_y, keep_u, keep_cell, keep_q):  # pragma: no cover - compiled
+    """B realisations of the closed loop over H steps, time outermost.
+
+    Every realisation performs the same floating-point operations, in the same order, as when
+    the realisations ran one after another (the pinned copy ``tests/reference_montecarlo.py``):
+    only the loop order differs.  With the time step outermost, the draws ``noise[k]`` and
+    ``w_unif[k]`` are read contiguously and the slices ``policy[k]`` / ``adversary[k]`` stay in
+    cache for the whole block, instead of one cache (and TLB) miss per table per step.  The state
+    of each realisation (x, the cell of x̂, q, w, related) lives in per-block arrays between steps;
+    the concrete mean A x + B u + E φ(F x) + D w + c is computed once per step and shared by the
+    transition and the recovery of ς (it was computed twice, with the same operands).
+    """
     H = noise.shape[0]
     Bn = noise.shape[1]
     d = noise.shape[2]
@@ -399,9 +443,28 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
     tmp = np.empty(s)
     mu_y = np.empty((greedy.cands.shape[0], qdim))
     vs = np.empty(tab.Rpinv.shape[0])
+    # the state of every realisation between two steps
+    X = np.empty((Bn, s))
+    Wst = np.empty((Bn, p))
+    cells = np.empty(Bn, np.int64)
+    qs = np.empty(Bn, np.int64)
+    rel = np.empty(Bn, np.bool_)
+    mh = u_hat.shape[1]
+    uh = np.empty(mh)
+    wh = np.empty(p)
+    u0_idx = tab.u0_idx
+    F = plant.F
+    phicode = plant.phicode
+    A, B, E, D, c = plant.A, plant.B, plant.E, plant.D, plant.c
+    iP, iK, iL, iQ, iRt, iG, ig_c, islope = itf.P, itf.K, itf.L, itf.Q, itf.Rt, itf.G, itf.g_c, itf.slope
+    Rpinv, g_lo, g_hi, g_eta, g_shape = tab.Rpinv, tab.g_lo, tab.g_hi, tab.g_eta, tab.g_shape
+    Ah, Bh, Eh, Fh, Dh, ch, Rh, phih = (abstract.A, abstract.B, abstract.E, abstract.F, abstract.D, abstract.c,
+                                        abstract.R, abstract.phicode)
+    C, u_lo, u_hi = tab.C, tab.u_lo, tab.u_hi
+    blo, bhi, bloc, bhic, blet, sink = (tab.b_lo, tab.b_hi, tab.b_lo_closed, tab.b_hi_closed, tab.b_letter,
+                                        tab.sink_letter)
+    nk = max(0, min(Bn, n_keep - first_index))      # realisations i < nk are kept
     for i in range(Bn):
-        gi = first_index + i
-        keep = gi < n_keep
         for j in range(s):
             x[j] = x0[j]
         cell = cell0
@@ -411,22 +474,53 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
         faults[i] = 0
         phi_time[i] = 0 if cell < 0 else -1
         for j in range(p):
-            w[j] = w_hat[tab.w0_idx, j]
+            Wst[i, j] = w_hat[tab.w0_idx, j]
         related = _related(cell, x, centers, Pfit, xh, P, M, eps)
         if not related:
             breach_count[0] += 1
-        if keep:
+        if i < nk:
             for j in range(qdim):
                 keep_y[i, 0, j] = y[j]
             keep_cell[i, 0] = cell
             keep_q[i, 0] = q
-        for k in range(H):
+        for j in range(s):
+            X[i, j] = x[j]
+        cells[i] = cell
+        qs[i] = q
+        rel[i] = related
+    for k in range(H):
+        pol_k = policy[k]
+        for i in range(Bn):
+            for j in range(s):
+                x[j] = X[i, j]
+            for j in range(p):
+                w[j] = Wst[i, j]
+            cell = cells[i]
+            q = qs[i]
+            related = rel[i]
+            gi = first_index + i
             undecided = hit_time[i] < 0  # the relation matters only until F is reached
             # Player I: u = ν(x, x̂, ρ_k(x̂, q))
-            _abstract_point(cell, x, centers, Pfit, xh)
-            ui = policy[k, q, cell] if cell >= 0 else tab.u0_idx
-            _interface(x, xh, u_hat[ui], itf, plant.F, plant.phicode, u)
-            if _input_fault(u, tab.u_lo, tab.u_hi):
+            # (_abstract_point written out: a helper with a branch keeps reference counts in the loop)
+            if cell >= 0:
+                for j in range(sh):
+                    xh[j] = centers[cell, j]
+                ui = pol_k[q, cell]
+            else:
+                for j in range(sh):
+                    acc = 0.0
+                    for r in range(s):
+                        acc += Pfit[j, r] * x[r]
+                    xh[j] = acc
+                ui = u0_idx
+            for j in range(mh):
+                uh[j] = u_hat[ui, j]
+            _nu(x, xh, uh, iP, iK, iL, iQ, iRt, iG, ig_c, islope, F, phicode, u)
+            fault = False                     # _input_fault written out
+            for j in range(m):
+                if u[j] < u_lo[j] - 1e-9 or u[j] > u_hi[j] + 1e-9:
+                    fault = True
+            if fault:
                 faults[i] += 1
             # Player II
             if mode == 1:
@@ -453,39 +547,54 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
             else:
                 for j in range(p):
                     w[j] = 0.0
-            wh_i = _nearest(w_hat, w)
             # the concrete transition x' = A x + B u + E φ(F x) + D w + c + R ς
-            _drift(x, u, w, plant, mean)
+            _mean(x, u, w, A, B, E, F, D, c, phicode, mean)
             for j in range(s):
                 acc = mean[j]
                 for r in range(d):
                     acc += R[j, r] * noise[k, i, r]
                 xn[j] = acc
             # the controller's update of x̂ (coupling), q and x
-            cell = _track(cell, x, u, w, xn, u_hat[ui], w_hat[wh_i], xh, plant, abstract, tab, mean, vs, xhn)
+            if cell >= 0:
+                wh_i = _nearest(w_hat, w)
+                for j in range(p):
+                    wh[j] = w_hat[wh_i, j]
+                cell = _successor(x, xn, mean, uh, wh, xh, Rpinv, Ah, Bh, Eh, Fh, Dh, ch, Rh, phih,
+                                  g_lo, g_hi, g_eta, g_shape, vs, xhn)
             for j in range(s):
                 x[j] = xn[j]
-            _matvec(tab.C, x, y)
-            q = tau[q, _letter(y, tab)]
+            _matvec(C, x, y)
+            q = tau[q, _label(y, blo, bhi, bloc, bhic, blet, sink)]
             if hit_time[i] < 0 and accepting[q]:
                 hit_time[i] = k + 1
             if cell < 0 and phi_time[i] < 0:
                 phi_time[i] = k + 1
             was_related = related
-            related = _related(cell, x, centers, Pfit, xh, P, M, eps)
+            related = False                   # _related written out, as above
+            if cell >= 0:
+                for j in range(sh):
+                    xh[j] = centers[cell, j]
+                related = _mdist(x, xh, P, M) <= eps
             if not related:
                 breach_count[k + 1] += 1
             if was_related and undecided:
                 related_count[k] += 1
                 if not related and cell >= 0:  # an exit to φ is failure in the operator, not a breach
                     new_breach[k] += 1
-            if keep:
+            if i < nk:
                 for j in range(qdim):
                     keep_y[i, k + 1, j] = y[j]
                 for j in range(m):
                     keep_u[i, k, j] = u[j]
                 keep_cell[i, k + 1] = cell
                 keep_q[i, k + 1] = q
+            for j in range(s):
+                X[i, j] = x[j]
+            for j in range(p):
+                Wst[i, j] = w[j]
+            cells[i] = cell
+            qs[i] = q
+            rel[i] = related
     return 0
 
 

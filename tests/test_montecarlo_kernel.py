@@ -1,0 +1,82 @@
+"""The compiled Monte Carlo kernel reproduces the pinned kernel of 0fd880c bit for bit (issue 25).
+
+``tests/reference_montecarlo.py`` is the block kernel as it was before the time-outer rewrite
+(one realisation after another).  Both run here on the same stream blocks, for every Player II
+strategy, on systems whose runs reach F, leave the region (φ), breach the relation and apply
+inputs outside U, and every output array (first-hit and φ times, faults, the per-step breach
+counts, the kept trajectories) must be equal exactly — not to a tolerance.
+"""
+
+import numpy as np
+import pytest
+import reference_montecarlo as ref
+
+from repro import controller as ctl
+from repro.abstraction import Abstraction, UniformGrid, input_points
+from repro.automata import Spec
+from repro.controller import ADVERSARY_CODES, RefinedController
+from repro.models import Box, Game
+from repro.relation import Relation
+from repro.synthesis import synthesize
+from repro.validation import block_streams
+
+REACH = dict(name="reach", problem="satisfaction", states=["q0", "q1"], initial="q0",
+             accepting=["q1"], labels={"t": "[-0.2,0.2]", "o": "else"}, sink_letter="o",
+             transitions={"q0": {"t": "q1", "o": "q0"}, "q1": "q1"})
+FIELDS = ("hit_time", "faults", "phi_time", "breach_count", "new_breach", "related_count",
+          "keep_y", "keep_u", "keep_cell", "keep_q")
+
+
+def _controller(nonlinearity: str, H: int) -> RefinedController:
+    """A 2-D game with φ, Player II and a narrow U, synthesised on a coarse grid (λ* stored)."""
+    g = Game(A=[[1.0, 0.1], [-0.2, 0.9]], B=[[0.0], [1.0]], C=[[1.0, 0.0]], D=[[0.0], [0.1]],
+             E=[[0.0], [0.3]], F=[[1.0, 0.5]], R=np.array([[0.06, 0.0], [0.0, 0.05]]),
+             U=Box([-0.3], [0.3]), W=Box([-0.5], [0.5]), nonlinearity=nonlinearity)
+    ab = Abstraction(game=g, grid=UniformGrid(Box([-0.8, -0.8], [0.8, 0.8]), [0.1, 0.1]),
+                     u_hat=input_points(Box([-0.4], [0.4]), [0.1], "u"),
+                     w_hat=input_points(g.W, [0.25], "w"))
+    spec = Spec.from_config(dict(REACH, horizon=H))
+    rel = Relation(M=np.array([[2.0, 0.3], [0.3, 1.0]]), K=np.array([[-0.4, -0.3]]),
+                   L=np.array([[0.2, 0.1]]) if nonlinearity != "zero" else None, epsilon=0.08, delta=0.0)
+    syn = synthesize(ab, spec, rel.epsilon, rel.delta, store_adversary=True, progress=False)
+    return RefinedController(g, ab, spec, rel, syn)
+
+
+def _run(kernel, sim, x0, cell0, noise, wu, first, n_keep):
+    """``sim.run`` with the module's block kernel replaced by ``kernel``."""
+    saved = ctl._simulate_block_kernel
+    ctl._simulate_block_kernel = kernel
+    try:
+        return sim.run(x0, cell0, noise, wu, first_index=first, n_keep=n_keep)
+    finally:
+        ctl._simulate_block_kernel = saved
+
+
+@pytest.fixture(scope="module", params=["sin", "tanh", "zero"])
+def controller(request):
+    return _controller(request.param, H=30)
+
+
+@pytest.mark.parametrize("adversary", sorted(set(ADVERSARY_CODES)))
+def test_kernel_bit_identical_to_pinned_kernel(controller, adversary):
+    c = controller
+    sim = c.simulator(adversary)
+    H, nb, first = c.horizon, 300, 1001
+    seen = dict(hits=0, phi=0, breaches=0, faults=0)
+    for x0, block in (([0.55, -0.3], 3), ([0.0, 0.1], 4), ([-0.7, 0.65], 5)):
+        x0 = np.array(x0)
+        rng = block_streams(7, block)
+        noise = rng.standard_normal((H, nb, 2))
+        wu = rng.random((H, nb, 1))
+        new = _run(ctl._simulate_block_kernel, sim, x0, c.initial_cell(x0), noise, wu, first, first + 120)
+        old = _run(ref._simulate_block_kernel, sim, x0, c.initial_cell(x0), noise, wu, first, first + 120)
+        for f in FIELDS:
+            a, b = getattr(new, f), getattr(old, f)
+            assert a.dtype == b.dtype and a.shape == b.shape, f
+            assert np.array_equal(a, b), f"{adversary}: {f} differs from the pinned kernel"
+            assert a.tobytes() == b.tobytes(), f              # the floats bit for bit (signed zeros too)
+        seen["hits"] += int((new.hit_time > 0).sum())
+        seen["phi"] += int((new.phi_time >= 0).sum())
+        seen["breaches"] += int(new.new_breach.sum())
+        seen["faults"] += int(new.faults.sum())
+    assert all(v > 0 for v in seen.values()), seen       # every branch of the kernel was exercised
