@@ -11,6 +11,16 @@ new see the same machine load.  The old engine is the pinned copy of f9d8a91
     python benchmarks/bench_synthesis.py --repeat 3       # best of three per cell
     python benchmarks/bench_synthesis.py --json out.json  # also write every measurement
     python benchmarks/bench_synthesis.py --case psi1 --engine new   # one run, JSON on stdout
+    python benchmarks/bench_synthesis.py --contended --ref main --cases psi1 [--repeat 2]
+
+``--contended`` (issue 25) measures the thread settings on a shared machine: the ``src`` of
+``--ref`` (exported with ``git archive``, as ``bench_montecarlo.py --ref`` does) and this tree,
+each with the default threads and with ``NUMBA_NUM_THREADS=1``, each in its own process, first
+alone ("quiet") and then beside one CPU-bound process ("contended", a ``while True: pass``
+started and stopped by the script).  It prints the synthesis wall and CPU times with the load
+average, the ratio default / one thread under both conditions, and whether V, V_phi, the policy
+and λ* are bit-identical across all the runs (exit status 1 when not).  Goals: the default never
+slower than one thread when contended, and at least 1.7× faster than one thread when quiet.
 
 Goals (issue 15): ψ1 (3501 states, 13 × 12 inputs, H = 1200) at least 3× faster than
 the old engine; values move by the truncation only (≤ 1e-9), never above the old
@@ -138,6 +148,91 @@ def spawn(case: str, engine: str, values_path: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+# ---------------------------------------------------------------------------- --contended
+def contended_worker(case: str) -> dict:
+    """One timed synthesis of a paper case with the ``repro`` on ``sys.path`` (a JSON-able dict)."""
+    import hashlib
+    import os
+
+    import numba
+
+    from repro.automata import Spec
+    from repro.synthesis import synthesize
+
+    ab, spec_cfg, eps, delta = paper_case(case)
+    _ = ab.kernel
+    for h in (1, 8):       # compile and load every kernel (the thread choice starts at 6 steps)
+        synthesize(ab, Spec.from_config({**spec_cfg, "horizon": h}), eps, delta, progress=False)
+    spec = Spec.from_config(spec_cfg)
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = synthesize(ab, spec, eps, delta, progress=False)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    digest = hashlib.sha256()
+    for a in (res.V, res.V_phi, res.policy, res.adversary):
+        digest.update(np.ascontiguousarray(a).tobytes())
+    return {"case": case, "synthesis_s": wall, "synthesis_cpu_s": cpu, "per_step_ms": 1e3 * wall / spec.horizon,
+            "threads": numba.get_num_threads(), "load": "%.2f %.2f %.2f" % os.getloadavg(),
+            "digest": digest.hexdigest()}
+
+
+def contended(args) -> int:
+    """Old and new, default threads and one thread, quiet and beside a busy process (see the docstring)."""
+    import os
+
+    from bench_montecarlo import export_ref
+
+    trees = {"old": export_ref(args.ref), "new": HERE.parent / "src"}
+    cases = [c for c in args.cases.split(",") if c in PAPER_CASES]
+    rows = []
+    for rep in range(args.repeat):
+        for condition in ("quiet", "contended"):
+            busy = (subprocess.Popen([sys.executable, "-c", "while True: pass"]) if condition == "contended"
+                    else None)
+            try:
+                for case in cases:
+                    for engine in ("old", "new"):
+                        for threads in ("default", "1"):
+                            env = dict(os.environ, PYTHONPATH=str(trees[engine]))
+                            env.pop("NUMBA_NUM_THREADS", None)
+                            if threads == "1":
+                                env["NUMBA_NUM_THREADS"] = "1"
+                            proc = subprocess.run([sys.executable, __file__, "--contended-worker", case],
+                                                  env=env, capture_output=True, text=True)
+                            if proc.returncode:
+                                raise RuntimeError(f"{case}/{engine}/{threads} failed:\n{proc.stderr[-3000:]}")
+                            r = json.loads(proc.stdout.strip().splitlines()[-1])
+                            r.update(rep=rep, condition=condition, engine=engine, setting=threads)
+                            rows.append(r)
+                            print(f"  [{rep}] {condition:9} {case} {engine} threads={threads:7}: "
+                                  f"{r['synthesis_s']:6.2f} s wall, {r['synthesis_cpu_s']:6.2f} s CPU "
+                                  f"({r['per_step_ms']:.2f} ms/step; load {r['load']})", flush=True)
+            finally:
+                if busy is not None:
+                    busy.kill()
+                    busy.wait()
+
+    def best(**kw) -> float:
+        return min(r["synthesis_s"] for r in rows if all(r[k] == v for k, v in kw.items()))
+
+    print(f"\nbest of {args.repeat}; old = {args.ref}, new = this tree; 'contended' = beside one busy process\n")
+    print(f"{'case':5} {'condition':10} | {'old default':>11} {'old 1 thr':>9} {'ratio':>6} | "
+          f"{'new default':>11} {'new 1 thr':>9} {'ratio':>6}")
+    for case in cases:
+        for condition in ("quiet", "contended"):
+            cells = []
+            for engine in ("old", "new"):
+                d = best(case=case, condition=condition, engine=engine, setting="default")
+                o = best(case=case, condition=condition, engine=engine, setting="1")
+                cells.append(f"{d:10.2f}s {o:8.2f}s {o / d:5.2f}×")
+            print(f"{case:5} {condition:10} | {cells[0]} | {cells[1]}")
+    same = all(r["digest"] == next(x["digest"] for x in rows if x["case"] == r["case"]) for r in rows)
+    print("\nV, V_phi, policy and λ* bit-identical across engines, thread settings and conditions:", same)
+    print("(ratio = one thread / default: > 1 means the default is faster; goals: ≥ 1.7× quiet, ≥ 1.0× contended)")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"ref": args.ref, "rows": rows, "identical": same}, indent=1))
+    return 0 if same else 1
+
+
 # ---------------------------------------------------------------------------- comparison
 def value_change(new: dict, old: dict) -> dict:
     """max |ΔV| and the signed extremes of new − old over cells and φ."""
@@ -156,7 +251,19 @@ def main() -> None:
     parser.add_argument("--cs1bas-old", action="store_true",
                         help="also run the old engine on the 4-D case (issue 15 measured 6.35 GiB peak)")
     parser.add_argument("--json", help="write all measurements here")
+    parser.add_argument("--contended", action="store_true",
+                        help="default threads against one thread, quiet and beside a busy process, old and new")
+    parser.add_argument("--ref", default="main", help="(--contended) the old tree: a commit")
+    parser.add_argument("--contended-worker", choices=PAPER_CASES, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.contended_worker:
+        print(json.dumps(contended_worker(args.contended_worker)))
+        return
+    if args.contended:
+        sys.path.insert(0, str(HERE))
+        if args.cases == ",".join(CASES):
+            args.cases = "psi1"
+        raise SystemExit(contended(args))
     if args.case:
         print(json.dumps(run_case(args.case, args.engine, args.values)))
         return

@@ -98,7 +98,8 @@ MUTANTS = [
     Mutant("worst_case_ignores_table", "worst_case adversary plays ŵ[0]", "controller.py",
            "w[j] = w_hat[wi, j]", "w[j] = w_hat[0, j]", required=False),
     Mutant("coupling_without_w", "controller coupling: abstract successor without ŵ", "controller.py",
-           "_drift(xh, uh, wh, abstract, xhn)", "_drift(xh, uh, wh * 0.0, abstract, xhn)", required=False),
+           "_mean(xh, uh, wh, Ah, Bh, Eh, Fh, Dh, ch, phicode, xhn)",
+           "_mean(xh, uh, wh * 0.0, Ah, Bh, Eh, Fh, Dh, ch, phicode, xhn)", required=False),
 ]
 
 IGNORE = shutil.ignore_patterns(".venv", ".git", "outputs", "multirun", "mlruns", "mlflow.db", ".cache",

@@ -155,10 +155,12 @@ def test_saddle_is_monotone(seed, maximise, delta):
         V = np.empty((L, n_x))
         u = np.empty((L, n_x), dtype=np.int64)
         w = np.empty((L, n_x, n_u), dtype=np.int64)
-        _saddle(table, 1.0 - delta, 0.0 if maximise else delta, maximise, V, u, w)
+        _saddle(table, 0.0, 1.0 - delta, 0.0 if maximise else delta, maximise, False,
+                np.zeros((0, 0), dtype=np.int64), V, u, w)
         outs.append(V)
         ref = (table.min(axis=3).max(axis=2) if maximise else table.max(axis=3).min(axis=2))
-        np.testing.assert_allclose(V, (1 - delta) * ref + (0.0 if maximise else delta), atol=1e-15)
+        want = np.clip((1 - delta) * ref + (0.0 if maximise else delta), 0.0, 1.0)   # the step clips
+        np.testing.assert_allclose(V, want, atol=1e-15)
     assert np.all(outs[1] >= outs[0] - TOL)
 
 

@@ -98,3 +98,64 @@ def test_horizon_monotone_for_reachability():
     ab = tiny_quadrotor()
     values = [synthesize(ab, reach_avoid_spec(h, "satisfaction"), 0.0, 0.0).V[0] for h in (1, 3, 6)]
     assert np.all(values[0] <= values[1] + 1e-15) and np.all(values[1] <= values[2] + 1e-15)
+
+
+class _FakeClock:
+    """perf_counter for synthesis' thread choice: a step costs ``cost[threads]`` seconds."""
+
+    def __init__(self, cost):
+        self.cost, self.now, self.used = cost, 0.0, []
+
+    def __call__(self):
+        import numba
+
+        n = numba.get_num_threads()
+        if len(self.used) % 2:                 # the second call of a step: its end
+            self.now += self.cost(n, len(self.used) // 2)
+        self.used.append(n)
+        return self.now
+
+
+@pytest.mark.parametrize("slow", ["many", "one", "switch"])
+def test_thread_choice_follows_the_faster_setting(monkeypatch, slow):
+    import numba
+
+    import repro.synthesis as syn
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one thread only: the choice is off")
+    numba.set_num_threads(2)
+    H = 400
+
+    def cost(n, step):           # 'switch': the many-thread setting becomes slow half-way
+        many_slow = slow == "many" or (slow == "switch" and step >= H // 2)
+        return (3.0 if n > 1 else 1.0) if many_slow else (1.0 if n > 1 else 2.0)
+
+    clock = _FakeClock(cost)
+
+    class Timed(syn._ThreadChoice):
+        def __init__(self, horizon):
+            super().__init__(horizon)
+            self.clock = clock
+
+    monkeypatch.setattr(syn, "_ThreadChoice", Timed)
+    res = syn.synthesize(tiny_quadrotor(), reach_avoid_spec(H, "satisfaction"), 0.02, 0.0, progress=False)
+    used = np.array(clock.used[1::2])          # the thread count of each step (at its end)
+    assert used.size == H
+    monkeypatch.undo()
+    assert numba.get_num_threads() == 2        # restored
+    first, second = used[:H // 2], used[H // 2:]
+    if slow == "many":
+        assert np.mean(used == 1) > 0.95
+    elif slow == "one":
+        assert np.mean(used == 2) > 0.95
+    else:
+        assert np.mean(first == 2) > 0.9 and np.mean(second[16:] == 1) > 0.9
+    # every step's thread count is its own: the results do not depend on it
+    numba.set_num_threads(1)
+    try:
+        one = syn.synthesize(tiny_quadrotor(), reach_avoid_spec(H, "satisfaction"), 0.02, 0.0, progress=False)
+    finally:
+        numba.set_num_threads(2)
+    for a, b in ((res.V, one.V), (res.V_phi, one.V_phi), (res.policy, one.policy), (res.adversary, one.adversary)):
+        assert a.tobytes() == b.tobytes()

@@ -142,13 +142,26 @@ class SynthesisResult(OperatorResult):
 
 
 @numba.njit(parallel=True, cache=True)
-def _saddle(E, scale, offset, maximise, V_out, u_out, w_out):  # pragma: no cover - compiled
-    """Stackelberg saddle of scale·E + offset over (û, ŵ) for every (q, x̂).
+def _saddle(E, tail, scale, offset, maximise, sound, fixed_u, V_out, u_out, w_out):  # pragma: no cover - compiled
+    """One Bellman step's Stackelberg saddle over (û, ŵ) for every (q, x̂), fused in one parallel pass.
 
-    ``maximise``: V = max_û min_ŵ (robust satisfaction), else V = min_û max_ŵ.
-    Ties go to the first index, as ``numpy.argmax`` does.
+    With e = E + ``tail`` (the dropped band mass, added entry by entry; skipped when 0):
+    ``w_out[q, x, u]`` = Player II's reply (argmin over ŵ of e when ``maximise``, robust
+    satisfaction, else argmax), ``u_out[q, x]`` = the best input by the *untruncated* value
+    (max over û of the reply's e, else min; ties to the first index, as ``numpy.argmax``), or
+    ``fixed_u[q, x]`` when ``fixed_u`` is not empty (a policy evaluated); then
+
+        V_out[q, x] = clip(round_safe(scale · e* + offset), 0, 1)
+
+    where round_safe moves one ulp towards the safe side (down for satisfaction, up for
+    violation) when ``sound``, and clip is ``numpy.clip``'s max(·, 0) then min(·, 1).  Every
+    value is the one the separate numpy passes (``E += tail``, the saddle with scale 1 and offset
+    0, ``scale · V + offset``, ``nextafter``, ``clip``) computed, operation by operation.
     """
     L, n_x, n_u, n_w = E.shape
+    evaluate = fixed_u.shape[0] > 0
+    add_tail = tail != 0.0
+    safe = -np.inf if maximise else np.inf
     for idx in numba.prange(L * n_x):
         q = idx // n_x
         x = idx % n_x
@@ -156,19 +169,99 @@ def _saddle(E, scale, offset, maximise, V_out, u_out, w_out):  # pragma: no cove
         best_u = 0
         for u in range(n_u):
             worst = E[q, x, u, 0]
+            if add_tail:
+                worst = worst + tail
             worst_w = 0
             for w in range(1, n_w):
                 v = E[q, x, u, w]
+                if add_tail:
+                    v = v + tail
                 if (v < worst) if maximise else (v > worst):
                     worst = v
                     worst_w = w
             w_out[q, x, u] = worst_w
-            val = scale * worst + offset
-            if (val > best) if maximise else (val < best):
-                best = val
+            if evaluate:
+                if u == fixed_u[q, x]:
+                    best = worst
+                    best_u = u
+            elif (worst > best) if maximise else (worst < best):
+                best = worst
                 best_u = u
-        V_out[q, x] = best
+        val = scale * best + offset
+        if sound:
+            val = np.nextafter(val, safe)
+        val = val if val > 0.0 else 0.0
+        V_out[q, x] = val if val < 1.0 else 1.0
         u_out[q, x] = best_u
+
+
+class _ThreadChoice:
+    """The thread count of the compiled kernels, chosen by measuring Bellman steps (issue 25).
+
+    On a shared machine a parallel region waits for its slowest thread, and a thread that shares
+    its core with another process runs at half speed or less, so ``n`` threads can be several
+    times slower than one (ψ1 beside one busy process: 29 s against 7.4 s).  The results do not
+    depend on the thread count (every output entry is computed by one thread in a fixed order),
+    so the count is free to change between steps: the first steps are timed with ``n`` threads
+    and with one, the faster is used, and the other is timed again after 8, 16, 32, … steps (the
+    interval doubles while the choice stands, up to 256, and restarts at 8 when it flips) or at
+    once when a step takes 1.25× the other setting's last time, so that a load that comes or
+    goes is followed.  With one thread configured nothing changes.
+    """
+
+    def __init__(self, horizon: int):
+        self.n = int(numba.get_num_threads())
+        self.active = self.n > 1 and horizon >= 6
+        self.times = {self.n: np.inf, 1: np.inf}
+        self.plan = [self.n, self.n, 1, 1] if self.active else []   # the first of each pair warms up
+        self.best = self.n
+        self.interval = 8
+        self.next_probe = 4 + self.interval
+        self.step = 0
+        self.current = self.n
+        self.t0 = 0.0
+        self.clock = time.perf_counter
+
+    def start(self) -> None:
+        """Before a step: set the thread count this step runs with."""
+        if not self.active:
+            return
+        if self.step < len(self.plan):
+            want = self.plan[self.step]
+        elif self.step == self.next_probe:
+            want = 1 if self.best != 1 else self.n
+        else:
+            want = self.best
+        if want != self.current:
+            numba.set_num_threads(want)
+            self.current = want
+        self.t0 = self.clock()
+
+    def stop(self) -> None:
+        """After a step: record its wall time and update the choice."""
+        if not self.active:
+            return
+        dt = self.clock() - self.t0
+        if self.step >= len(self.plan) or self.step % 2 == 1:       # not a warm-up step
+            self.times[self.current] = dt
+        if self.step == self.next_probe:
+            old = self.best
+            self.best = min(self.times, key=self.times.get)
+            self.interval = 8 if self.best != old else min(2 * self.interval, 256)
+            self.next_probe = self.step + self.interval
+        elif self.step == len(self.plan) - 1:
+            self.best = min(self.times, key=self.times.get)
+        elif self.step >= len(self.plan):
+            other = 1 if self.current != 1 else self.n
+            if dt > 1.25 * self.times[other]:      # the load changed: time the other setting now
+                self.next_probe = self.step + 1
+        self.step += 1
+
+    def close(self) -> None:
+        """Restore the configured thread count."""
+        if self.active and self.current != self.n:
+            numba.set_num_threads(self.n)
+            self.current = self.n
 
 
 def neighbourhood_extreme(V: np.ndarray, nbh: np.ndarray, minimise: bool) -> np.ndarray:
@@ -188,8 +281,26 @@ def neighbourhood_extreme(V: np.ndarray, nbh: np.ndarray, minimise: bool) -> np.
     numpy.ndarray
         Shape ``(n_rows, n_cells)``.
     """
-    cand = np.where(nbh, V.T[:, None, :], np.inf if minimise else -np.inf)
-    return (cand.min(axis=2) if minimise else cand.max(axis=2)).T
+    V = np.ascontiguousarray(V, dtype=float)
+    nbh = np.ascontiguousarray(nbh, dtype=np.bool_)
+    out = np.empty((nbh.shape[1], nbh.shape[0]))
+    _nbh_extreme(V, nbh, bool(minimise), out)       # one compiled pass (it was np.where, then min)
+    return out
+
+
+@numba.njit(cache=True)
+def _nbh_extreme(V, nbh, minimise, out):  # pragma: no cover - compiled
+    """out[r, x] = min (max) of V[q', x] over the q' with nbh[x, r, q'] (±inf when there is none)."""
+    n_x, n_rows, nq = nbh.shape
+    for x in range(n_x):
+        for r in range(n_rows):
+            best = np.inf if minimise else -np.inf
+            for q in range(nq):
+                if nbh[x, r, q]:
+                    v = V[q, x]
+                    if (v < best) if minimise else (v > best):
+                        best = v
+            out[r, x] = best
 
 
 def _nearest_zero(points: np.ndarray) -> int:
@@ -206,15 +317,6 @@ def check_operator(operator: str) -> str:
         raise ConfigError(f"unknown Bellman operator {operator!r}", key="synthesis.operator",
                           fix=f"use one of {list(OPERATORS)}")
     return operator
-
-
-def _evaluate(E: np.ndarray, u_idx: np.ndarray, maximise: bool
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """Player II's reply to a fixed input: (value of ρ's input (L, n_x), λ* for every û (L, n_x, n_u))."""
-    w_star = np.argmin(E, axis=3) if maximise else np.argmax(E, axis=3)
-    inner = np.take_along_axis(E, w_star[..., None], axis=3)[..., 0]         # (L, n_x, n_u)
-    value = np.take_along_axis(inner, u_idx[..., None].astype(np.int64), axis=2)[..., 0]
-    return value, w_star
 
 
 def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: float, *,
@@ -304,41 +406,44 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
                   np.full((H, nq, n_x), _nearest_zero(abstraction.u_hat), dtype=u_dtype))
     adversary = np.zeros((H, nq, n_x, n_u), dtype=w_dtype) if store_adversary else None
     V_live = np.empty((live_idx.size, n_x))
+    no_policy = np.zeros((0, 0), dtype=np.int64)
     u_star = np.empty((live_idx.size, n_x), dtype=np.int64)
     w_star = np.empty((live_idx.size, n_x, n_u), dtype=np.int64)
     dead_value = 0.0
     v_phi_live = np.full(live_idx.size, fail)
 
     show = progress_enabled() if progress is None else progress
+    threads = _ThreadChoice(H)
     # BLAS threads spin after each call and starve the compiled kernels: one is enough here.
     with threadpool_limits(limits=1, user_api="blas"):
-        for n in tqdm(range(H), desc=f"Bellman {spec.name}", disable=not show, leave=False):
-            k = H - n - 1
-            if not sound and not satisfaction:   # the paper's recursion on dead states
-                dead_value = (1 - delta) * dead_value + delta
-            if live_idx.size:
-                V_eff = neighbourhood_extreme(V, nbh_live, minimise=satisfaction)   # (L, n_x)
-                E = abstraction.expect(V_eff, v_phi_live)                          # (L, n_x, n_u, n_w)
-                if tail:
-                    E += tail
-                if policy is None:
-                    _saddle(E, 1.0, 0.0, satisfaction, V_live, u_star, w_star)
-                    out_policy[k, live_idx] = u_star
-                else:
-                    V_live[...], w_star[...] = _evaluate(E, policy[k, live_idx], satisfaction)
-                V_live[...] = scale * V_live + offset
-                if sound:   # the rounding of that addition, towards the safe side
-                    V_live[...] = np.nextafter(V_live, -np.inf if satisfaction else np.inf)
-                np.clip(V_live, 0.0, 1.0, out=V_live)
-                if adversary is not None:
-                    adversary[k, live_idx] = w_star
-            V_new = np.empty_like(V)
-            V_new[accepting] = 1.0
-            V_new[dead] = dead_value
-            if live_idx.size:
-                V_new[live_idx] = V_live
-            V = V_new
-            V_phi[dead] = dead_value
+        try:
+            for n in tqdm(range(H), desc=f"Bellman {spec.name}", disable=not show, leave=False):
+                threads.start()
+                k = H - n - 1
+                if not sound and not satisfaction:   # the paper's recursion on dead states
+                    dead_value = (1 - delta) * dead_value + delta
+                if live_idx.size:
+                    V_eff = neighbourhood_extreme(V, nbh_live, minimise=satisfaction)   # (L, n_x)
+                    E = abstraction.expect(V_eff, v_phi_live)                          # (L, n_x, n_u, n_w)
+                    # + the dropped tail, the saddle (ρ's input when evaluating), scale and offset, the
+                    # rounding of that addition towards the safe side (sound), clip to [0, 1]: one pass
+                    fixed = (no_policy if policy is None
+                             else np.ascontiguousarray(policy[k, live_idx], dtype=np.int64))
+                    _saddle(E, tail, scale, offset, satisfaction, sound, fixed, V_live, u_star, w_star)
+                    if policy is None:
+                        out_policy[k, live_idx] = u_star
+                    if adversary is not None:
+                        adversary[k, live_idx] = w_star
+                V_new = np.empty_like(V)
+                V_new[accepting] = 1.0
+                V_new[dead] = dead_value
+                if live_idx.size:
+                    V_new[live_idx] = V_live
+                V = V_new
+                V_phi[dead] = dead_value
+                threads.stop()
+        finally:
+            threads.close()
 
     return SynthesisResult(problem=spec.problem, V=V, V_phi=V_phi, policy=out_policy,
                            adversary=adversary, epsilon=float(epsilon), delta=float(delta),
