@@ -202,21 +202,27 @@ class _ThreadChoice:
     its core with another process runs at half speed or less, so ``n`` threads can be several
     times slower than one (ψ1 beside one busy process: 29 s against 7.4 s).  The results do not
     depend on the thread count (every output entry is computed by one thread in a fixed order),
-    so the count is free to change between steps: the first steps are timed with ``n`` threads
-    and with one, the faster is used, and the other is timed again after 8, 16, 32, … steps (the
-    interval doubles while the choice stands, up to 256, and restarts at 8 when it flips) or at
-    once when a step takes 1.25× the other setting's last time, so that a load that comes or
-    goes is followed.  With one thread configured nothing changes.
+    so the count is free to change between steps: step 1 is timed with ``n`` threads and step 2
+    with one (step 0 warms the work arrays up), the faster is used, and the other is timed again
+    after 16, 32, 64, … steps (the interval doubles while the choice stands, up to 256, and
+    restarts at 16 when it flips) or at once when a step takes 1.25× the other setting's last
+    time, so that a load that comes or goes is followed.  With one thread configured, or fewer
+    than :attr:`MIN_HORIZON` steps (where a probe would cost more than it can save), nothing changes.
     """
+
+    #: Horizons below this run with the configured thread count throughout.
+    MIN_HORIZON = 20
+    #: The first and the largest interval between two probes of the setting not in use.
+    FIRST_INTERVAL, MAX_INTERVAL = 16, 256
 
     def __init__(self, horizon: int):
         self.n = int(numba.get_num_threads())
-        self.active = self.n > 1 and horizon >= 6
+        self.active = self.n > 1 and horizon >= self.MIN_HORIZON
         self.times = {self.n: np.inf, 1: np.inf}
-        self.plan = [self.n, self.n, 1, 1] if self.active else []   # the first of each pair warms up
+        self.plan = [self.n, self.n, 1] if self.active else []     # step 0 is not timed
         self.best = self.n
-        self.interval = 8
-        self.next_probe = 4 + self.interval
+        self.interval = self.FIRST_INTERVAL
+        self.next_probe = len(self.plan) - 1 + self.interval
         self.step = 0
         self.current = self.n
         self.t0 = 0.0
@@ -242,12 +248,13 @@ class _ThreadChoice:
         if not self.active:
             return
         dt = self.clock() - self.t0
-        if self.step >= len(self.plan) or self.step % 2 == 1:       # not a warm-up step
+        if self.step > 0:
             self.times[self.current] = dt
         if self.step == self.next_probe:
             old = self.best
             self.best = min(self.times, key=self.times.get)
-            self.interval = 8 if self.best != old else min(2 * self.interval, 256)
+            self.interval = (self.FIRST_INTERVAL if self.best != old
+                             else min(2 * self.interval, self.MAX_INTERVAL))
             self.next_probe = self.step + self.interval
         elif self.step == len(self.plan) - 1:
             self.best = min(self.times, key=self.times.get)
