@@ -124,7 +124,7 @@ class UniformGrid:
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         if pts.shape[-1] != self.dim:
             raise DimensionError(f"points have dimension {pts.shape[-1]}, the grid {self.dim}")
-        idx = np.floor((pts - self.box.lo) / self.eta).astype(np.int64)
+        idx = axis_cells(pts, self.box.lo, self.eta)
         n = np.asarray(self.shape)
         idx = np.where(pts == self.box.hi, n - 1, idx)
         inside = np.all((idx >= 0) & (idx < n), axis=-1)
@@ -226,9 +226,21 @@ def _tail(z: np.ndarray | float) -> np.ndarray:
     return ndtr(-np.asarray(z, dtype=float))
 
 
-def _cell_probabilities(edges_lo: np.ndarray, edges_hi: np.ndarray, mu: np.ndarray,
-                        sigma: float) -> np.ndarray:
-    """Φ((b − μ)/σ) − Φ((a − μ)/σ), accurate in both tails."""
+def axis_cells(values: np.ndarray, lo, eta) -> np.ndarray:
+    """floor((v − lo)/η) as int64: the cell of each value along an axis (outside [0, n) when off the grid).
+
+    The one cell-location rule of the package: :meth:`UniformGrid.locate` (with the last cell
+    closed), :meth:`BandTruncation.cell_of`, the product's bands (:mod:`repro.crosscheck.product`);
+    the compiled twin ``repro.core.controller._locate`` is pinned to :meth:`UniformGrid.locate` by
+    ``tests/test_grid_rules.py``.
+    """
+    return np.floor((values - lo) / eta).astype(np.int64)
+
+
+def cell_probabilities(edges_lo: np.ndarray, edges_hi: np.ndarray, mu: np.ndarray,
+                       sigma: float) -> np.ndarray:
+    """Φ((b − μ)/σ) − Φ((a − μ)/σ), accurate in both tails: the one band-mass formula of the kernel,
+    the truncation and the product cross-check."""
     a = (edges_lo - mu) / sigma
     b = (edges_hi - mu) / sigma
     upper = a > 0
@@ -276,7 +288,7 @@ class BandTruncation:
 
     def cell_of(self, axis: int, mu: np.ndarray) -> np.ndarray:
         """Index c of the cell holding each μ along ``axis`` (may lie outside ``[0, n)``)."""
-        return np.floor((np.asarray(mu, dtype=float) - self.lo[axis]) / self.eta[axis]).astype(np.int64)
+        return axis_cells(np.asarray(mu, dtype=float), self.lo[axis], self.eta[axis])
 
     def start(self, axis: int, mu: np.ndarray) -> np.ndarray:
         """First kept cell along ``axis`` in clipped mode: ``clip(c − half, 0, n − width)``."""
@@ -293,7 +305,7 @@ class BandTruncation:
         start = self.start(axis, mu)
         cells = start[:, None] + np.arange(int(self.width[axis]))[None, :]
         lo, eta = self.lo[axis], self.eta[axis]
-        probs = _cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu[:, None],
+        probs = cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu[:, None],
                                     float(self.sigma[axis]))
         return start, probs
 
@@ -1000,7 +1012,7 @@ class GaussianGridKernel:
         mu0 = (lo + 0.5 * eta) + values
         start0 = tr.cell_of(axis, mu0) - h
         cells = start0[:, None] + np.arange(2 * h + 1)[None, :]
-        probs = _cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu0[:, None],
+        probs = cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu0[:, None],
                                     float(tr.sigma[axis]))
         return start0, np.ascontiguousarray(probs)
 
@@ -1520,7 +1532,7 @@ class Abstraction:
         probs = np.ones(means.shape[:3] + self.grid.shape)
         for k in range(self.grid.dim):
             edges = self.grid.edges_along(k)
-            pk = _cell_probabilities(edges[:-1], edges[1:], means[..., k, None], self.sigma[k])
+            pk = cell_probabilities(edges[:-1], edges[1:], means[..., k, None], self.sigma[k])
             shape = [1] * self.grid.dim
             shape[k] = -1
             probs = probs * pk.reshape(means.shape[:3] + tuple(shape))

@@ -15,7 +15,7 @@ successor distribution is split into three parts that add up to one:
   the cells within ``half_k`` cells of the cell holding μ_k, cut to the grid, with
   ``half_k`` from :func:`abstraction.band_truncation` (the kernel's truncation rule,
   called here, not copied; its sliding mode); a cell's probability is the product of its per-axis probabilities
-  (:func:`abstraction._cell_probabilities`, the kernel's formula).  Optionally,
+  (:func:`repro.core.abstraction.cell_probabilities`, the kernel's formula).  Optionally,
   entries below a tolerance are dropped too;
 * the *exit* mass to φ: :func:`abstraction.outside_mass`, computed from the tails;
 * the *dropped* mass: what lies inside the region but outside the kept cells.
@@ -55,7 +55,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from repro.core.abstraction import Abstraction, UniformGrid, _cell_probabilities, band_truncation, outside_mass
+from repro.core.abstraction import (Abstraction, UniformGrid, axis_cells, band_truncation, cell_probabilities,
+                                    outside_mass)
 from repro.spec.automata import Spec
 
 #: Rows of the transition table handled at once (bounds the temporary memory).
@@ -148,17 +149,17 @@ def _axis_bands(grid: UniformGrid, axis: int, mu: np.ndarray, sigma: float, half
     """
     n, eta, lo = grid.shape[axis], float(grid.eta[axis]), float(grid.box.lo[axis])
     hi = float(grid.box.hi[axis])
-    centre = np.floor((mu - lo) / eta).astype(np.int64)
+    centre = axis_cells(mu, lo, eta)
     cells = centre[:, None] + np.arange(-half, half + 1)[None, :]
     on_grid = (cells >= 0) & (cells < n)
-    probs = _cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu[:, None], sigma)
+    probs = cell_probabilities(lo + eta * cells, lo + eta * (cells + 1), mu[:, None], sigma)
     probs = np.where(on_grid, probs, 0.0)
     first = np.clip(centre - half, 0, n)            # first band cell on the grid
     stop = np.clip(centre + half + 1, 0, n)         # one past the last
     stop = np.maximum(stop, first)
-    below = _cell_probabilities(np.full_like(mu, lo), lo + eta * first, mu, sigma)
-    above = _cell_probabilities(lo + eta * stop, np.full_like(mu, hi), mu, sigma)
-    inside = _cell_probabilities(np.full_like(mu, lo), np.full_like(mu, hi), mu, sigma)
+    below = cell_probabilities(np.full_like(mu, lo), lo + eta * first, mu, sigma)
+    above = cell_probabilities(lo + eta * stop, np.full_like(mu, hi), mu, sigma)
+    inside = cell_probabilities(np.full_like(mu, lo), np.full_like(mu, hi), mu, sigma)
     return _AxisBands(np.where(on_grid, cells, -1), probs, probs.sum(axis=1),
                       np.maximum(below, 0.0) + np.maximum(above, 0.0), inside)
 
