@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import resource
 import time
 
@@ -88,6 +89,12 @@ def main() -> None:
     synthesize(ab, warm, 0.0, 0.0, operator="paper", store_adversary=False, progress=False)   # compile
     ours = synthesize(ab, spec, 0.0, 0.0, operator="paper", store_adversary=False, progress=False)  # plain recursion
     rss_engine = peak_rss_gib()
+    # the same kernel build again, with numba's compiled functions already loaded in this process
+    ab_warm, _ = setup()
+    t0 = time.perf_counter()
+    _ = ab_warm.kernel
+    t_kernel_warm = time.perf_counter() - t0
+    del ab_warm
 
     t0 = time.perf_counter()
     T = band_transitions(ab, args.drop_below)
@@ -117,7 +124,10 @@ def main() -> None:
     diff = max(float(np.abs(values.V - ours.V).max()), float(np.abs(values.V_phi - ours.V_phi).max()))
     record = {"case": "psi3_full_W0_eps0", "drop_below": args.drop_below, **sizes,
               "entries_bound": bound, "estimate_gib": estimate, "dropped_mass_max": dropped_max,
-              "seconds_engine_kernel": t_kernel, "seconds_engine": ours.seconds,
+              "seconds_engine_kernel": t_kernel, "seconds_engine_kernel_warm": t_kernel_warm,
+              "seconds_engine": ours.seconds,
+              "ratio_storm_to_ours": t_storm / (t_kernel + ours.seconds),
+              "ratio_storm_to_ours_warm": t_storm / (t_kernel_warm + ours.seconds),
               "seconds_product": t_product, "seconds_storm_build": t_storm_build,
               "seconds_storm": t_storm, "peak_rss_gib_after_engine": rss_engine,
               "peak_rss_gib_after_product": rss_product, "peak_rss_gib_after_storm": rss_storm,
@@ -128,13 +138,16 @@ def main() -> None:
     print(f"product MDP: {sizes['states']} states, {sizes['choices']} choices, "
           f"{sizes['transitions'] / 1e6:.1f} M transitions ({sizes['product_gib']:.2f} GiB as CSR), "
           f"largest failure mass inside the region per row {dropped_max:.1e}")
-    print(f"our engine:  kernel {t_kernel:.2f} s, synthesis {ours.seconds:.2f} s "
-          f"(peak RSS {rss_engine:.2f} GiB)")
+    print(f"our engine:  kernel {t_kernel:.2f} s (first in the process; {t_kernel_warm:.2f} s with numba's "
+          f"functions loaded), synthesis {ours.seconds:.2f} s (peak RSS {rss_engine:.2f} GiB)")
     print(f"Storm:       product {t_product:.2f} s (ours), hand-over to stormpy {t_storm_build:.2f} s, "
           f"model checking {t_storm:.2f} s (peak RSS {rss_product:.2f} GiB after the product, "
           f"{rss_storm:.2f} GiB after Storm)")
     print(f"max |V_storm − V_engine| = {diff:.2e} over all {values.V.size + values.V_phi.size} values "
           f"({record['interior_states']} strictly inside (0, 1))")
+    print(f"Storm's model checking / (our kernel + synthesis) = {record['ratio_storm_to_ours']:.1f}× "
+          f"({record['ratio_storm_to_ours_warm']:.1f}× with the warm kernel build); goal ≥ 30×; "
+          "load %.2f %.2f %.2f" % os.getloadavg())
 
 
 if __name__ == "__main__":
