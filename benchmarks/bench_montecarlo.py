@@ -71,19 +71,21 @@ def _load() -> str:
 # ---------------------------------------------------------------------------- one measurement
 def measure(n_runs: int, horizon: int, n_jobs: int, adversary: str, seed: int, syn_path: str) -> dict:
     """The figures of one engine (the ``repro`` on ``sys.path``), as a dict (see the module docstring)."""
+    import dataclasses
+
     from repro.controller import RefinedController
-    from repro.synthesis import synthesize
+    from repro.synthesis import SynthesisResult, synthesize
     from repro.validation import block_streams, monte_carlo
 
     game, ab, spec, rel = quadrotor_psi1(horizon)
     t0 = time.perf_counter()
     if os.path.exists(syn_path):
-        with open(syn_path, "rb") as fh:
-            syn = pickle.load(fh)
+        with open(syn_path, "rb") as fh:                 # the fields, not the class: trees may differ
+            syn = SynthesisResult(**pickle.load(fh))
     else:
         syn = synthesize(ab, spec, rel.epsilon, rel.delta, store_adversary=adversary == "worst_case", progress=False)
         with open(syn_path, "wb") as fh:
-            pickle.dump(syn, fh)
+            pickle.dump({f.name: getattr(syn, f.name) for f in dataclasses.fields(syn)}, fh)
     t_syn = time.perf_counter() - t0
     x0 = np.array([0.2, 0.2])
     cell0 = int(ab.grid.locate([[0.19, 0.19]])[0])

@@ -11,7 +11,7 @@ new see the same machine load.  The old engine is the pinned copy of f9d8a91
     python benchmarks/bench_synthesis.py --repeat 3       # best of three per cell
     python benchmarks/bench_synthesis.py --json out.json  # also write every measurement
     python benchmarks/bench_synthesis.py --case psi1 --engine new   # one run, JSON on stdout
-    python benchmarks/bench_synthesis.py --contended --ref main --cases psi1 [--repeat 2]
+    python benchmarks/bench_synthesis.py --contended [--ref 0fd880c] --cases psi1 [--repeat 2]
 
 ``--contended`` (issue 25) measures the thread settings on a shared machine: the ``src`` of
 ``--ref`` (exported with ``git archive``, as ``bench_montecarlo.py --ref`` does) and this tree,
@@ -253,7 +253,8 @@ def main() -> None:
     parser.add_argument("--json", help="write all measurements here")
     parser.add_argument("--contended", action="store_true",
                         help="default threads against one thread, quiet and beside a busy process, old and new")
-    parser.add_argument("--ref", default="main", help="(--contended) the old tree: a commit")
+    parser.add_argument("--ref", default="0fd880c", help="(--contended) the old tree: a commit (default: the "
+                        "commit before issue 25)")
     parser.add_argument("--contended-worker", choices=PAPER_CASES, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.contended_worker:
