@@ -15,7 +15,8 @@ new see the same machine load.  The old engine is the pinned copy of f9d8a91
 
 ``--contended`` (issue 25) measures the thread settings on a shared machine: the ``src`` of
 ``--ref`` (exported with ``git archive``, as ``bench_montecarlo.py --ref`` does) and this tree,
-each with the default threads and with ``NUMBA_NUM_THREADS=1``, each in its own process, first
+each with the default threads and with ``NUMBA_NUM_THREADS=1`` (in turn first and second),
+each in its own process, first
 alone ("quiet") and then beside one CPU-bound process ("contended", a ``while True: pass``
 started and stopped by the script).  It prints the synthesis wall and CPU times with the load
 average, the ratio default / one thread under both conditions, and whether V, V_phi, the policy
@@ -191,7 +192,7 @@ def contended(args) -> int:
             try:
                 for case in cases:
                     for engine in ("old", "new"):
-                        for threads in ("default", "1"):
+                        for threads in (("default", "1") if rep % 2 == 0 else ("1", "default")):
                             env = dict(os.environ, PYTHONPATH=str(trees[engine]))
                             env.pop("NUMBA_NUM_THREADS", None)
                             if threads == "1":
