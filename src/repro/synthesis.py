@@ -202,29 +202,40 @@ class _ThreadChoice:
     its core with another process runs at half speed or less, so ``n`` threads can be several
     times slower than one (ψ1 beside one busy process: 29 s against 7.4 s).  The results do not
     depend on the thread count (every output entry is computed by one thread in a fixed order),
-    so the count is free to change between steps: step 1 is timed with ``n`` threads and step 2
-    with one (step 0 warms the work arrays up), the faster is used, and the other is timed again
-    after 16, 32, 64, … steps (the interval doubles while the choice stands, up to 256, and
-    restarts at 16 when it flips) or at once when a step takes 1.25× the other setting's last
-    time, so that a load that comes or goes is followed.  With one thread configured, or fewer
-    than :attr:`MIN_HORIZON` steps (where a probe would cost more than it can save), nothing changes.
+    so the count is free to change between steps.  Steps 0–1 run with one thread and steps 2–3
+    with ``n``; then the faster setting runs, and the other is tried again (a *probe*, two steps)
+    after 32, 64, 128, … steps (the interval doubles while the choice stands, up to 1024, and
+    restarts at 32 when it flips), or at once when the steps take 1.25× the other setting's
+    time, so that a load that comes or goes is followed.  The first step after a change of
+    setting is not timed (the OpenMP workers wake up, or still spin, then); a setting's time is
+    the mean of its last :attr:`SAMPLES` timed steps (a parallel step on a shared machine varies
+    by several times from one step to the next), and ``n`` threads are chosen only when they
+    are faster than :attr:`MARGIN` × one thread's time: in doubt, one thread.  A probe with ``n``
+    threads on a contended machine costs several one-thread steps (ψ1 beside a busy process and
+    other load: ~30 ms against ~4 ms), hence the few probes.  With one thread configured, or
+    fewer than :attr:`MIN_HORIZON` steps (where probes would cost more than they can save),
+    nothing changes.
     """
 
     #: Horizons below this run with the configured thread count throughout.
     MIN_HORIZON = 20
     #: The first and the largest interval between two probes of the setting not in use.
-    FIRST_INTERVAL, MAX_INTERVAL = 16, 256
+    FIRST_INTERVAL, MAX_INTERVAL = 32, 1024
+    #: Timed steps per setting whose mean is its time; n threads need a time below MARGIN × one thread's.
+    SAMPLES, MARGIN = 3, 0.9
 
     def __init__(self, horizon: int):
         self.n = int(numba.get_num_threads())
         self.active = self.n > 1 and horizon >= self.MIN_HORIZON
-        self.times = {self.n: np.inf, 1: np.inf}
-        self.plan = [self.n, self.n, 1] if self.active else []     # step 0 is not timed
+        self.times: dict[int, list[float]] = {self.n: [], 1: []}
+        self.queue = [1, 1, self.n, self.n] if self.active else []   # the settings of the next steps
+        self.decide_after = len(self.queue) - 1                      # decide at the end of this step
         self.best = self.n
         self.interval = self.FIRST_INTERVAL
-        self.next_probe = len(self.plan) - 1 + self.interval
+        self.next_probe = self.decide_after + self.interval
         self.step = 0
         self.current = self.n
+        self.changed = True
         self.t0 = 0.0
         self.clock = time.perf_counter
 
@@ -232,13 +243,13 @@ class _ThreadChoice:
         """Before a step: set the thread count this step runs with."""
         if not self.active:
             return
-        if self.step < len(self.plan):
-            want = self.plan[self.step]
-        elif self.step == self.next_probe:
-            want = 1 if self.best != 1 else self.n
-        else:
-            want = self.best
-        if want != self.current:
+        if not self.queue and self.step >= self.next_probe:
+            other = 1 if self.best != 1 else self.n
+            self.queue = [other, other]
+            self.decide_after = self.step + 1
+        want = self.queue.pop(0) if self.queue else self.best
+        self.changed = want != self.current
+        if self.changed:
             numba.set_num_threads(want)
             self.current = want
         self.t0 = self.clock()
@@ -248,21 +259,26 @@ class _ThreadChoice:
         if not self.active:
             return
         dt = self.clock() - self.t0
-        if self.step > 0:
-            self.times[self.current] = dt
-        if self.step == self.next_probe:
+        if self.step > 0 and not self.changed:
+            kept = self.times[self.current]
+            kept.append(dt)
+            del kept[:-self.SAMPLES]
+        if self.step == self.decide_after:
             old = self.best
-            self.best = min(self.times, key=self.times.get)
-            self.interval = (self.FIRST_INTERVAL if self.best != old
-                             else min(2 * self.interval, self.MAX_INTERVAL))
-            self.next_probe = self.step + self.interval
-        elif self.step == len(self.plan) - 1:
-            self.best = min(self.times, key=self.times.get)
-        elif self.step >= len(self.plan):
+            self.best = self.n if self._time(self.n) < self.MARGIN * self._time(1) else 1
+            if self.step > 3:
+                self.interval = (self.FIRST_INTERVAL if self.best != old
+                                 else min(2 * self.interval, self.MAX_INTERVAL))
+            self.next_probe = self.step + 1 + self.interval
+        elif not self.queue:
             other = 1 if self.current != 1 else self.n
-            if dt > 1.25 * self.times[other]:      # the load changed: time the other setting now
+            if self._time(self.current) > 1.25 * self._time(other):   # the load changed: probe now
                 self.next_probe = self.step + 1
         self.step += 1
+
+    def _time(self, setting: int) -> float:
+        kept = self.times[setting]
+        return sum(kept) / len(kept) if kept else np.inf
 
     def close(self) -> None:
         """Restore the configured thread count."""
