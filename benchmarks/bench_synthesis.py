@@ -11,11 +11,12 @@ new see the same machine load.  The old engine is the pinned copy of f9d8a91
     python benchmarks/bench_synthesis.py --repeat 3       # best of three per cell
     python benchmarks/bench_synthesis.py --json out.json  # also write every measurement
     python benchmarks/bench_synthesis.py --case psi1 --engine new   # one run, JSON on stdout
-    python benchmarks/bench_synthesis.py --contended --ref main --cases psi1 [--repeat 2]
+    python benchmarks/bench_synthesis.py --contended [--ref 0fd880c] --cases psi1 [--repeat 2]
 
 ``--contended`` (issue 25) measures the thread settings on a shared machine: the ``src`` of
 ``--ref`` (exported with ``git archive``, as ``bench_montecarlo.py --ref`` does) and this tree,
-each with the default threads and with ``NUMBA_NUM_THREADS=1``, each in its own process, first
+each with the default threads and with ``NUMBA_NUM_THREADS=1`` (in turn first and second),
+each in its own process, first
 alone ("quiet") and then beside one CPU-bound process ("contended", a ``while True: pass``
 started and stopped by the script).  It prints the synthesis wall and CPU times with the load
 average, the ratio default / one thread under both conditions, and whether V, V_phi, the policy
@@ -193,7 +194,7 @@ def contended(args) -> int:
             try:
                 for case in cases:
                     for engine in ("old", "new"):
-                        for threads in ("default", "1"):
+                        for threads in (("default", "1") if rep % 2 == 0 else ("1", "default")):
                             env = dict(os.environ, PYTHONPATH=str(trees[engine]))
                             env.pop("NUMBA_NUM_THREADS", None)
                             if threads == "1":
@@ -255,7 +256,8 @@ def main() -> None:
     parser.add_argument("--json", help="write all measurements here")
     parser.add_argument("--contended", action="store_true",
                         help="default threads against one thread, quiet and beside a busy process, old and new")
-    parser.add_argument("--ref", default="main", help="(--contended) the old tree: a commit")
+    parser.add_argument("--ref", default="0fd880c", help="(--contended) the old tree: a commit (default: the "
+                        "commit before issue 25)")
     parser.add_argument("--contended-worker", choices=PAPER_CASES, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.contended_worker:
