@@ -891,3 +891,26 @@ def test_dask_probe_fails_fast_and_accepts_a_scheduler(http_listener):
         client.close()
     finally:
         cluster.close()
+
+
+def test_a_sigterm_dropped_inside_a_finaliser_is_delivered_again():
+    """A signal handler can fire inside ``__del__`` (or a weakref callback during GC), where Python
+    drops the exception ("Exception ignored in …"): the signal is sent again and ends the block."""
+    import gc
+
+    from repro.framework.interrupts import Terminated, raise_on_signals
+
+    class Finaliser:
+        def __del__(self):
+            raise Terminated(signal.SIGTERM)         # what the handler does when it fires here
+
+    before, hook = signal.getsignal(signal.SIGTERM), sys.unraisablehook
+    with pytest.raises(Terminated):
+        with raise_on_signals():
+            obj = Finaliser()
+            del obj
+            gc.collect()
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:       # ordinary code: the re-sent SIGTERM lands here
+                sum(range(1000))
+    assert signal.getsignal(signal.SIGTERM) == before and sys.unraisablehook is hook     # restored

@@ -11,9 +11,15 @@ and every ``with`` block on the stack exits.  SIGKILL cannot be caught; see
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 import threading
 from typing import Iterator
+
+
+#: Seconds after which a swallowed termination signal is sent again (:func:`_redeliver_unraisable`).
+REDELIVERY_DELAY_S = 0.05
 
 
 class Terminated(BaseException):
@@ -51,6 +57,26 @@ def _raise(signum: int, _frame) -> None:
     raise Terminated(signum)
 
 
+def _redeliver_unraisable(previous):
+    """A ``sys.unraisablehook`` that sends a swallowed :class:`Terminated` again.
+
+    A Python signal handler runs between any two bytecodes, also inside a ``__del__`` or a weakref
+    callback (SQLAlchemy's, during garbage collection), where an exception is printed as
+    "Exception ignored in …" and dropped: the run went on as if no SIGTERM had come (seen once in
+    ``test_sigterm_marks_the_run_killed``: a 1e6-run Monte Carlo kept running).  The signal is
+    sent again from a helper thread a moment later, so that the handler runs in ordinary code
+    (raising it here would raise inside this hook, where it would be dropped again).
+    """
+    def hook(args) -> None:
+        if isinstance(args.exc_value, Terminated):
+            timer = threading.Timer(REDELIVERY_DELAY_S, os.kill, (os.getpid(), args.exc_value.signum))
+            timer.daemon = True
+            timer.start()
+            return
+        previous(args)
+    return hook
+
+
 @contextlib.contextmanager
 def raise_on_signals(signums: tuple[int, ...] = (signal.SIGTERM, signal.SIGHUP)) -> Iterator[None]:
     """Turn ``signums`` into :class:`Terminated` inside the block (main thread only; elsewhere a no-op).
@@ -62,7 +88,9 @@ def raise_on_signals(signums: tuple[int, ...] = (signal.SIGTERM, signal.SIGHUP))
         yield
         return
     old = {}
+    previous_hook = sys.unraisablehook
     try:
+        sys.unraisablehook = _redeliver_unraisable(previous_hook)
         for s in signums:
             if signal.getsignal(s) is not signal.SIG_IGN:
                 old[s] = signal.signal(s, _raise)
@@ -70,3 +98,4 @@ def raise_on_signals(signums: tuple[int, ...] = (signal.SIGTERM, signal.SIGHUP))
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
+        sys.unraisablehook = previous_hook
