@@ -79,7 +79,7 @@ MOVED_MODULES: dict[str, str] = {
 
 
 class _MovedModule(_types.ModuleType):
-    """Stand-in for a module under its pre-0.x name: attributes are read from the new module."""
+    """Stand-in for a module under its old top-level name: every attribute is read from the new module."""
 
     def __init__(self, name: str, target: str) -> None:
         super().__init__(name, f"Moved to {target}.")
