@@ -12,17 +12,19 @@ EXPERIMENT ?= quadrotor_psi3
 
 .PHONY: run test mutants venv install install-test bench lock test-latest clean
 
+# pip, setuptools and wheel at their locked versions (requirements/build.in), and the package built with
+# them (--no-build-isolation): nothing of a fresh install is "the newest release of the day"
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
-	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install -c $(LOCK) pip setuptools wheel
 
 venv: $(BIN)/python
 
 install: venv
-	$(BIN)/python -m pip install -c $(LOCK) -e .
+	$(BIN)/python -m pip install --no-build-isolation -c $(LOCK) -e .
 
 install-test: venv
-	$(BIN)/python -m pip install -c $(LOCK) -e '.[test]'
+	$(BIN)/python -m pip install --no-build-isolation -c $(LOCK) -e '.[test]'
 
 run: install
 	$(BIN)/python -m repro experiment=$(EXPERIMENT)
@@ -41,7 +43,7 @@ bench: install
 # and newer on every platform (uv's universal resolution; markers split where a release drops 3.11)
 lock: venv
 	$(BIN)/python -m pip install -q uv
-	$(BIN)/uv pip compile pyproject.toml --extra test --universal --python-version 3.11 -o $(LOCK)
+	$(BIN)/uv pip compile pyproject.toml requirements/build.in --extra test --universal --python-version 3.11 -o $(LOCK)
 
 # the suite against the newest releases, outside the lock: a breaking upstream release shows here first
 test-latest:
