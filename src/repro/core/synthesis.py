@@ -73,7 +73,7 @@ from tqdm.auto import tqdm
 
 from repro.base.progress import progress_enabled
 from repro.core.abstraction import Abstraction
-from repro.core.operators import OPERATORS, BellmanOperator, operator_named  # noqa: F401  (OPERATORS re-exported)
+from repro.core.operators import BellmanOperator, operator_named
 from repro.errors import ConfigError, DimensionError
 from repro.spec.automata import Spec
 
@@ -143,7 +143,7 @@ class SynthesisResult(OperatorResult):
 
 
 @numba.njit(parallel=True, cache=True)
-def _saddle(E, tail, scale, offset, maximise, sound, fixed_u, V_out, u_out, w_out):  # pragma: no cover - compiled
+def _saddle(E, tail, scale, offset, maximise, outward, fixed_u, V_out, u_out, w_out):  # pragma: no cover - compiled
     """One Bellman step's Stackelberg saddle over (û, ŵ) for every (q, x̂), fused in one parallel pass.
 
     With e = E + ``tail`` (the dropped band mass, added entry by entry; skipped when 0):
@@ -155,7 +155,8 @@ def _saddle(E, tail, scale, offset, maximise, sound, fixed_u, V_out, u_out, w_ou
         V_out[q, x] = clip(round_safe(scale · e* + offset), 0, 1)
 
     where round_safe moves one ulp towards the safe side (down for satisfaction, up for
-    violation) when ``sound``, and clip is ``numpy.clip``'s max(·, 0) then min(·, 1).  Every
+    violation) when ``outward`` (:class:`~repro.core.operators.StepTransform`), and clip is
+    ``numpy.clip``'s max(·, 0) then min(·, 1).  Every
     value is the one the separate numpy passes (``E += tail``, the saddle with scale 1 and offset
     0, ``scale · V + offset``, ``nextafter``, ``clip``) computed, operation by operation.
     """
@@ -189,7 +190,7 @@ def _saddle(E, tail, scale, offset, maximise, sound, fixed_u, V_out, u_out, w_ou
                 best = worst
                 best_u = u
         val = scale * best + offset
-        if sound:
+        if outward:
             val = np.nextafter(val, safe)
         val = val if val > 0.0 else 0.0
         V_out[q, x] = val if val < 1.0 else 1.0
