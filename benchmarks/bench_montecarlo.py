@@ -33,7 +33,6 @@ from __future__ import annotations
 # The functions that run against another commit's tree (``--ref``, ``--contended``) import repro by the
 # pre-package module paths (repro.synthesis, repro.setup, …): they exist in every commit, forwarded with a
 # FutureWarning since the layers became packages.
-
 import argparse
 import hashlib
 import json
@@ -54,8 +53,8 @@ ROOT = HERE.parent
 
 def quadrotor_psi1(horizon: int = 1200):
     """Game, abstraction, spec and (verified) relation of ``experiment=quadrotor_psi1``."""
-    from repro.config import compose_experiment
-    from repro.setup import build_setup
+    from repro.framework.config import compose_experiment
+    from repro.framework.stages import build_setup
 
     setup = build_setup(compose_experiment("quadrotor_psi1", [f"spec.horizon={horizon}", "cache.enabled=false"]))
     return setup.game, setup.abstraction, setup.spec, setup.relation

@@ -27,6 +27,8 @@ import time
 
 import numpy as np
 
+from repro.framework.build import abstraction_from_config, box_from_config, game_from_config
+
 GIB = 2.0 ** 30
 #: Bytes per product entry, measured with --drop-below 0 (71 M entries, 4.98 GiB peak with the
 #: product kept): our CSR (int32 column + float64 value) twice while its pieces are joined, and
@@ -41,15 +43,14 @@ def peak_rss_gib() -> float:
 
 def setup():
     """ψ3's full-size abstraction with Ŵ = {0}, the spec, and the paper's Û′."""
-    from repro.core.abstraction import Abstraction, abstraction_from_config
-    from repro.core.models import Box, Game
+    from repro.core.abstraction import Abstraction
     from repro.framework.config import compose_experiment
     from repro.spec.automata import Spec
 
     cfg = compose_experiment("quadrotor_psi3")
-    game = Game.from_config(cfg["model"])
+    game = game_from_config(cfg["model"])
     spec = Spec.from_config(cfg["spec"], output_dim=game.q)
-    full = abstraction_from_config(game, cfg["abstraction"], Box.from_config(cfg["abstraction"]["u_prime"]))
+    full = abstraction_from_config(game, cfg["abstraction"], box_from_config(cfg["abstraction"]["u_prime"]))
     ab = Abstraction(game, full.grid, full.u_hat, np.zeros((1, game.p)), u_hat_all=full.u_hat_all)
     return ab, spec
 

@@ -34,10 +34,6 @@ columns of one run, not numbers across runs.
 
 from __future__ import annotations
 
-# The functions that run against another commit's tree (``--ref``, ``--contended``) import repro by the
-# pre-package module paths (repro.synthesis, repro.setup, …): they exist in every commit, forwarded with a
-# FutureWarning since the layers became packages.
-
 import argparse
 import json
 import resource
@@ -49,6 +45,11 @@ from pathlib import Path
 
 import numpy as np
 
+# The functions that run against another commit's tree (``--ref``, ``--contended``) import repro by the
+# pre-package module paths (repro.synthesis, repro.setup, …): they exist in every commit, forwarded with a
+# FutureWarning since the layers became packages.
+from repro.framework.build import abstraction_from_config, box_from_config, game_from_config
+
 HERE = Path(__file__).resolve().parent
 PAPER_CASES = ("psi1", "psi2", "psi3")
 CASES = PAPER_CASES + ("cs1bas",)
@@ -57,13 +58,12 @@ CASES = PAPER_CASES + ("cs1bas",)
 # ---------------------------------------------------------------------------- the cases
 def paper_case(case: str):
     """Abstraction, spec, ε and δ of a quadrotor experiment, composed from the shipped configs."""
-    from repro.core.abstraction import abstraction_from_config
-    from repro.core.models import Box, Game
+    
     from repro.framework.config import compose_experiment
 
     cfg = compose_experiment(f"quadrotor_{case}")
-    game = Game.from_config(cfg["model"])
-    ab = abstraction_from_config(game, cfg["abstraction"], Box.from_config(cfg["abstraction"]["u_prime"]))
+    game = game_from_config(cfg["model"])
+    ab = abstraction_from_config(game, cfg["abstraction"], box_from_config(cfg["abstraction"]["u_prime"]))
     return ab, dict(cfg["spec"]), float(cfg["relation"]["epsilon"]), float(cfg["relation"]["delta"])
 
 
@@ -77,11 +77,11 @@ def cs1bas_case():
     this measures the engine, not a certified bound.
     """
     from repro.core.abstraction import Abstraction, UniformGrid, input_points
-    from repro.core.models import Box, Game
+    from repro.core.models import Box
     from repro.framework.config import compose_experiment
 
     # the model of experiment=arch_cs1bas (conf/model/cs1bas.yaml), read through y = x1
-    game = Game.from_config(compose_experiment("arch_cs1bas", ["model.C=[[1.0,0.0,0.0,0.0]]"])["model"])
+    game = game_from_config(compose_experiment("arch_cs1bas", ["model.C=[[1.0,0.0,0.0,0.0]]"])["model"])
     grid = UniformGrid(Box([19.5, 19.5, 31.5, 31.5], [20.5, 20.5, 34.5, 34.5]), [0.025, 0.025, 0.3, 0.3])
     ab = Abstraction(game, grid, input_points(game.U, 0.5, "u"), input_points(game.W, None, "w"))
     spec = dict(name="cs1bas_stay", problem="violation", horizon=6, states=["q0", "q1"],
@@ -158,7 +158,6 @@ def contended_worker(case: str) -> dict:
     import os
 
     import numba
-
     from repro.automata import Spec
     from repro.synthesis import synthesize
 

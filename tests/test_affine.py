@@ -12,10 +12,11 @@ import pytest
 
 from repro.core.abstraction import Abstraction, UniformGrid, input_points
 from repro.core.models import Box, Game
-from repro.core.reduction import identity_reduction, reduce_game, reduction_from_config
+from repro.core.reduction import identity_reduction, reduce_game
 from repro.core.synthesis import synthesize
 from repro.core.validation import monte_carlo
 from repro.errors import RelationError
+from repro.framework.build import reduction_from_config
 from repro.relation import Relation, verify_relation
 from repro.spec.automata import Spec
 from systems import brute_force_operator

@@ -67,6 +67,7 @@ def test_solution_views(solved):
 def test_simulate_takes_the_run_settings_of_the_cli(solved, monkeypatch):
     """Solution.simulate passes the validation and executor settings as the CLI's Monte Carlo does."""
     import repro.core.validation
+    from repro.framework.build import run_config
     from repro.framework.stages import monte_carlo_options
 
     problem, solution = solved
@@ -82,10 +83,10 @@ def test_simulate_takes_the_run_settings_of_the_cli(solved, monkeypatch):
     monkeypatch.setattr(repro.core.validation, "monte_carlo", fake)
     settings = {**problem.settings, "executor": {"backend": "dask", "address": "tcp://127.0.0.1:8786"},
                 "validation": {**problem.settings["validation"], "chunk_size": 300}}
-    monkeypatch.setattr(problem, "settings", settings)
+    monkeypatch.setattr(problem, "_run", run_config(settings))     # the settings, read once as the CLI reads them
     with pytest.raises(Stop):
         solution.simulate(x0=[-0.48, 0.45], n_runs=600, seed=3)
-    want = {**monte_carlo_options(settings), "n_runs": 600, "adversary": "uniform", "seed": 3, "latency_steps": 0}
+    want = {**monte_carlo_options(run_config(settings)), "n_runs": 600, "adversary": "uniform", "seed": 3, "latency_steps": 0}
     assert seen == want and seen["address"] == "tcp://127.0.0.1:8786" and seen["chunk_size"] == 300
 
 

@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from repro.errors import ConfigError, RelationError
+from repro.framework.build import abstraction_from_config, game_from_config, reduction_from_config
 from repro.framework.config import compose_experiment
 from repro.framework.testing import reach_avoid_spec, tiny_quadrotor
 from repro.report.benchmarks import (
@@ -82,12 +83,11 @@ def test_the_suite_lists_every_benchmark_experiment():
 @pytest.mark.parametrize("name", sorted(REFUSED_RELATION_ONLY))
 def test_benchmarks_refused_at_the_relation_stage(name):
     """Algorithm 1 on the experiment's game, reduction and abstraction, without building its specification."""
-    from repro.core.abstraction import abstraction_from_config
-    from repro.core.models import Game
-    from repro.core.reduction import reduction_from_config
+    
+    
     from repro.framework.stages import build_relation
     cfg = compose_experiment(f"benchmarks/{name}", FAST + REFUSED_RELATION_ONLY[name])
-    game = Game.from_config(cfg["model"])
+    game = game_from_config(cfg["model"])
     reduction = reduction_from_config(game, cfg["reduction"])
     assert reduction.residuals["im AP"] <= 1e-12       # Remark 4.1 holds: the refusal is Algorithm 1's
     candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"])
@@ -146,10 +146,9 @@ def test_bas7d_shift_is_an_equilibrium_and_the_property_is_shifted_exactly():
 
 
 def test_bas7d_reduction_meets_remark_4_1_and_gives_independent_abstract_noise():
-    from repro.core.models import Game
-    from repro.core.reduction import reduction_from_config
+    
     cfg = compose_experiment("benchmarks/bas7d_sreachtools")
-    game = Game.from_config(cfg["model"])
+    game = game_from_config(cfg["model"])
     red = reduction_from_config(game, cfg["reduction"])
     assert max(red.residuals[k] for k in ("im AP", "A", "c")) <= 1e-12
     np.testing.assert_array_equal(red.P[:, 0], np.eye(7)[0])             # zone 1's noise direction is in im P

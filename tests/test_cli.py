@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from repro.framework.build import abstraction_from_config, box_from_config, game_from_config
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULT_KEYS = {"experiment", "problem", "x0", "x0_hat", "q0_bar", "epsilon", "delta", "value",
                "guarantee", "guarantee_best", "sizes", "memory_gib", "timings_s", "relation"}
@@ -53,14 +55,12 @@ def test_main_command_writes_the_contract(tmp_path):
     # the written V is the synthesis of the composed problem, axes as documented
     from hydra import compose, initialize_config_module
 
-    from repro.core.abstraction import abstraction_from_config
-    from repro.core.models import Box, Game
     from repro.core.synthesis import synthesize
     from repro.spec.automata import Spec
     with initialize_config_module("repro.conf", version_base="1.3"):
         cfg = compose("config", overrides=["experiment=quadrotor_psi3", "spec.horizon=3"])
-    ab = abstraction_from_config(Game.from_config(cfg.model), cfg.abstraction,
-                                 Box.from_config(cfg.abstraction.u_prime))
+    ab = abstraction_from_config(game_from_config(cfg.model), cfg.abstraction,
+                                 box_from_config(cfg.abstraction.u_prime))
     syn = synthesize(ab, Spec.from_config(cfg.spec), res["epsilon"], res["delta"], progress=False)
     vals = np.load(out / "values.npz")
     np.testing.assert_allclose(vals["V"], syn.V.reshape(vals["V"].shape), atol=1e-15, rtol=0)

@@ -833,9 +833,10 @@ def test_file_lock_timeout_and_private_lock_dir(tmp_path, monkeypatch):
     ("tcp://host:0", False), ("tcp://host:70000", False), ("tcp://ho st:1", False),
 ])
 def test_dask_address_format(address, ok):
+    from repro.base.schemas import ExecutorSchema
     from repro.core.validation import check_executor
 
-    cfg = {"backend": "dask", "address": address}
+    cfg = ExecutorSchema(backend="dask", address=address)
     if ok:
         check_executor(cfg, connect=False)
         return
@@ -845,15 +846,16 @@ def test_dask_address_format(address, ok):
 
 
 def test_executor_backend_and_workers_checked():
+    from repro.base.schemas import ExecutorSchema
     from repro.core.validation import check_executor
 
     for cfg, key in [({"backend": "spark"}, "executor.backend"), ({"backend": "loky", "n_jobs": "all"}, "executor.n_jobs"),
                      ({"backend": "dask", "n_workers": 0}, "executor.n_workers")]:
         with pytest.raises(ConfigError) as err:
-            check_executor(cfg)
+            check_executor(ExecutorSchema(**cfg))
         assert err.value.key == key
-    check_executor({"backend": "loky", "n_jobs": -1})
-    check_executor({"backend": "dask", "address": None, "n_workers": 2})
+    check_executor(ExecutorSchema(backend="loky", n_jobs=-1))
+    check_executor(ExecutorSchema(backend="dask", address=None, n_workers=2))
 
 
 def test_dask_probe_fails_fast_and_accepts_a_scheduler(http_listener):

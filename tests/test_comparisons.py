@@ -79,9 +79,9 @@ def test_compare_haesaert_sdp_relation(compose_config):
 
 
 def test_experiment_groups_reads_paper_settings():
-    cfg = experiment_groups("quadrotor_psi2")
-    assert cfg["spec"]["name"] == "psi2" and cfg["abstraction"]["region"]["lo"] == [-1.0, -0.75]
-    assert cfg["relation"]["epsilon"] == 0.2911 and cfg["initial"]["x0_hat"] == [0.59, 0.10]
+    run = experiment_groups("quadrotor_psi2")
+    assert run.spec.name == "psi2" and run.abstraction.region["lo"] == [-1.0, -0.75]
+    assert run.relation.epsilon == 0.2911 and run.initial.x0_hat == [0.59, 0.10]
 
 
 def test_compare_grid_bound_miniature(compose_config, tmp_path):

@@ -15,6 +15,7 @@ import pytest
 
 from repro.base.schemas import GROUPS, RelationSchema, ValidationSchema, read
 from repro.errors import ConfigError
+from repro.framework.build import abstraction_from_config, game_from_config, reduction_from_config, relation_from_config
 from repro.framework.config import compose_experiment, validate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,17 +131,16 @@ def test_relation_sdp_runs_on_every_paper_experiment(name, tmp_path):
                                         ("relation", "epsilom"), ("reduction", "P_r")])
 def test_a_typo_in_a_mapping_given_from_python_is_refused(group, typo):
     """From Python, a misspelt key would silently give another system: it is refused, named."""
-    from repro.core.abstraction import abstraction_from_config
-    from repro.core.models import Game
-    from repro.core.reduction import reduction_from_config
+    
+    
     from repro.framework.build import spec_from_config
     from repro.framework.testing import paper_config
-    from repro.relation import relation_from_config
+    
 
     cfg = paper_config("running_example_psi")
     cfg[group][typo] = 1
-    game = Game.from_config(cfg["model"]) if group != "model" else None
-    build = {"model": lambda: Game.from_config(cfg["model"]),
+    game = game_from_config(cfg["model"]) if group != "model" else None
+    build = {"model": lambda: game_from_config(cfg["model"]),
              "spec": lambda: spec_from_config(cfg["spec"]),
              "abstraction": lambda: abstraction_from_config(game, cfg["abstraction"]),
              "relation": lambda: relation_from_config(cfg["relation"]),

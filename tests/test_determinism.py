@@ -18,8 +18,7 @@ import numpy as np
 import pytest
 
 from reference import ref_means, ref_phi_mass, ref_row, ref_sigma
-from repro.core.abstraction import abstraction_from_config
-from repro.core.models import Game
+from repro.framework.build import abstraction_from_config, game_from_config
 from repro.tasks.runner import run as run_experiment
 
 #: the content cache is off so that every run recomputes the relation check and the synthesis
@@ -116,7 +115,7 @@ def test_dask_executor_does_not_change_results(reference, compose_config, tmp_pa
 
 def test_full_size_psi1_rows_are_distributions(compose_config):
     cfg = compose_config(["experiment=quadrotor_psi1"])
-    game = Game.from_config(cfg.model)
+    game = game_from_config(cfg.model)
     ab = abstraction_from_config(game, cfg.abstraction)
     assert ab.grid.shape == (70, 50)
     kernel = ab.kernel

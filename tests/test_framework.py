@@ -10,10 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from repro.core.abstraction import abstraction_from_config
-from repro.core.models import Game
-from repro.core.reduction import reduction_from_config
 from repro.errors import ConfigError
+from repro.framework.build import abstraction_from_config, game_from_config, reduction_from_config
 from repro.framework.config import validate
 from repro.spec.automata import Spec
 
@@ -29,7 +27,7 @@ def test_every_experiment_composes_validates_and_instantiates(name, compose_conf
     validate(cfg)
     if (cfg.get("task") or "synthesis") != "synthesis":
         return
-    game = Game.from_config(cfg.model)
+    game = game_from_config(cfg.model)
     red = reduction_from_config(game, cfg.reduction)
     spec = Spec.from_config(cfg.spec, output_dim=game.q)
     ab = abstraction_from_config(red.game_r, cfg.abstraction)
@@ -53,9 +51,9 @@ def test_wrong_nonlinearity_is_refused_by_the_model(compose_config):
     cfg = compose_config(["experiment=quadrotor_psi1", "model.nonlinearity=1.5"])
     validate(cfg)
     with pytest.raises(ConfigError) as err:
-        Game.from_config(cfg.model)
+        game_from_config(cfg.model)
     assert err.value.key == "model.nonlinearity" and "unknown nonlinearity '1.5'" in str(err.value)
-    assert Game.from_config(compose_config(["experiment=quadrotor_psi1"]).model).nonlinearity == "zero"
+    assert game_from_config(compose_config(["experiment=quadrotor_psi1"]).model).nonlinearity == "zero"
 
 
 def claim_rows(md: str) -> dict[str, dict[str, str]]:

@@ -18,9 +18,10 @@ import yaml
 
 from repro.baselines import haesaert_operator
 from repro.baselines.haesaert import effective_values
-from repro.core.abstraction import Abstraction, UniformGrid, abstraction_from_config, input_points
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
 from repro.core.models import Box, Game
 from repro.core.synthesis import synthesize
+from repro.framework.build import abstraction_from_config
 from repro.framework.testing import paper_case, paper_config
 from repro.spec.automata import Spec
 

@@ -17,9 +17,9 @@ from repro.core.reduction import (
     identity_reduction,
     reduce_game,
     reduced_noise,
-    reduction_from_config,
 )
 from repro.errors import ConfigError, RelationError
+from repro.framework.build import game_from_config, reduction_from_config
 
 CONF = Path(__file__).resolve().parents[1] / "src" / "repro" / "conf"
 
@@ -30,13 +30,13 @@ def load(kind: str, name: str) -> dict:
 
 @pytest.fixture(scope="module")
 def running():
-    game = Game.from_config(load("model", "running_example"))
+    game = game_from_config(load("model", "running_example"))
     return game, reduction_from_config(game, load("reduction", "running_example"))
 
 
 @pytest.fixture(scope="module")
 def comparison():
-    game = Game.from_config(load("model", "comparison"))
+    game = game_from_config(load("model", "comparison"))
     return game, reduction_from_config(game, load("reduction", "comparison"))
 
 

@@ -12,6 +12,7 @@ from scipy.stats import chi2
 from repro.core.models import Box, Game
 from repro.core.reduction import identity_reduction, reduce_game, reduced_noise
 from repro.errors import RelationError
+from repro.framework.build import relation_from_config
 from repro.framework.testing import paper_case
 from repro.relation import (
     CHI2_READINGS,
@@ -24,7 +25,6 @@ from repro.relation import (
     find_relation,
     gamma_terms,
     input_constraint_alphas,
-    relation_from_config,
     remove_redundant,
     verify_relation,
 )

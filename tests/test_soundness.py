@@ -22,6 +22,7 @@ from repro.core.reduction import identity_reduction, reduce_game
 from repro.core.synthesis import synthesize
 from repro.core.validation import monte_carlo
 from repro.errors import ConfigError, DimensionError, RelationError
+from repro.framework.build import relation_from_config
 from repro.framework.config import compose_experiment
 from repro.framework.stages import build_setup, empirical_record
 from repro.framework.tracking import metrics_of
@@ -29,7 +30,6 @@ from repro.relation import (
     Relation,
     chi2_radius,
     covering_radius,
-    relation_from_config,
     repair_relation,
     verify_relation,
 )

@@ -50,7 +50,7 @@ def test_the_tour_in_three_lines_and_back_to_yaml(tmp_path):
 
 
 def test_the_lane_keeping_example_in_three_lines_equals_its_yaml():
-    game = repro.Game.from_config(yaml.safe_load((EXAMPLES / "model" / "double_integrator.yaml").read_text()))
+    game = repro.game_from_config(yaml.safe_load((EXAMPLES / "model" / "double_integrator.yaml").read_text()))
     spec = spec_from_config(yaml.safe_load((EXAMPLES / "spec" / "stay_in_lane.yaml").read_text()), output_dim=game.q)
     ab = yaml.safe_load((EXAMPLES / "abstraction" / "double_integrator.yaml").read_text())
     problem = repro.Problem(game, spec, grid=dict(region=ab["region"], eta=ab["eta"]),

@@ -22,8 +22,9 @@ from scipy.stats import chi2
 
 from repro.core.models import Box, Game
 from repro.core.reduction import reduce_game, reduced_noise
+from repro.framework.build import relation_from_config
 from repro.framework.testing import paper_case
-from repro.relation import Relation, epsilon_grid, find_relation, gamma_terms, relation_from_config, verify_relation
+from repro.relation import Relation, epsilon_grid, find_relation, gamma_terms, verify_relation
 
 ABS_KEYS = ("eta", "u_prime_points", "w_hat_points", "x_hat_points", "M_tilde", "eps_tilde")
 QUAD_PUBLISHED = dict(M=[[1.7699, 0.5494], [0.5494, 0.3920]], K=[[-0.4294, -0.2773]], L=None,

@@ -22,11 +22,12 @@ from repro.core.abstraction import Abstraction
 from repro.core.models import Game
 from repro.core.validation import MonteCarloResult
 from repro.errors import ReproError
+from repro.framework.build import game_from_config, spec_from_config
 from repro.relation import Relation, find_relation, verify_relation
 from repro.spec.automata import Spec
 
 __all__ = ["__version__", "Abstraction", "Game", "MonteCarloResult", "Problem", "ReproError", "Relation", "RunResult",
-           "Solution", "Spec", "find_relation", "run", "verify_relation"]
+           "Solution", "Spec", "find_relation", "game_from_config", "run", "spec_from_config", "verify_relation"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -78,6 +79,13 @@ MOVED_MODULES: dict[str, str] = {
 }
 
 
+#: The config parsers that left the mathematics for the build step (:mod:`repro.framework.build`), for one
+#: release under their old names (``repro.abstraction.abstraction_from_config`` …; ``Game.from_config``).
+MOVED_NAMES: dict[str, str] = {name: "repro.framework.build" for name in (
+    "abstraction_from_config", "abstraction_inputs", "reduction_from_config", "relation_from_config",
+    "input_restriction", "initial_points")}
+
+
 class _MovedModule(_types.ModuleType):
     """Stand-in for a module under its old top-level name: every attribute is read from the new module."""
 
@@ -86,7 +94,10 @@ class _MovedModule(_types.ModuleType):
         self.__dict__["_target"] = target
 
     def __getattr__(self, attr: str):
-        return getattr(_importlib.import_module(self.__dict__["_target"]), attr)
+        module = _importlib.import_module(self.__dict__["_target"])
+        if not hasattr(module, attr) and attr in MOVED_NAMES:
+            return getattr(_importlib.import_module(MOVED_NAMES[attr]), attr)
+        return getattr(module, attr)
 
     def __dir__(self) -> list[str]:
         return dir(_importlib.import_module(self.__dict__["_target"]))
@@ -113,3 +124,24 @@ class _MovedModuleFinder(_importlib_abc.MetaPathFinder, _importlib_abc.Loader):
 
 if not any(isinstance(f, _MovedModuleFinder) for f in _sys.meta_path):
     _sys.meta_path.append(_MovedModuleFinder())
+
+
+def _moved_classmethod(new, old: str):
+    """``Game.from_config`` and ``Box.from_config`` for one release: the parser of the build step, with a warning."""
+    def shim(cls, *args, **kwargs):
+        _warnings.warn(f"{old} moved to repro.framework.build.{new.__name__} (repro.{new.__name__} for a model); "
+                       "the old name goes in the next release", FutureWarning, stacklevel=2)
+        return new(*args, **kwargs)
+    shim.__doc__ = f"Deprecated: :func:`repro.framework.build.{new.__name__}`."
+    return classmethod(shim)
+
+
+def _install_moved_classmethods() -> None:
+    from repro.core.models import Box
+    from repro.framework.build import box_from_config
+
+    Game.from_config = _moved_classmethod(game_from_config, "Game.from_config")
+    Box.from_config = _moved_classmethod(box_from_config, "Box.from_config")
+
+
+_install_moved_classmethods()

@@ -20,12 +20,14 @@ mark the run KILLED and exit with 128 + the signal number.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import sys
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Any
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -159,18 +161,27 @@ def _skip_precheck(args) -> bool:
                 or args.experimental_rerun or args.config_path or args.config_name or args.package)
 
 
-def precheck(argv: list[str]) -> None:
-    """Compose the config of a single run and validate it; exit 2 on a user error.
+#: The pre-check's validated config of a single run, with the plain config it was validated from
+#: (:func:`precheck`); the run uses it when Hydra composes the same config (:func:`validated_run`).
+_PRECHECKED: tuple[dict, Any] | None = None
 
-    A sweep (``-m``) only has its sweep directory checked here; its jobs are
-    validated one by one (a refused job does not stop the others).
+
+def precheck(argv: list[str]) -> None:
+    """Compose the config of a single run and validate it once; exit 2 on a user error.
+
+    The validated :class:`~repro.framework.build.RunConfig` is kept for the run itself
+    (:func:`validated_run`), so that a single run is validated once.  A sweep (``-m``) only has
+    its sweep directory checked here; its jobs are validated one by one (a refused job does
+    not stop the others).
     """
+    global _PRECHECKED
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     from repro.core.validation import check_executor
-    from repro.framework.config import validate
+    from repro.framework.build import run_config
+    from repro.framework.config import plain_without_hydra
     from repro.framework.configguard import hydra_args
 
     args = hydra_args(argv)
@@ -183,10 +194,10 @@ def precheck(argv: list[str]) -> None:
             _check_sweep_dir(overrides, search)
             return
         cfg = _compose(overrides, search)
-        with warnings.catch_warnings():            # the run itself warns of deprecated keys, once
-            warnings.simplefilter("ignore", FutureWarning)
-            validate(cfg)
-        check_executor(cfg.get("executor"))
+        plain = plain_without_hydra(cfg)
+        run = run_config(copy.deepcopy(plain))
+        check_executor(run.executor)
+        _PRECHECKED = (plain, run)
         run_dir = _resolved_or_none(cfg, "hydra.run.dir")
         if run_dir is not None:
             check_output_dir(run_dir, "hydra.run.dir")
@@ -298,6 +309,14 @@ def _container(cfg: DictConfig) -> tuple[dict, ReproError | None]:
         return OmegaConf.to_container(cfg, resolve=False), hydra_error(exc)
 
 
+def validated_run(plain: dict) -> Any:
+    """The pre-check's :class:`~repro.framework.build.RunConfig` when Hydra composed the same config
+    (the run then is not validated again), else ``plain`` (validated by the runner)."""
+    if _PRECHECKED is not None and _PRECHECKED[0] == plain:
+        return _PRECHECKED[1]
+    return plain
+
+
 def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
     """Validate and run one composed experiment inside its MLflow run; returns its results."""
     from repro.framework.tracking import Tracker, finish_sweep_parent
@@ -310,7 +329,7 @@ def run_tracked(cfg: DictConfig, out: Path, sweep: Path | None) -> dict:
                 _report_line({"parent_run": tracker.parent_run_id, "uri": tracker.uri})
             if problem is not None:
                 raise problem
-            results = run_experiment(plain, out)      # validates (a refusal ends the run FAILED)
+            results = run_experiment(validated_run(plain), out)  # validated (a refusal ends the run FAILED)
             tracker.log_results(results)
     finally:
         if sweep is not None:

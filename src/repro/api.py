@@ -175,10 +175,15 @@ class Problem:
     delta: float = RelationSchema.delta
     eps_range: Sequence[float] = (0.01, 1.0)
     _setup: Any = field(default=None, repr=False)
+    _run: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
+        from repro.framework.build import run_config
+
         for name, kind in (("game", Game), ("spec", Spec), ("reduction", (Reduction, type(None)))):
             _expect(name, getattr(self, name), kind)
+        if self._run is None:          # the settings read once, through the command line's schemas
+            self._run = run_config(dict(self.settings or {}))
         if self.reduction is None:
             self.reduction = identity_reduction(self.game)
         self._config: dict[str, Any] = {}
@@ -194,8 +199,8 @@ class Problem:
     def _build_missing(self) -> None:
         """The abstraction (from ``grid``, ``inputs``, ``disturbances``) and the relation (Algorithm 1),
         through the same config parsers and checks as the command line."""
-        from repro.core.abstraction import abstraction_from_config
-        from repro.framework.stages import build_relation, check_before_work, input_restriction
+        from repro.framework.build import Built, abstraction_inputs, budget_from_config, input_restriction
+        from repro.framework.stages import build_relation, check_before_work
 
         if self.abstraction is None:
             self._config["abstraction"] = _abstraction_block(self.game, self.reduction, self.grid, self.inputs,
@@ -203,24 +208,26 @@ class Problem:
         elif self.grid is not None or self.inputs is not None or self.disturbances is not None:
             raise ConfigError("give either an abstraction or grid/inputs/disturbances, not both", key="abstraction",
                               fix="drop abstraction= or the grid keywords")
-        cfg = {"abstraction": self._config.get("abstraction"), "relation": {}}
-        u_prime = None if self.abstraction is not None else input_restriction(cfg, self.reduction.game_r)
-        candidate = self.abstraction or abstraction_from_config(self.reduction.game_r, cfg["abstraction"], u_prime)
+        block = self._config.get("abstraction")
+        u_prime = inputs = None
+        if self.abstraction is None:
+            u_prime = input_restriction(block, self.reduction.game_r)
+            inputs = abstraction_inputs(self.reduction.game_r, block, u_prime)
         if self.relation is None:
             lo, hi = (float(v) for v in self.eps_range)
             rel_cfg = {"source": "sdp", "delta": float(self.delta), "eps_range": [lo, hi],
                        **dict(self.settings.get("relation") or {})}
             rel_cfg.pop("M", None)
-            if self.abstraction is None:          # sizes and budgets before any heavy work
-                check_before_work({**self.settings, "abstraction": cfg["abstraction"]}, self.game, self.reduction,
-                                  self.spec, u_prime)
-            self.relation = build_relation(rel_cfg, self.game, self.reduction, candidate, u_prime=u_prime)
+            if inputs is not None:          # sizes and budgets before any heavy work
+                check_before_work(Built(self._run, self.game, self.reduction, self.spec, u_prime, inputs,
+                                        budget_from_config(self._run.resources), None, None))
+            self.relation = build_relation(rel_cfg, self.game, self.reduction, inputs or self.abstraction,
+                                           u_prime=u_prime)
             self._config["relation"] = rel_cfg
             if self.relation.R_r is not None:
                 self.reduction = self.reduction.with_R_r(self.relation.R_r)
-                if self.abstraction is None:
-                    candidate = abstraction_from_config(self.reduction.game_r, cfg["abstraction"], u_prime)
-        self.abstraction = candidate
+        if self.abstraction is None:
+            self.abstraction = inputs.build(self.reduction.game_r)     # on the relation's R̂_r (eq. (4.17))
 
     def _check_types(self) -> None:
         for name, kind in (("game", Game), ("spec", Spec), ("abstraction", Abstraction), ("relation", Relation),
@@ -339,19 +346,19 @@ class Problem:
         ReproError
             For a bad config (exit 2 on the command line), before any heavy work.
         """
-        from repro.framework.config import compose_experiment
-        from repro.framework.stages import build_setup, initial_points
+        from repro.framework.build import compose_run, initial_points
+        from repro.framework.stages import build_setup
 
-        cfg = compose_experiment(name, list(overrides))
-        cache = dict(cfg.get("cache") or {})                # the relation stage caches too: not in the cwd
-        cache["dir"] = str(cache_dir) if cache_dir is not None else (cache.get("dir") or str(user_cache_dir()))
-        cfg["cache"] = cache
-        setup = build_setup(cfg)
-        x0, x0_hat = initial_points(cfg.get("initial") or {})
+        run = compose_run(name, overrides)
+        # the relation stage caches too: not in the cwd
+        where = str(cache_dir) if cache_dir is not None else (run.cache.dir or str(user_cache_dir()))
+        run = run.with_groups(cache={"dir": where})
+        setup = build_setup(run)
+        x0, x0_hat = initial_points(run.initial)
         return cls(game=setup.game, spec=setup.spec, abstraction=setup.abstraction, relation=setup.relation,
-                   reduction=setup.reduction, x0=x0, x0_hat=x0_hat, settings=cfg,
+                   reduction=setup.reduction, x0=x0, x0_hat=x0_hat, settings=dict(run.plain),
                    cache_dir=None if cache_dir is None else Path(cache_dir), repair=setup.repair,
-                   allow_unverified=bool(cfg["relation"].get("allow_unverified", RelationSchema.allow_unverified)), _setup=setup)
+                   allow_unverified=bool(run.relation.allow_unverified), _setup=setup, _run=run)
 
     # ------------------------------------------------------------------ solving
     @property
@@ -377,7 +384,7 @@ class Problem:
         syn = dict(self.settings.get("synthesis") or {})
         if operator is not None:
             syn["operator"] = operator
-        check_abstraction_memory(self.abstraction, self.spec, self.settings, with_monte_carlo=False)
+        check_abstraction_memory(self.abstraction, self.spec, self._run, with_monte_carlo=False)
         hits: dict[str, bool] = {}
         setup = self._current()
         cert = synthesis_stage(setup, syn, self._cache_cfg(), hits)
@@ -489,8 +496,9 @@ class Solution:
         guarantee at that start (``guarantee``) and ``contradicts_guarantee``, set (and warned
         about) exactly as the command line's ``empirical.contradicts_guarantee``.
         """
-        from repro.core.resources import Budget, check_monte_carlo
+        from repro.core.resources import check_monte_carlo
         from repro.core.validation import ALL_ADVERSARIES, monte_carlo, strongest_adversary, whole_number
+        from repro.framework.build import budget_from_config
         from repro.framework.stages import empirical_record, monte_carlo_options
 
         n_runs = whole_number("validation.n_runs", n_runs, 1, "n_runs")
@@ -501,9 +509,9 @@ class Solution:
         if x0 is None:
             raise ConfigError("simulate needs x0", key="initial.x0", fix="give simulate(x0=[...])")
         _expect_point("x0", x0)
-        check_monte_carlo(int(n_runs), p.spec.horizon, Budget.from_config(p.settings.get("resources")))
+        check_monte_carlo(int(n_runs), p.spec.horizon, budget_from_config(p._run.resources))
         init = self._initial(x0, x0_hat)
-        opts = monte_carlo_options(p.settings)
+        opts = monte_carlo_options(p._run)
         opts.update(n_runs=int(n_runs), adversary=adversary, seed=int(seed), latency_steps=0)
         if executor is not None:
             opts["executor"] = str(executor)
@@ -559,16 +567,16 @@ def run(name: str, overrides: Sequence[str] = (), *, out_dir: str | Path | None 
     ``out_dir`` (default: ``outputs/<name>/<time>`` like the command line) and is tracked in
     MLflow as configured.  ``run(...).results`` is the content of results.json.
     """
-    from repro.framework.config import compose_experiment
+    from repro.framework.build import compose_run
     from repro.framework.tracking import Tracker
     from repro.tasks.runner import run as run_experiment
 
-    cfg = compose_experiment(name, list(overrides))
+    cfg = compose_run(name, overrides)
     if out_dir is None:
         stamp = _dt.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-        out_dir = Path("outputs") / str(cfg.get("name") or name) / stamp
+        out_dir = Path("outputs") / str(cfg.plain.get("name") or name) / stamp
     out = Path(out_dir)
-    with Tracker(cfg, out) as tracker:
+    with Tracker(cfg.plain, out) as tracker:
         results = run_experiment(cfg, out)
         tracker.log_results(results)
     return RunResult(results, out)

@@ -35,7 +35,6 @@ import numba
 import numpy as np
 from scipy.special import ndtr, ndtri
 
-from repro.base.schemas import AbstractionSchema, check_keys
 from repro.core.models import NONLINEARITIES, Box, Game, frozen
 from repro.errors import DimensionError, GridError, NoiseError
 
@@ -1545,43 +1544,7 @@ class Abstraction:
         return self.n_states ** 2 * self.u_hat.shape[0] * self.w_hat.shape[0]
 
 
-def abstraction_from_config(game: Game, cfg: Mapping, u_prime: Box | None = None) -> Abstraction:
-    """Build an :class:`Abstraction` from an ``abstraction`` config block.
-
-    Keys: ``region {lo, hi}``, ``eta``, ``u {lo, hi, eta}``, ``w {lo, hi, eta}``.
-    ``u`` and ``w`` default to the game's boxes.  ``u_prime`` restricts Û to Û′.
-    """
-    grid, u_hat, w_hat, u_all = abstraction_inputs(game, cfg, u_prime)
-    tol = cfg.get("truncation_tolerance")
-    return Abstraction(game=game, grid=grid, u_hat=u_hat, w_hat=w_hat, u_hat_all=u_all,
-                       truncation_tolerance=DROPPED_MASS_TOLERANCE if tol is None else float(tol))
-
-
 def band_widths(game: Game, grid: UniformGrid,
                 tolerance: float = DROPPED_MASS_TOLERANCE) -> tuple[int, ...]:
     """Cells per band along each axis (:func:`band_truncation`), without building the kernel."""
     return tuple(int(w) for w in band_truncation(grid, independent_noise_sigma(game.R), tolerance).width)
-
-
-def abstraction_inputs(game: Game, cfg: Mapping, u_prime: Box | None = None
-                       ) -> tuple[UniformGrid, np.ndarray, np.ndarray, np.ndarray]:
-    """The grid, Û′, Ŵ and Û of an ``abstraction`` block: cheap, nothing of size |X̂| is allocated."""
-    check_keys(AbstractionSchema, cfg, "abstraction")
-    if cfg.get("region") is None or cfg.get("eta") is None:
-        raise GridError("the abstraction needs a region {lo, hi} and cell sizes eta", key="abstraction",
-                        fix="give abstraction.region and abstraction.eta")
-    region = Box.from_config(cfg["region"], "abstraction.region", dim=game.s)
-    grid = UniformGrid(region, grid_steps(cfg["eta"], game.s, "abstraction.eta"), key="abstraction")
-    u_cfg = cfg.get("u") or {}
-    u_box = Box.from_config(u_cfg, "abstraction.u", dim=game.m) if "lo" in u_cfg else game.U
-    u_all = input_points(u_box, None if u_box.is_point else grid_steps(u_cfg.get("eta"), game.m, "abstraction.u.eta"),
-                         "abstraction.u")
-    w_cfg = cfg.get("w") or {}
-    w_box = Box.from_config(w_cfg, "abstraction.w", dim=game.p) if "lo" in w_cfg else game.W
-    w_hat = input_points(w_box, None if w_box.is_point else grid_steps(w_cfg.get("eta"), game.p, "abstraction.w.eta"),
-                         "abstraction.w")
-    u_hat = u_all if u_prime is None else u_all[u_prime.contains(u_all, tol=1e-12)]
-    if u_hat.shape[0] == 0:
-        raise GridError("the restriction Û′ of the relation keeps none of the inputs Û",
-                        key="abstraction.u_prime", fix="widen abstraction.u_prime or refine abstraction.u.eta")
-    return grid, u_hat, w_hat, u_all

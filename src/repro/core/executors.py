@@ -13,7 +13,7 @@ from __future__ import annotations
 import re
 import socket
 import struct
-from typing import Any, Mapping
+from typing import Any
 
 from repro.base.environment import seconds
 from repro.base.schemas import ExecutorSchema
@@ -153,13 +153,13 @@ def _int_or_none(value: Any, key: str, minimum: int | None = None) -> None:
                           fix=f"give {key} a whole number ≥ {minimum}")
 
 
-def check_executor(cfg_executor: Mapping | None, connect: bool = True) -> None:
+def check_executor(ex: ExecutorSchema, connect: bool = True) -> None:
     """Check the ``executor`` group before any work (backend, workers, Dask address).
 
     Parameters
     ----------
-    cfg_executor
-        The ``executor`` group (``backend``, ``n_jobs``, ``address``, ``n_workers``), or None.
+    ex
+        The ``executor`` group (``backend``, ``n_jobs``, ``address``, ``n_workers``).
     connect
         Also check that a Dask scheduler answers at ``executor.address``
         (:func:`probe_scheduler`, at most :func:`dask_timeout` seconds).
@@ -170,17 +170,15 @@ def check_executor(cfg_executor: Mapping | None, connect: bool = True) -> None:
         Naming ``executor.backend``, ``executor.n_jobs``, ``executor.n_workers`` or
         ``executor.address``.
     """
-    if not cfg_executor:
-        return
-    backend = str(cfg_executor.get("backend", ExecutorSchema.backend)).lower()
+    backend = str(ex.backend).lower()
     if backend not in BACKENDS:
         raise ConfigError(f"unknown executor {backend!r}", key="executor.backend",
                           fix=f"use one of {list(BACKENDS)}")
-    _int_or_none(cfg_executor.get("n_jobs"), "executor.n_jobs")
+    _int_or_none(ex.n_jobs, "executor.n_jobs")
     if backend != "dask":
         return
-    _int_or_none(cfg_executor.get("n_workers", ExecutorSchema.n_workers), "executor.n_workers", minimum=1)
-    address = cfg_executor.get("address")
+    _int_or_none(ex.n_workers, "executor.n_workers", minimum=1)
+    address = ex.address
     if address is None or str(address).strip() == "":
         return
     parse_dask_address(address)

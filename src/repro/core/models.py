@@ -13,12 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from fractions import Fraction
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable
 
 import numpy as np
 
-from repro.base.schemas import ModelSchema, check_keys
-from repro.errors import ConfigError, DimensionError, ReproError
+from repro.errors import ConfigError, DimensionError
 
 @dataclass(frozen=True)
 class Nonlinearity:
@@ -108,22 +107,6 @@ class Box:
         grids = np.meshgrid(*[np.unique([a, b]) for a, b in zip(self.lo, self.hi)],
                             indexing="ij")
         return np.stack([g.ravel() for g in grids], axis=-1)
-
-    @classmethod
-    def from_config(cls, cfg: Mapping, key: str = "box", dim: int | None = None) -> "Box":
-        """Build from a mapping with ``lo`` and ``hi`` (of ``dim`` entries each, when given)."""
-        try:
-            lo, hi = np.asarray(cfg["lo"], dtype=float), np.asarray(cfg["hi"], dtype=float)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"a box needs 'lo' and 'hi' lists of numbers, got {cfg!r}", key=key,
-                              fix="write e.g. {lo: [-1.0], hi: [1.0]}") from exc
-        if dim is not None and (np.atleast_1d(lo).shape != (dim,) or np.atleast_1d(hi).shape != (dim,)):
-            raise DimensionError(f"the box has corners of {np.atleast_1d(lo).size} and {np.atleast_1d(hi).size} "
-                                 f"entries, expected {dim}", key=key, fix=f"give lo and hi with {dim} entries each")
-        try:
-            return cls(lo, hi)
-        except ReproError as err:
-            raise type(err)(err.message, key=key, fix=err.fix) from None
 
 
 #: The largest magnitude of a model matrix entry: products and Gram matrices of entries beyond it
@@ -390,51 +373,3 @@ class Game:
             err2 = sum((Fraction(float(yr[k])) - sum(C[k][j] * rq[j] for j in cols)) ** 2 for k in range(self.q))
             worst = max(worst, err2)
         return _sqrt_above(worst)
-
-    @classmethod
-    def from_config(cls, cfg: Mapping) -> "Game":
-        """Build a game from a ``model`` config mapping (matrices as nested lists, checked strictly).
-
-        Examples
-        --------
-        >>> from repro.core.models import Game
-        >>> g = Game.from_config({"A": [[0.5]], "B": [[1.0]], "C": [[1.0]], "R": [[0.1]], "c": [0.2],
-        ...                       "U": {"lo": [-1.0], "hi": [1.0]}})
-        >>> g.c, g.is_affine
-        (array([0.2]), True)
-        >>> Game.from_config({"A": [[0.5]], "B": [[1.0], [2.0]], "C": [[1.0]], "R": [[0.1]],
-        ...                   "U": {"lo": [-1.0], "hi": [1.0]}})
-        Traceback (most recent call last):
-        ...
-        repro.errors.DimensionError: [model.B] B has shape (2, 1), expected (1, *) Fix: check the dimensions of the model matrices
-        """
-        check_keys(ModelSchema, cfg, "model")
-        if cfg.get("A") is None:
-            raise ConfigError("the model has no matrix A", key="model.A", fix="give model.A (s × s)")
-        for name in ("B", "C", "R", "U"):
-            if cfg.get(name) is None:
-                raise ConfigError(f"the model has no {name}", key=f"model.{name}", fix=f"give model.{name}")
-        A = config_matrix(cfg["A"], "A")
-        s = A.shape[0]
-        if A.shape != (s, s):
-            raise DimensionError(f"A must be square, got shape {A.shape}", key="model.A",
-                                 fix="give model.A as s rows of s numbers")
-        B = config_matrix(cfg["B"], "B", rows=s)
-        D = config_matrix(cfg["D"], "D", rows=s) if cfg.get("D") is not None else np.zeros((s, 1))
-        E = config_matrix(cfg["E"], "E", rows=s, cols=1) if cfg.get("E") is not None else np.zeros((s, 1))
-        F = config_matrix(cfg["F"], "F", rows=1, cols=s) if cfg.get("F") is not None else np.zeros((1, s))
-        R = config_matrix(cfg["R"], "R", rows=s)
-        C = config_matrix(cfg["C"], "C", cols=s)
-        U = Box.from_config(cfg["U"], "model.U")
-        W_cfg = cfg.get("W")
-        W = Box.from_config(W_cfg, "model.W") if W_cfg is not None else Box(np.zeros(D.shape[1]), np.zeros(D.shape[1]))
-        c = config_matrix(cfg["c"], "c", rows=s, cols=1).ravel() if cfg.get("c") is not None else None
-        bounds = cfg.get("slope_bounds")
-        if bounds is not None and (isinstance(bounds, (str, bytes)) or not isinstance(bounds, Sequence)
-                                   or len(bounds) != 2):
-            raise ConfigError(f"slope_bounds {bounds!r} is not a pair [b_lo, b_hi]", key="model.slope_bounds",
-                              fix="give model.slope_bounds=[b_lo,b_hi], or null for the bounds of φ")
-        return cls(A=A, B=B, C=C, D=D, E=E, F=F, R=R, U=U, W=W,
-                   nonlinearity=str(cfg.get("nonlinearity", ModelSchema.nonlinearity)),
-                   slope_bounds=None if bounds is None else tuple(bounds),
-                   name=str(cfg.get("name", ModelSchema.name)), c=c)

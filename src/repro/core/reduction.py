@@ -15,12 +15,10 @@ residual means an image condition of Remark 4.1 fails and is refused.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Mapping
 
 import numpy as np
 
-from repro.base.schemas import ReductionSchema, check_keys
-from repro.core.models import Box, Game, config_matrix, fixed_matmul, frozen
+from repro.core.models import Box, Game, fixed_matmul, frozen
 from repro.errors import ConfigError, DimensionError, RelationError
 
 #: Relative residual above which an equation of (4.6)-(4.8) counts as unsolvable.
@@ -256,28 +254,3 @@ def reduce_game(game: Game, P, *, A_r=None, B_r=None, E_r=None, D_r=None, R_r=No
 def identity_reduction(game: Game) -> Reduction:
     """The trivial reduction P = I: Â_r = A, B̂_r = B, R̂_r = R and G = Q = S = 0."""
     return reduce_game(game, np.eye(game.s))
-
-
-def reduction_from_config(game: Game, cfg: Mapping | None) -> Reduction:
-    """Build a :class:`Reduction` from a ``reduction`` config mapping.
-
-    Keys: ``P`` (None/null for the identity), optional ``A_r``, ``B_r``, ``E_r``,
-    ``D_r``, ``R_r``, ``U_r`` and ``W_r`` (boxes ``{lo, hi}``).
-    """
-    cfg = dict(cfg or {})
-    check_keys(ReductionSchema, cfg, "reduction")
-    P = cfg.get("P")
-    if P is None:
-        return identity_reduction(game)
-    P = config_matrix(P, "P", rows=game.s, key="reduction.P")
-    s_hat = P.shape[1]
-    shapes = {"A_r": (s_hat, s_hat), "B_r": (s_hat, None), "E_r": (s_hat, 1), "D_r": (s_hat, None),
-              "R_r": (s_hat, game.d), "c_r": (s_hat, 1)}
-    kwargs = {}
-    for key, (rows, cols) in shapes.items():
-        if cfg.get(key) is not None:
-            kwargs[key] = config_matrix(cfg[key], key, rows, cols, key=f"reduction.{key}")
-    for key in ("U_r", "W_r"):
-        if cfg.get(key) is not None:
-            kwargs[key] = Box.from_config(cfg[key], f"reduction.{key}")
-    return reduce_game(game, P, **kwargs)

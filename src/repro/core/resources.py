@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Mapping
 
 from repro.base.schemas import ResourcesSchema
-from repro.errors import ConfigError, ReproError
+from repro.errors import ReproError
 
 GIB = 2.0 ** 30
 
@@ -58,20 +57,6 @@ class Budget:
 
     max_memory_gib: float
     max_mc_steps: float
-
-    @classmethod
-    def from_config(cls, cfg: Mapping | None) -> "Budget":
-        """From ``resources.max_memory_gib`` (null: 70 % of available RAM) and ``resources.max_mc_steps``."""
-        cfg = dict(cfg or {})
-        mem = cfg.get("max_memory_gib")
-        steps = cfg.get("max_mc_steps", ResourcesSchema.max_mc_steps)
-        mem = MEMORY_FRACTION * available_memory_gib() if mem is None else float(mem)
-        if not mem > 0:
-            raise ConfigError(f"resources.max_memory_gib = {mem} is not positive", key="resources.max_memory_gib")
-        steps = MAX_MC_STEPS if steps is None else float(steps)
-        if not steps > 0:
-            raise ConfigError(f"resources.max_mc_steps = {steps} is not positive", key="resources.max_mc_steps")
-        return cls(mem, steps)
 
 
 @dataclass(frozen=True)

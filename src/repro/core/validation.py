@@ -34,7 +34,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.special import betaincinv
 
-from repro.base.schemas import ExecutorSchema, ValidationSchema, read
+from repro.base.schemas import ExecutorSchema, ValidationSchema
 from repro.core.controller import ADVERSARY_CODES, BlockSimulator, RefinedController
 from repro.core.executors import check_executor
 from repro.errors import ConfigError, ExecutorError, InitialStateError
@@ -79,7 +79,7 @@ def whole_number(key: str, value: Any, least: int, name: str | None = None) -> i
     return number
 
 
-def check_settings(val_cfg: Mapping, ex_cfg: Mapping, *, store_adversary: bool = True) -> None:
+def check_settings(val: ValidationSchema, ex: ExecutorSchema, *, store_adversary: bool = True) -> None:
     """The ``validation`` and ``executor`` settings, checked before any synthesis.
 
     Raises
@@ -88,7 +88,6 @@ def check_settings(val_cfg: Mapping, ex_cfg: Mapping, *, store_adversary: bool =
         Naming the key: counts that are not positive integers, an unknown adversary or
         executor, ``worst_case`` without the λ* table.
     """
-    val = read(ValidationSchema, val_cfg, "validation")
     whole_number("validation.n_runs", val.n_runs, 1)
     whole_number("validation.block_size", val.block_size, 1)
     whole_number("validation.n_samples", val.n_samples, 0)
@@ -105,7 +104,7 @@ def check_settings(val_cfg: Mapping, ex_cfg: Mapping, *, store_adversary: bool =
     if adversary == "worst_case" and not store_adversary:
         raise ConfigError("the worst_case adversary plays the synthesis' λ* table, which is not stored",
                           key="validation.adversary", fix="set synthesis.store_adversary=true or pick another adversary")
-    check_executor(ex_cfg)
+    check_executor(ex)
 
 
 #: ``validation.adversary=all``: each of :data:`STRONG_ADVERSARIES` in turn, the smallest P_e kept.

@@ -34,10 +34,11 @@ T = TypeVar("T")
 VERSION = "5"  # bump when a cached stage changes its meaning (4: rounding charge; 5: exact cell centres)
 
 
-def cache_dir(cfg: Mapping | None = None) -> Path:
-    """Where entries live."""
-    if cfg and cfg.get("dir"):
-        return Path(cfg["dir"])
+def cache_dir(cfg: CacheSchema | Mapping | None = None) -> Path:
+    """Where entries live: ``cache.dir``, else ``$REPRO_CACHE_DIR``, else ``./.cache/repro``."""
+    where = cfg.dir if isinstance(cfg, CacheSchema) else (cfg or {}).get("dir")
+    if where:
+        return Path(where)
     env = folder("REPRO_CACHE_DIR")
     return env if env is not None else Path.cwd() / ".cache" / "repro"
 
@@ -107,7 +108,7 @@ def _load(stem: Path, kind: str, key: str | None = None) -> tuple[bool, Any]:
         return False, None
 
 
-def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None = None, *,
+def cached(stage: str, key: str, compute: Callable[[], T], cfg: CacheSchema | Mapping | None = None, *,
            kind: str) -> tuple[T, bool]:
     """Return ``(value, hit)`` for a stage, computing and storing it on a miss.
 
@@ -120,11 +121,12 @@ def cached(stage: str, key: str, compute: Callable[[], T], cfg: Mapping | None =
     compute
         Called once on a miss.
     cfg
-        The ``cache`` config block (``enabled``, ``dir``); disabled → always compute.
+        The ``cache`` group (``enabled``, ``dir``; its schema or a block); disabled → always compute.
     kind
         The type the entry must hold (a name of :data:`repro.framework.io.CODECS`).
     """
-    if cfg is not None and not cfg.get("enabled", CacheSchema.enabled):
+    enabled = cfg.enabled if isinstance(cfg, CacheSchema) else (cfg or {}).get("enabled", CacheSchema.enabled)
+    if cfg is not None and not enabled:
         return compute(), False
     stem = cache_dir(cfg) / stage / key
     hit, value = _load(stem, kind, key)

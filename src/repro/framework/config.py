@@ -41,7 +41,15 @@ def register() -> None:
 
 
 def compose_experiment(name: str, overrides: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
-    """The composed, validated config of ``experiment=<name>`` as a plain dict (inside or outside Hydra)."""
+    """The composed, validated config of ``experiment=<name>`` as a plain dict (inside or outside Hydra).
+
+    :func:`repro.framework.build.compose_run` gives it as the run's typed config instead (validated once).
+    """
+    return validate(compose_unvalidated(name, overrides))
+
+
+def compose_unvalidated(name: str, overrides: list[str] | tuple[str, ...] = ()) -> Any:
+    """The composition of ``experiment=<name>`` with ``overrides`` (Hydra's DictConfig), not yet validated."""
     from hydra import compose, initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
@@ -57,7 +65,7 @@ def compose_experiment(name: str, overrides: list[str] | tuple[str, ...] = ()) -
                 cfg = compose("config", overrides=args)
     except (HydraException, OmegaConfBaseException) as exc:
         raise composition_error(exc) from None
-    return validate(cfg)
+    return cfg
 
 
 _QUOTED_KEY = (r"Could not override '([^']+)'", r"Could not append to config\. '([^']+)'",
@@ -163,6 +171,11 @@ def _without_hydra(cfg: Any) -> Any:
     except ImportError:  # pragma: no cover
         pass
     return {k: v for k, v in cfg.items() if k != "hydra"} if isinstance(cfg, Mapping) else cfg
+
+
+def plain_without_hydra(cfg: Any) -> Any:
+    """A composed config as plain containers, resolved, without Hydra's own node (what a run reads)."""
+    return _without_hydra(cfg)
 
 
 def plain_config(cfg: Any) -> Any:

@@ -21,16 +21,24 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from repro.base.schemas import ExecutorSchema, RelationSchema, SolverSchema, SynthesisSchema, ValidationSchema, read
-from repro.core.abstraction import Abstraction, abstraction_from_config, abstraction_inputs, band_widths, cells_along
+from repro.base.schemas import CacheSchema, RelationSchema, SolverSchema, SynthesisSchema
+from repro.core.abstraction import Abstraction, band_widths, cells_along
 from repro.core.models import Box, Game
-from repro.core.reduction import Reduction, reduction_from_config
+from repro.core.reduction import Reduction
 from repro.core.synthesis import SynthesisResult, synthesize
 from repro.errors import ConfigError, InitialStateError, RelationError
-from repro.framework.build import spec_from_config
+from repro.framework.build import (
+    AbstractionInputs,
+    Built,
+    RunConfig,
+    budget_from_config,
+    build_objects,
+    group,
+    relation_from_config,
+)
 from repro.framework.cache import cached, content_key
 from repro.framework.config import plain_config
-from repro.relation import Relation, relation_from_config
+from repro.relation import Relation
 from repro.relation.record import check_eps_range, check_M_tilde
 from repro.spec.automata import Spec
 
@@ -71,26 +79,6 @@ class InitialState:
     best_cell: int
     best_value: float
     related_cells: int
-
-
-def initial_points(init_cfg: Mapping) -> tuple[np.ndarray, np.ndarray | None]:
-    """``initial.x0`` and ``initial.x0_hat`` as arrays (numbers only, each blamed on its own key)."""
-    if init_cfg.get("x0") is None:
-        raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
-    fixes = {"x0": "give initial.x0 as a list of numbers, one per state",
-             "x0_hat": "give initial.x0_hat as a list of numbers, one per abstract state, or null for Π_x"}
-    out = []
-    for key in ("x0", "x0_hat"):
-        value = init_cfg.get(key)
-        if value is None:
-            out.append(None)
-            continue
-        try:
-            out.append(np.atleast_1d(np.asarray(value, dtype=float)))
-        except (TypeError, ValueError):
-            raise InitialStateError(f"initial.{key} = {value!r} is not a list of numbers",
-                                    key=f"initial.{key}", fix=fixes[key]) from None
-    return out[0], out[1]
 
 
 def project_initial(x0: np.ndarray, reduction: Reduction, relation: Relation) -> np.ndarray:
@@ -195,40 +183,39 @@ def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
         best_cell=best, best_value=float(values[best]), related_cells=int(at.related.sum()))
 
 
-def relation_verify_kwargs(cfg: Mapping, abstraction: Abstraction) -> dict[str, Any]:
-    """The arrays and settings the verifier checks a relation against (one home)."""
-    rs = read(RelationSchema, cfg, "relation")
-    M_tilde = check_M_tilde(rs.M_tilde, abstraction.w_hat.shape[1])
-    return dict(eta=abstraction.grid.eta, u_prime_points=abstraction.u_hat,
-                w_hat_points=abstraction.w_hat, x_hat_points=abstraction.centers, M_tilde=M_tilde,
+def relation_verify_kwargs(cfg: RelationSchema | Mapping, points: Abstraction | AbstractionInputs
+                           ) -> dict[str, Any]:
+    """The arrays and settings the verifier checks a relation against (one home).
+
+    ``points``: the abstraction, or its inputs before it is built (the grid, Û′ and Ŵ).
+    """
+    rs = group(RelationSchema, cfg, "relation")
+    M_tilde = check_M_tilde(rs.M_tilde, points.w_hat.shape[1])
+    return dict(eta=points.grid.eta, u_prime_points=points.u_hat,
+                w_hat_points=points.w_hat, x_hat_points=points.centers, M_tilde=M_tilde,
                 eps_tilde=None if rs.eps_tilde is None else float(rs.eps_tilde),
                 chi2_reading=str(rs.chi2_reading or RelationSchema.chi2_reading))
 
 
-def input_restriction(cfg: Mapping, game_r: Game) -> Box | None:
-    """Û′ of a run, ``abstraction.u_prime`` (None: all of Û)."""
-    up = (cfg.get("abstraction") or {}).get("u_prime")
-    return None if up is None else Box.from_config(up, "abstraction.u_prime", dim=game_r.m)
-
-
-def build_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
-                   solver: str | None = None, u_prime: Box | None = None) -> Relation:
+def build_relation(cfg: RelationSchema | Mapping, game: Game, reduction: Reduction,
+                   points: Abstraction | AbstractionInputs, solver: str | None = None,
+                   u_prime: Box | None = None) -> Relation:
     """The relation of the run: published (``M`` given, not yet verified) or found by Algorithm 1.
 
     ``solver`` is the ``solver`` group's choice; ``relation.solver`` overrides it.  Algorithm 1 uses
     ``relation.R_tilde`` as the interface's input map R̃ when it is given (default (BᵀB)⁻¹BᵀPB̂_r,
     Remark 4.3), and ``relation.R_r`` as R̂_r (``optimal``, ``reduction`` or a matrix).
     """
-    if cfg.get("M") is not None:
-        return replace(relation_from_config(cfg, game, reduction.game_r.m), u_prime=u_prime)
-    if cfg.get("eps_range") is None:
+    rs = group(RelationSchema, cfg, "relation")
+    if rs.M is not None:
+        return replace(relation_from_config(rs, game, reduction.game_r.m), u_prime=u_prime)
+    if rs.eps_range is None:
         raise ConfigError("a relation config needs either M (published) or eps_range (Algorithm 1)",
                           key="relation", fix="use relation=paper_* or relation=sdp")
     from repro.relation import find_relation
-    rs = read(RelationSchema, cfg, "relation")
     eps_range = check_eps_range(rs.eps_range)
     return find_relation(
-        game, reduction, **relation_verify_kwargs(cfg, abstraction), delta=float(rs.delta),
+        game, reduction, **relation_verify_kwargs(rs, points), delta=float(rs.delta),
         eps_range=list(eps_range), solver=str(rs.solver or solver or SolverSchema.name),
         kappa_grid=rs.kappa_grid, n_kappa=int(rs.n_kappa), n_refine=int(rs.n_refine), eps_tol=float(rs.eps_tol),
         R_r="optimal" if rs.R_r is None else rs.R_r, u_prime=u_prime,
@@ -307,7 +294,7 @@ def _verification_key(game: Game, reduction: Reduction, relation: Relation, kw: 
     return content_key("verification", game, reduction, parts, dict(kw))
 
 
-def _repaired(relation: Relation, verify, key: str, cache_cfg: Mapping | None
+def _repaired(relation: Relation, verify, key: str, cache_cfg: CacheSchema | Mapping | None
               ) -> tuple[Relation, dict[str, Any]]:
     """:func:`repro.relation.repair_relation`, cached by content; a cached result is re-verified."""
     from repro.relation import repair_relation
@@ -319,7 +306,7 @@ def _repaired(relation: Relation, verify, key: str, cache_cfg: Mapping | None
     if cache_cfg is None:
         rel = compute()
     else:
-        rel, hit = cached("repair", key, compute, dict(cache_cfg), kind="Relation")
+        rel, hit = cached("repair", key, compute, cache_cfg, kind="Relation")
         if hit:
             rel = replace(rel, verification=verify(rel))
             if not rel.verification["valid"] and (rel.search or {}).get("repair", {}).get("repaired"):
@@ -328,9 +315,9 @@ def _repaired(relation: Relation, verify, key: str, cache_cfg: Mapping | None
     return replace(rel, search=relation.search), record
 
 
-def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction,
-                      relation: Relation, require_verified: bool = True, cache_cfg: Mapping | None = None
-                      ) -> tuple[Relation, dict[str, Any] | None]:
+def verified_relation(cfg: RelationSchema | Mapping, game: Game, reduction: Reduction,
+                      points: Abstraction | AbstractionInputs, relation: Relation, require_verified: bool = True,
+                      cache_cfg: CacheSchema | Mapping | None = None) -> tuple[Relation, dict[str, Any] | None]:
     """Verify a relation at zero tolerance, every time; repair a published one that fails as printed.
 
     A ``verification`` the relation already carries is never trusted: the exact verifier runs
@@ -350,7 +337,8 @@ def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstractio
     """
     from repro.relation import verify_relation
 
-    kw = relation_verify_kwargs(cfg, abstraction)
+    rs = group(RelationSchema, cfg, "relation")
+    kw = relation_verify_kwargs(rs, points)
 
     def verify(rel: Relation) -> dict[str, Any]:
         return verify_relation(game, reduction, rel, **kw)
@@ -379,7 +367,7 @@ def verified_relation(cfg: Mapping, game: Game, reduction: Reduction, abstractio
             if closest:
                 msg += (f" (closest: M changed by {closest['t']:.3g} with ε raised to {closest['epsilon']:.4g} "
                         "still fails " + ", ".join(f"{k} ({v:.3g})" for k, v in closest["margins"].items()) + ")")
-        if not bool(cfg.get("allow_unverified", RelationSchema.allow_unverified)):
+        if not bool(rs.allow_unverified):
             raise RelationError(msg + "; no guarantee can be given", key="relation",
                                 fix="fix the relation (or use relation=sdp); relation.allow_unverified=true "
                                     "runs anyway and reports value_unverified instead of a guarantee")
@@ -440,53 +428,51 @@ class Setup:
         return bool((self.relation.verification or {}).get("valid"))
 
 
-def build_setup(cfg: Mapping, timer: Timer | None = None, require_verified: bool = True) -> Setup:
-    """The stages up to the abstraction: model, reduction, spec, relation, abstraction.
+def build_setup(cfg: RunConfig | Mapping | Built, timer: Timer | None = None, require_verified: bool = True
+                ) -> Setup:
+    """The stages up to the abstraction: the run's objects, the relation, the abstraction.
 
-    The relation is the published one (verified at zero tolerance, repaired if it fails
-    as printed) or Algorithm 1's (cached by content, verified); R̂_r follows the relation
-    (eq. (4.17)) and the abstraction is built on the reduced game with it.  Stages are
-    timed under ``model``, ``relation`` and ``abstraction``.  ``require_verified=False``: see
-    :func:`verified_relation`.
+    ``cfg`` is the run's :class:`~repro.framework.build.RunConfig` (a composed config is validated
+    into one here), or its :class:`~repro.framework.build.Built` objects.  The relation is the
+    published one (verified at zero tolerance, repaired if it fails as printed) or Algorithm 1's
+    (cached by content, verified), both checked on the grid and input points of the
+    ``abstraction`` block; R̂_r follows the relation (eq. (4.17)) and the abstraction is then
+    built once, on the reduced game with it.  Stages are timed under ``model``, ``relation`` and
+    ``abstraction``.  ``require_verified=False``: see :func:`verified_relation`.
     """
     from repro.framework.cache import fingerprint
 
     timer = timer or Timer()
     with timer.stage("model"):
-        game = Game.from_config(cfg["model"])
-        reduction = reduction_from_config(game, cfg.get("reduction"))
-        spec = spec_from_config(cfg["spec"], output_dim=game.q)
-    rel_cfg = cfg["relation"]
-    u_prime = input_restriction(cfg, reduction.game_r)
-    check_before_work(cfg, game, reduction, spec, u_prime)
+        built = cfg if isinstance(cfg, Built) else build_objects(cfg)
+    run, game, reduction, spec = built.run, built.game, built.reduction, built.spec
+    u_prime, points = built.u_prime, built.inputs
+    check_before_work(built)
     hits: dict[str, bool] = {}
     with timer.stage("relation"):
-        candidate = abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
-        if rel_cfg.get("M") is not None:
-            relation = build_relation(rel_cfg, game, reduction, candidate, u_prime=u_prime)
+        if run.relation.M is not None:
+            relation = build_relation(run.relation, game, reduction, points, u_prime=u_prime)
         else:  # Algorithm 1: cached by the content of everything it reads
-            search = {k: v for k, v in rel_cfg.items() if k not in ("allow_unverified",)}
+            search = {k: v for k, v in dict(run.plain.get("relation") or {}).items() if k != "allow_unverified"}
             key = content_key("relation", fingerprint(game), fingerprint(reduction),
-                              fingerprint(candidate.grid), candidate.u_hat, candidate.w_hat, search,
-                              cfg.get("solver"))
-            solver = (cfg.get("solver") or {}).get("name")
+                              fingerprint(points.grid), points.u_hat, points.w_hat, search,
+                              run.plain.get("solver"))
             relation, hits["relation"] = cached(
-                "relation", key, lambda: build_relation(rel_cfg, game, reduction, candidate, solver, u_prime),
-                dict(cfg.get("cache") or {}), kind="Relation")
+                "relation", key, lambda: build_relation(run.relation, game, reduction, points, run.solver.name,
+                                                        u_prime),
+                run.cache, kind="Relation")
         if relation.R_r is not None:
             reduction = reduction.with_R_r(relation.R_r)
-        relation, repair = verified_relation(rel_cfg, game, reduction, candidate, relation, require_verified,
-                                             cache_cfg=dict(cfg.get("cache") or {}))
-    warn_label_gaps(spec, candidate)
+        relation, repair = verified_relation(run.relation, game, reduction, points, relation, require_verified,
+                                             cache_cfg=run.cache)
     with timer.stage("abstraction"):
-        # R̂_r may have changed with the relation (eq. (4.17)); otherwise the candidate is it
-        abstraction = candidate if relation.R_r is None else \
-            abstraction_from_config(reduction.game_r, cfg["abstraction"], u_prime)
+        abstraction = points.build(reduction.game_r)     # on the R̂_r of the relation (eq. (4.17))
+    warn_label_gaps(spec, abstraction)
     check_problem(game, reduction, abstraction, relation)
     return Setup(game, reduction, spec, relation, abstraction, hits, repair)
 
 
-def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec, u_prime: Box | None) -> None:
+def check_before_work(built: Built) -> None:
     """Every check that needs no heavy work: Monte Carlo settings, memory and work budgets.
 
     Raises
@@ -494,21 +480,20 @@ def check_before_work(cfg: Mapping, game: Game, reduction: Reduction, spec: Spec
     ReproError
         Naming the key (``validation.*``, ``executor.*``, ``resources.*``, the sizes' keys).
     """
-    from repro.core.resources import Budget, check_memory, check_monte_carlo
+    from repro.core.resources import check_memory, check_monte_carlo
     from repro.core.validation import check_settings
 
-    val_cfg = cfg.get("validation") or {}
-    mc = bool(val_cfg.get("enabled")) and str(cfg.get("task") or "synthesis") != "game_check"
-    store = read(SynthesisSchema, cfg.get("synthesis"), "synthesis").store_adversary
+    run = built.run
+    val = run.validation
+    mc = bool(val.enabled) and run.task != "game_check"
+    store = bool(run.synthesis.store_adversary)
     if mc:
-        check_settings(val_cfg, cfg.get("executor") or {}, store_adversary=store)
-    val = read(ValidationSchema, val_cfg, "validation")
-    budget = Budget.from_config(cfg.get("resources"))
-    grid, u_hat, w_hat, _ = abstraction_inputs(reduction.game_r, cfg["abstraction"], u_prime)
-    check_memory(run_sizes(reduction.game_r, grid, u_hat, w_hat, spec, game), budget, store_adversary=store,
-                 block_size=int(val.block_size), with_monte_carlo=mc)
+        check_settings(val, run.executor, store_adversary=store)
+    pts = built.inputs
+    check_memory(run_sizes(built.reduction.game_r, pts.grid, pts.u_hat, pts.w_hat, built.spec, built.game),
+                 built.budget, store_adversary=store, block_size=int(val.block_size), with_monte_carlo=mc)
     if mc:
-        check_monte_carlo(int(val.n_runs), spec.horizon, budget)
+        check_monte_carlo(int(val.n_runs), built.spec.horizon, built.budget)
 
 
 def run_sizes(game_r: Game, grid, u_hat: np.ndarray, w_hat: np.ndarray, spec: Spec, game: Game):
@@ -523,17 +508,15 @@ def run_sizes(game_r: Game, grid, u_hat: np.ndarray, w_hat: np.ndarray, spec: Sp
                  adversary_dim=game.p)
 
 
-def check_abstraction_memory(abstraction: Abstraction, spec: Spec, cfg: Mapping, *,
+def check_abstraction_memory(abstraction: Abstraction, spec: Spec, run: RunConfig, *,
                              with_monte_carlo: bool = False, game: Game | None = None) -> None:
     """The memory check of :func:`check_before_work` for an abstraction that is already built."""
-    from repro.core.resources import Budget, check_memory
+    from repro.core.resources import check_memory
 
-    store = read(SynthesisSchema, cfg.get("synthesis"), "synthesis").store_adversary
     sizes = run_sizes(abstraction.game, abstraction.grid, abstraction.u_hat, abstraction.w_hat, spec,
                       game or abstraction.game)
-    check_memory(sizes, Budget.from_config(cfg.get("resources")), store_adversary=store,
-                 block_size=int(read(ValidationSchema, cfg.get("validation"), "validation").block_size),
-                 with_monte_carlo=with_monte_carlo)
+    check_memory(sizes, budget_from_config(run.resources), store_adversary=bool(run.synthesis.store_adversary),
+                 block_size=int(run.validation.block_size), with_monte_carlo=with_monte_carlo)
 
 
 def output_range(abstraction: Abstraction) -> tuple[np.ndarray, np.ndarray]:
@@ -594,15 +577,16 @@ def notice_compiling() -> None:
     compile_notice((abstraction, synthesis, controller, adversaries))
 
 
-def synthesis_stage(setup: Setup, syn_cfg: Mapping, cache_cfg: Mapping,
+def synthesis_stage(setup: Setup, syn_cfg: SynthesisSchema | Mapping, cache_cfg: CacheSchema | Mapping | None,
                     hits: dict[str, bool] | None = None) -> Certificate:
     """Synthesise with ``synthesis.operator`` and compute the sound certificate (cached by content)."""
     from repro.core.operators import operator_named
     from repro.framework.cache import fingerprint
 
-    op = operator_named(str(syn_cfg.get("operator", SynthesisSchema.operator)))
+    syn = group(SynthesisSchema, syn_cfg, "synthesis")
+    op = operator_named(str(syn.operator))
     notice_compiling()
-    store = bool(syn_cfg.get("store_adversary", SynthesisSchema.store_adversary))
+    store = bool(syn.store_adversary)
     ab, spec, rel = setup.abstraction, setup.spec, setup.relation
     hits = {} if hits is None else hits
     eps = label_epsilon(rel)
@@ -613,7 +597,7 @@ def synthesis_stage(setup: Setup, syn_cfg: Mapping, cache_cfg: Mapping,
 
     def run(op: str, keep: bool, policy: np.ndarray | None = None, tag: str = "synthesis") -> SynthesisResult:
         key = content_key("synthesis", *base, op, keep, policy)
-        res, hit = cached("synthesis", key, lambda: compute(op, keep, policy), dict(cache_cfg), kind="SynthesisResult")
+        res, hit = cached("synthesis", key, lambda: compute(op, keep, policy), cache_cfg, kind="SynthesisResult")
         if hit and not _answers(res, op, policy):
             warnings.warn(f"the cached synthesis {key[:12]}… does not answer this problem (operator, property, "
                           "ε, δ or shape differ); recomputed", RuntimeWarning, stacklevel=2)
@@ -658,17 +642,16 @@ def empirical_record(mc, guarantee: float | None) -> dict[str, Any]:
     return out
 
 
-def monte_carlo_options(cfg: Mapping) -> dict[str, Any]:
+def monte_carlo_options(run: RunConfig) -> dict[str, Any]:
     """The keyword arguments of :func:`repro.core.validation.monte_carlo` that the ``validation`` and
     ``executor`` groups set."""
-    val = read(ValidationSchema, cfg.get("validation"), "validation")
-    ex = read(ExecutorSchema, cfg.get("executor"), "executor")
+    val, ex = run.validation, run.executor
     return dict(n_runs=int(val.n_runs), adversary=str(val.adversary), seed=int(val.seed), executor=str(ex.backend),
                 n_jobs=ex.n_jobs, chunk_size=val.chunk_size, address=ex.address, block_size=int(val.block_size),
                 n_samples=int(val.n_samples), n_workers=int(ex.n_workers), latency_steps=int(val.latency_steps))
 
 
-def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
+def monte_carlo_validation(run: RunConfig, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,
              relation: Relation, result: SynthesisResult, init: InitialState):
     """Monte Carlo validation of the refined controller (``validation`` and ``executor`` groups).
 
@@ -679,7 +662,7 @@ def monte_carlo_validation(cfg: Mapping, game: Game, reduction: Reduction, abstr
     from repro.core.validation import ALL_ADVERSARIES, monte_carlo, strongest_adversary
 
     notice_compiling()
-    opts = monte_carlo_options(cfg)
+    opts = monte_carlo_options(run)
     if opts["adversary"] != ALL_ADVERSARIES:
         return monte_carlo(game, abstraction, spec, relation, result, reduction, init.x0, init.cell, **opts)
     return strongest_adversary(

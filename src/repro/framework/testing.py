@@ -15,11 +15,18 @@ from typing import Any
 
 import numpy as np
 
-from repro.core.abstraction import Abstraction, UniformGrid, abstraction_from_config, input_points
+from repro.core.abstraction import Abstraction, UniformGrid, input_points
 from repro.core.models import Box, Game
-from repro.core.reduction import Reduction, reduce_game, reduction_from_config
+from repro.core.reduction import Reduction, reduce_game
 from repro.errors import ConfigError
-from repro.relation import Relation, relation_from_config
+from repro.framework.build import (
+    abstraction_from_config,
+    box_from_config,
+    game_from_config,
+    reduction_from_config,
+    relation_from_config,
+)
+from repro.relation import Relation
 from repro.spec.automata import Spec
 
 
@@ -71,9 +78,9 @@ def paper_case(name: str) -> dict[str, Any]:
         raise ConfigError(f"unknown paper case {name!r}", fix=f"use one of {sorted(PAPER_CASES)}")
     cfg = paper_config(PAPER_CASES[name])
     rel = cfg["relation"]
-    game = Game.from_config(cfg["model"])
+    game = game_from_config(cfg["model"])
     red = reduction_from_config(game, cfg["reduction"])
-    u_prime = Box.from_config(cfg["abstraction"]["u_prime"], "abstraction.u_prime")
+    u_prime = box_from_config(cfg["abstraction"]["u_prime"], "abstraction.u_prime")
     ab = abstraction_from_config(red.game_r, cfg["abstraction"], u_prime)
     published = replace(relation_from_config(rel, game, red.game_r.m), u_prime=u_prime)
     return dict(game=game, reduction=red, eta=ab.grid.eta.tolist(), u_prime_points=ab.u_hat,
@@ -97,7 +104,7 @@ def paper_config(experiment: str) -> dict[str, Any]:
 # Small grids on which the tests compare every fast path with plain-loop references.
 def quadrotor_game() -> Game:
     """The quadrotor of Section 6.2, as ``conf/model/quadrotor.yaml`` configures it."""
-    return Game.from_config(paper_config("quadrotor_psi1")["model"])
+    return game_from_config(paper_config("quadrotor_psi1")["model"])
 
 
 def tiny_quadrotor(eta: float = 0.04) -> Abstraction:

@@ -16,7 +16,7 @@ The package establishes and checks relations:
 * :func:`verify_relation` — an independent check of Theorems 4.3 and 4.5 whose accept/reject
   decision is exact (rational and ball arithmetic, :mod:`repro.relation.exact`);
 * :func:`check_stabilisable` — Corollary 4.4 (PBH test);
-* :func:`relation_from_config` — published relations.
+* published relations are read from config by :func:`repro.framework.build.relation_from_config`.
 
 Why the search is a bisection on ε for each κ, and how each SDP solution becomes the
 smallest ε it supports: see the notes of :mod:`repro.relation.search`.
@@ -34,7 +34,7 @@ from repro.relation.constraints import (
 )
 from repro.relation.gamma import cell_vertices, closed_loop, gamma_terms, is_nonlinear, slope_values
 from repro.relation.noise import CHI2_READINGS, chi2_radius, covering_radius, effective_eps_tilde
-from repro.relation.record import Relation, check_relation_numbers, relation_from_config
+from repro.relation.record import Relation, check_relation_numbers
 from repro.relation.repair import REPAIR_GRID, repair_relation
 from repro.relation.sdp import SDP_STATUSES, RelationSDP, SDPResult, check_stabilisable, is_stabilisable
 from repro.relation.search import SAFETY, certify, contraction_kappas, default_kappa_grid, epsilon_grid, find_relation
@@ -44,5 +44,5 @@ __all__ = ["CHI2_READINGS", "REPAIR_GRID", "SAFETY", "SDP_STATUSES", "Relation",
            "box_halfspaces", "cell_vertices", "certify", "check_relation_numbers", "check_stabilisable",
            "chi2_radius", "closed_loop", "constraint_polytope", "contraction_kappas", "covering_radius",
            "default_kappa_grid", "effective_eps_tilde", "epsilon_grid", "find_relation", "gamma_terms", "input_constraint_alphas",
-           "input_feasible_epsilon", "interface_offsets", "is_nonlinear", "is_stabilisable", "relation_from_config",
+           "input_feasible_epsilon", "interface_offsets", "is_nonlinear", "is_stabilisable",
            "reduction_residuals", "remove_redundant", "repair_relation", "slope_values", "verify_relation"]

@@ -4,7 +4,7 @@
 
 A :class:`Relation` carries everything the synthesis and the controller need:
 M, the interface gains K and L, ε, δ, κ, R̃ and the restricted input set Û′.
-:func:`relation_from_config` reads a published one (every shape checked),
+:func:`repro.framework.build.relation_from_config` reads a published one (every shape checked),
 :func:`check_relation_numbers` refuses numbers that cannot be a relation, and
 :func:`check_M_tilde` and :func:`check_eps_range` refuse the settings of the verifier and of
 Algorithm 1 that cannot be used, before any work.
@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
-from repro.base.schemas import RelationSchema, check_keys
-from repro.core.models import Box, Game, frozen
-from repro.errors import ConfigError, DimensionError, RelationError
+from repro.core.models import Box, frozen
+from repro.errors import ConfigError, RelationError
 
 
 @dataclass(frozen=True)
@@ -185,57 +184,3 @@ def check_eps_range(eps_range: Any) -> tuple[float, float]:
         raise ConfigError(f"eps_range [{lo:g}, {hi:g}] is {what}: the search bisects ε in [lo, hi]",
                           key="relation.eps_range", fix=fix)
     return lo, hi
-
-
-def relation_from_config(cfg: Mapping, game: Game | None = None, m_hat: int | None = None) -> Relation:
-    """Build a published relation from a mapping.
-
-    Keys: ``M`` (s×s), ``K`` (m×s), ``L`` (m×s or null), ``epsilon``, ``delta``,
-    ``kappa`` (or null), ``R_tilde`` (m×m̂ or null), ``u_prime`` ``{lo, hi}``
-    (or null), ``source``; optional ``R_r``.  With ``game`` (and ``m_hat``, the
-    reduced input dimension) every shape is checked against the model; nothing is
-    reshaped silently.  :func:`check_relation_numbers` refuses impossible numbers.
-    """
-    def matrix(name: str, rows: int | None, cols: int | None) -> np.ndarray:
-        try:
-            arr = np.asarray(cfg[name], float)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"relation.{name} is not a numeric matrix: {exc}", key=f"relation.{name}",
-                              fix="give it as a nested list of numbers") from None
-        arr = arr.reshape(1, 1) if arr.ndim == 0 else (arr.reshape(1, -1) if arr.ndim == 1 and rows == 1
-                                                       else arr)
-        if arr.ndim != 2 or (rows is not None and arr.shape[0] != rows) or \
-                (cols is not None and arr.shape[1] != cols):
-            want = f"({rows if rows is not None else '*'}, {cols if cols is not None else '*'})"
-            raise DimensionError(f"relation.{name} has shape {arr.shape}, expected {want}",
-                                 key=f"relation.{name}", fix="check the relation against the model's dimensions")
-        return arr
-
-    check_keys(RelationSchema, cfg, "relation")
-    for name in ("M", "K", "epsilon"):
-        if cfg.get(name) is None:
-            raise ConfigError(f"a published relation needs {name}", key=f"relation.{name}",
-                              fix="give M, K, epsilon and delta (or use relation=sdp)")
-    s = game.s if game is not None else None
-    m = game.m if game is not None else None
-    M = matrix("M", s, s)
-    s = M.shape[0]
-    if M.shape != (s, s):
-        raise DimensionError(f"relation.M has shape {M.shape}, expected square", key="relation.M",
-                             fix="give M as an s × s matrix")
-    K = matrix("K", m, s)
-    L = None if cfg.get("L") is None else matrix("L", K.shape[0], s)
-    Rt = None if cfg.get("R_tilde") is None else matrix("R_tilde", K.shape[0], m_hat)
-    try:
-        eps = float(cfg["epsilon"])
-        delta = float(RelationSchema.delta if cfg.get("delta") is None else cfg["delta"])
-        kappa = None if cfg.get("kappa") is None else float(cfg["kappa"])
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"epsilon, delta and kappa must be numbers: {exc}", key="relation",
-                          fix="give relation.epsilon, relation.delta (and relation.kappa or null) as numbers") from None
-    check_relation_numbers(eps, delta, kappa, M)
-    up = cfg.get("u_prime")
-    R_r = None if cfg.get("R_r") is None else matrix("R_r", None, None)
-    return Relation(M=M, K=K, L=L, epsilon=eps, delta=delta, kappa=kappa,
-                    R_tilde=Rt, u_prime=None if up is None else Box.from_config(up, "relation.u_prime"),
-                    source=str(cfg.get("source", RelationSchema.source)), R_r=R_r)

@@ -29,7 +29,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from repro.base.schemas import SpecSchema, check_keys
+from repro.base.schemas import SpecSchema
 from repro.errors import SpecError
 
 _INTERVAL = re.compile(r"^\s*([\[\(])\s*([^,]+?)\s*,\s*([^,]+?)\s*([\]\)])\s*$")
@@ -519,7 +519,6 @@ class Spec:
         >>> spec.neighbourhood([[20.45, 20.0]], 0.1)[0, 0].tolist()        # Q'_ε from "ok": both
         [True, True]
         """
-        check_keys(SpecSchema, cfg, "spec")
         problem = check_problem(cfg)
         q = output_dimension(cfg, output_dim)
         if cfg.get("formula") is not None:

@@ -36,9 +36,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-from repro.base.schemas import CheckSchema
 from repro.crosscheck.game_check import check_game, require_paynt
 from repro.errors import ConfigError
+from repro.framework.build import RunConfig, run_config
 from repro.framework.io import RunOutput, json_bytes
 from repro.framework.stages import Timer, _plain, build_setup, peak_rss_gib
 
@@ -52,20 +52,19 @@ def _refuse_delta(delta: float) -> None:
             fix="run the check with relation.delta=0 (the δ = 0 operator is what it checks)")
 
 
-def game_check_record(cfg: Mapping) -> dict[str, Any]:
-    """Run the check for a composed config and return the ``game_check.json`` record."""
+def game_check_record(cfg: RunConfig | Mapping) -> dict[str, Any]:
+    """Run the check for a run and return the ``game_check.json`` record."""
     require_paynt()
-    _refuse_delta(float((cfg.get("relation") or {}).get("delta") or 0.0))
-    check_cfg = dict(cfg.get("check") or {})
-    atol = float(check_cfg.get("atol", CheckSchema.atol))
-    tolerance = float(check_cfg.get("drop_below", CheckSchema.drop_below))
+    run = run_config(cfg)
+    _refuse_delta(float(run.relation.delta or 0.0))
+    atol, tolerance = float(run.check.atol), float(run.check.drop_below)
     timer = Timer()
     # the check compares two solvers of the same operator; it certifies nothing, so the
     # relation's ε is used whether or not the relation verifies on this grid (recorded below)
-    setup = build_setup(cfg, timer=timer, require_verified=False)
+    setup = build_setup(run, timer=timer, require_verified=False)
     _refuse_delta(float(setup.relation.delta))
     check = check_game(setup.abstraction, setup.spec, setup.relation.epsilon, tolerance=tolerance)
-    record = {"experiment": str(cfg.get("name") or "custom"), "spec": setup.spec.name,
+    record = {"experiment": run.name, "spec": setup.spec.name,
               "problem": setup.spec.problem, "epsilon": float(setup.relation.epsilon),
               "delta": float(setup.relation.delta), "relation_verified": setup.verified, **check.summary(),
               "agree": check.agrees(atol), "atol": atol,
@@ -107,7 +106,7 @@ def run_game_check(cfg: Any, out_dir: Path | None) -> dict[str, Any]:
     return _check_run("game_check", game_check_record(_plain(cfg)), out_dir)
 
 
-def storm_check_record(cfg: Mapping) -> dict[str, Any]:
+def storm_check_record(cfg: RunConfig | Mapping) -> dict[str, Any]:
     """Storm's bounded reachability on the product MDP against the engine at ε = 0, δ = 0."""
     import stormpy
 
@@ -116,11 +115,10 @@ def storm_check_record(cfg: Mapping) -> dict[str, Any]:
     from repro.crosscheck.product import ProductValues
     from repro.crosscheck.storm_check import storm_run
 
-    check_cfg = dict(cfg.get("check") or {})
-    atol = float(check_cfg.get("atol", CheckSchema.atol))
-    tolerance = float(check_cfg.get("drop_below", CheckSchema.drop_below))
+    rc = run_config(cfg)
+    atol, tolerance = float(rc.check.atol), float(rc.check.drop_below)
     timer = Timer()
-    setup = build_setup(cfg, timer=timer, require_verified=False)
+    setup = build_setup(rc, timer=timer, require_verified=False)
     ab, spec = setup.abstraction, setup.spec
     if ab.w_hat.shape[0] != 1:
         raise ConfigError(f"the Storm check covers the MDP case only, the abstraction has |Ŵ| = {ab.w_hat.shape[0]}",
@@ -131,7 +129,7 @@ def storm_check_record(cfg: Mapping) -> dict[str, Any]:
     # rounding charge (Storm computes in floating point too)
     ours = synthesize(ab, spec, 0.0, 0.0, operator="paper", store_adversary=False, progress=False)
     diff = max_abs_diff(run.values, ProductValues(ours.V, ours.V_phi))
-    record = {"experiment": str(cfg.get("name") or "custom"), "spec": spec.name, "problem": spec.problem,
+    record = {"experiment": rc.name, "spec": spec.name, "problem": spec.problem,
               "epsilon": 0.0, "delta": 0.0, "solver": f"Storm (stormpy {stormpy.__version__})",
               "formula": f'{"Pmax" if spec.problem == "satisfaction" else "Pmin"}=? [F<={run.horizon} "goal"]',
               "states": run.states, "choices": run.choices, "transitions": run.transitions, "horizon": run.horizon,

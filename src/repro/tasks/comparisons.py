@@ -42,13 +42,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from repro.base.schemas import ValidationSchema, read
 from repro.baselines.grid_bound import grid_bound
 from repro.baselines.haesaert import haesaert_operator
 from repro.core.abstraction import independent_noise_sigma
 from repro.core.synthesis import synthesize
 from repro.errors import ConfigError, InitialStateError
-from repro.framework.config import compose_experiment
+from repro.framework.build import RunConfig, compose_run, initial_points, run_config
 from repro.framework.io import RunOutput, json_bytes
 from repro.framework.stages import (
     Setup,
@@ -75,9 +74,9 @@ HAESAERT_COLUMNS = ("x_tilde", "ours", "haesaert", "sound", "y0", "ours_best", "
 
 
 # --------------------------------------------------------------------------- configs
-def experiment_groups(name: str) -> dict[str, Any]:
-    """The composed config of ``experiment=<name>`` (Hydra composition, inside or outside an app)."""
-    return compose_experiment(name)
+def experiment_groups(name: str) -> RunConfig:
+    """The run config of ``experiment=<name>`` (Hydra composition, inside or outside an app; validated once)."""
+    return compose_run(name)
 
 
 def _csv_bytes(columns, rows) -> bytes:
@@ -131,11 +130,11 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
         ours − haesaert at Π_x's cell, and at the best related cells), timings, the
         relation and ``summary``.
     """
-    cfg = _plain(cfg)
+    run = run_config(_plain(cfg))
     timer = Timer()
-    cmp_cfg = cfg.get("comparison") or {}
+    cmp_cfg = run.plain.get("comparison") or {}
     with timer.stage("relation"):
-        st = build_setup(cfg)
+        st = build_setup(run)
     spec, ab, rel = st.spec, st.abstraction, st.relation
     if spec.problem != "satisfaction":
         raise ConfigError("the Haesaert comparison needs a satisfaction (co-safe) property",
@@ -193,7 +192,7 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
     min_state_gap = float((ours_S - hs.S_all).min())
 
     record: dict[str, Any] = {
-        "experiment": str(cfg.get("name") or "compare_haesaert"),
+        "experiment": run.name if run.plain.get("name") else "compare_haesaert",
         "task": "compare_haesaert",
         "spec": spec.name, "horizon": spec.horizon,
         "epsilon": float(rel.epsilon), "delta": float(rel.delta),
@@ -303,26 +302,25 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
     dict
         ``rows`` (keys :data:`GRID_BOUND_COLUMNS` plus details), timings and ``summary``.
     """
-    cfg = _plain(cfg)
+    run = run_config(_plain(cfg))
     timer = Timer()
-    cmp_cfg = cfg.get("comparison") or {}
+    cmp_cfg = run.plain.get("comparison") or {}
     props = cmp_cfg.get("properties") or {"psi1": "quadrotor_psi1", "psi2": "quadrotor_psi2",
                                           "psi3": "quadrotor_psi3"}
     controllers = set(cmp_cfg.get("controllers", ["psi1", "psi2"]) or [])
     target = float(cmp_cfg.get("target", 1.0))
     h_override = cmp_cfg.get("horizon")
-    val = read(ValidationSchema, cfg.get("validation"), "validation")
+    val = run.validation
     do_mc = bool(cmp_cfg.get("monte_carlo", True)) and bool(val.enabled)
-    mc_cfg = {"validation": cfg.get("validation") or {}, "executor": cfg.get("executor") or {}}
     adversary = str(val.adversary)
 
     rows = []
     for prop, exp_name in props.items():
-        ecfg = experiment_groups(str(exp_name))
+        erun = experiment_groups(str(exp_name))
         if h_override is not None:
-            ecfg["spec"] = {**ecfg["spec"], "horizon": int(h_override)}
+            erun = erun.with_groups(spec={"horizon": int(h_override)})
         with timer.stage(f"{prop}.setup"):
-            st = build_setup(ecfg)
+            st = build_setup(erun)
         game, spec, ab = st.game, st.spec, st.abstraction
         sigma = independent_noise_sigma(game.R)
         lengths = ab.grid.box.hi - ab.grid.box.lo
@@ -335,11 +333,11 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
                                "eta_required_2": gb.eta_required[1] if len(gb.eta_required) > 1 else math.nan,
                                "memory_gib_required": gb.memory_gib_required, **_nan_row()}
         if prop in controllers:
-            row.update(_controllers(prop, ecfg, st, gb.e, do_mc, mc_cfg, adversary, timer))
+            row.update(_controllers(prop, erun, st, gb.e, do_mc, run, adversary, timer))
         rows.append(row)
 
     record: dict[str, Any] = {
-        "experiment": str(cfg.get("name") or "compare_grid_bound"),
+        "experiment": run.name if run.plain.get("name") else "compare_grid_bound",
         "task": "compare_grid_bound",
         "eta": list(map(float, np.asarray(cmp_cfg.get("eta") or [math.nan]))),
         "target": target,
@@ -360,9 +358,10 @@ def run_compare_grid_bound(cfg: Any, out_dir: Path | None = None) -> dict[str, A
     return record
 
 
-def _controllers(prop: str, ecfg: Mapping, st: Setup, e: float, do_mc: bool, mc_cfg: Mapping,
+def _controllers(prop: str, erun: RunConfig, st: Setup, e: float, do_mc: bool, mc_run: RunConfig,
                  adversary: str, timer: Timer) -> dict[str, Any]:
-    """Our controller and the grid-based (DP) one for one property: values and Monte Carlo."""
+    """Our controller and the grid-based (DP) one for one property: values and Monte Carlo
+    (``mc_run``: the comparison's run, whose ``validation`` and ``executor`` groups drive it)."""
     game, spec, ab, rel = st.game, st.spec, st.abstraction, st.relation
     keep_adv = adversary in ("worst_case", "greedy")
     with timer.stage(f"{prop}.abstraction"):
@@ -371,11 +370,8 @@ def _controllers(prop: str, ecfg: Mapping, st: Setup, e: float, do_mc: bool, mc_
         ours = synthesize(ab, spec, label_epsilon(rel), rel.delta, store_adversary=keep_adv, progress=False)
     with timer.stage(f"{prop}.synthesis_grid"):
         dp = synthesize(ab, spec, 0.0, 0.0, operator="paper", store_adversary=keep_adv, progress=False)  # plain DP
-    init_cfg = ecfg.get("initial") or {}
-    x0 = np.asarray(init_cfg["x0"], float)
-    x0_hat = init_cfg.get("x0_hat")
-    init = initial_state(x0, None if x0_hat is None else np.asarray(x0_hat, float), game, ab,
-                         st.reduction, rel, spec, ours)
+    x0, x0_hat = initial_points(erun.initial)
+    init = initial_state(x0, x0_hat, game, ab, st.reduction, rel, spec, ours)
     p_hat = dp.guarantee(float(dp.V[init.q0_bar, init.cell]))
     out: dict[str, Any] = {
         "p_hat": p_hat, "grid_lower": max(0.0, p_hat - e), "grid_upper": min(1.0, p_hat + e),
@@ -385,9 +381,9 @@ def _controllers(prop: str, ecfg: Mapping, st: Setup, e: float, do_mc: bool, mc_
     }
     if do_mc:
         with timer.stage(f"{prop}.monte_carlo_ours"):
-            mc_ours = monte_carlo_validation(mc_cfg, game, st.reduction, ab, spec, rel, ours, init)
+            mc_ours = monte_carlo_validation(mc_run, game, st.reduction, ab, spec, rel, ours, init)
         with timer.stage(f"{prop}.monte_carlo_grid"):
-            mc_grid = monte_carlo_validation(mc_cfg, game, st.reduction, ab, spec, rel, dp, init)
+            mc_grid = monte_carlo_validation(mc_run, game, st.reduction, ab, spec, rel, dp, init)
         s_o, s_g = mc_ours.summary(), mc_grid.summary()
         out.update(p_emp_ours=s_o["p"], p_emp_grid=s_g["p"], mc_ours=s_o, mc_grid=s_g)
     return out

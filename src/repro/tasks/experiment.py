@@ -14,9 +14,9 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from repro.base.schemas import SynthesisSchema
 from repro.core.abstraction import Abstraction
 from repro.core.synthesis import SynthesisResult
+from repro.framework.build import RunConfig, build_objects, initial_points, run_config
 from repro.framework.io import RunOutput, json_bytes, npz_bytes
 from repro.framework.provenance import environment
 from repro.framework.stages import (
@@ -27,7 +27,6 @@ from repro.framework.stages import (
     build_setup,
     empirical_record,
     initial_cells,
-    initial_points,
     initial_state,
     memory_gib,
     monte_carlo_validation,
@@ -42,40 +41,38 @@ from repro.tasks.unbounded import check_against, resolve_horizon
 from repro.tasks.unbounded import summary_line as unbounded_summary_line
 
 
-def run_synthesis(cfg: Mapping, out_dir: Path | str | None = None) -> dict[str, Any]:
-    """The method on one composed config (``task: synthesis``); see :func:`repro.tasks.runner.run`."""
+def run_synthesis(cfg: RunConfig | Mapping, out_dir: Path | str | None = None) -> dict[str, Any]:
+    """The method on one run (``task: synthesis``); see :func:`repro.tasks.runner.run`."""
     timer = Timer()
-    cache_cfg = dict(cfg.get("cache") or {})
-    cfg, unbounded = resolve_horizon(cfg)          # spec.horizon: inf → the converged horizon (repro.tasks.unbounded)
-    setup = build_setup(cfg, timer=timer)
+    run, unbounded = resolve_horizon(run_config(cfg))   # spec.horizon: inf → the converged horizon
+    built = build_objects(run)
+    setup = build_setup(built, timer=timer)
     game, reduction, spec, relation, abstraction = (
         setup.game, setup.reduction, setup.spec, setup.relation, setup.abstraction)
     hits = dict(setup.cache_hits)
-    syn_cfg = cfg.get("synthesis") or {}
-    x0, x0_hat = initial_points(cfg.get("initial") or {})
+    x0, x0_hat = initial_points(run.initial)
     initial_cells(x0, x0_hat, game, abstraction, reduction, relation, spec)    # refuse before the work
     with timer.stage("synthesis"):
-        cert = synthesis_stage(setup, syn_cfg, cache_cfg, hits)
+        cert = synthesis_stage(setup, run.synthesis, run.cache, hits)
     result = cert.result
     with timer.stage("initial"):
         init = initial_state(x0, x0_hat, game, abstraction, reduction, relation, spec, cert.sound)
-    val_cfg = cfg.get("validation") or {}
     mc = None
-    if val_cfg.get("enabled"):
+    if run.validation.enabled:
         with timer.stage("validation"):
-            mc = monte_carlo_validation(cfg, game, reduction, abstraction, spec, relation, result, init)
-    results = results_record(cfg, setup, cert, init, timer)
+            mc = monte_carlo_validation(run, game, reduction, abstraction, spec, relation, result, init)
+    results = results_record(run, setup, cert, init, timer)
     results["cache_hits"] = hits
     if unbounded is not None:
         results["unbounded"] = check_against(unbounded, cert.sound.V)
-    if cfg.get("unreduced"):
-        results["memory_gib"]["dense_kernel_unreduced"] = unreduced_memory_gib(cfg["unreduced"])
-        results["sizes"]["unreduced"] = unreduced_sizes(cfg["unreduced"])
+    unreduced = run.plain.get("unreduced")
+    if unreduced:
+        results["memory_gib"]["dense_kernel_unreduced"] = unreduced_memory_gib(unreduced)
+        results["sizes"]["unreduced"] = unreduced_sizes(unreduced)
     if mc is not None:
         results["empirical"] = empirical_record(mc, results.get("guarantee"))
     if out_dir is not None:
-        write_outputs(Path(out_dir), results, abstraction, spec, result,
-                      save_policy=bool(syn_cfg.get("save_policy", SynthesisSchema.save_policy)),
+        write_outputs(Path(out_dir), results, abstraction, spec, result, save_policy=bool(run.synthesis.save_policy),
                       V_sound=None if cert.sound is result else cert.sound, mc=mc)
     return results
 
@@ -97,7 +94,7 @@ def check_task(name: str) -> Callable[[Mapping, Path | None], dict[str, Any]]:
     return run
 
 
-def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialState,
+def results_record(run: RunConfig, setup: Setup, cert: Certificate, init: InitialState,
                    timer: Timer) -> dict[str, Any]:
     """The ``results.json`` record (see the README for every key)."""
     abstraction, spec, relation = setup.abstraction, setup.spec, setup.relation
@@ -121,7 +118,7 @@ def results_record(cfg: Mapping, setup: Setup, cert: Certificate, init: InitialS
     best = sound.guarantee(init.best_value)
     projection = None if init.projection_value is None else sound.guarantee(init.projection_value)
     record: dict[str, Any] = {
-        "experiment": str(cfg.get("name") or "custom"),
+        "experiment": run.name,
         "spec": spec.name,
         "problem": spec.problem,
         "x0": init.x0.tolist(),

@@ -18,10 +18,10 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from repro.errors import ConfigError, ReproError
-from repro.framework.config import compose_experiment, validate
+from repro.framework.build import RunConfig, compose_run, run_config
 from repro.tasks.experiment import check_task, comparison_task, run_synthesis
 
-Task = Callable[[Mapping, "Path | None"], dict[str, Any]]
+Task = Callable[[RunConfig, "Path | None"], dict[str, Any]]
 
 
 def run(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
@@ -32,7 +32,8 @@ def run(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
     cfg
         The composed config (a DictConfig or plain mapping with the groups ``model``,
         ``reduction``, ``spec``, ``abstraction``, ``relation``, ``synthesis`` and the keys
-        ``name`` and ``initial``; a suite's ``experiments``).
+        ``name`` and ``initial``; a suite's ``experiments``), validated here, or the
+        :class:`~repro.framework.build.RunConfig` of one already validated (not validated again).
     out_dir
         Where ``results.json`` and ``values.npz`` go; None writes nothing.
 
@@ -41,11 +42,10 @@ def run(cfg: Any, out_dir: Path | str | None = None) -> dict[str, Any]:
     dict
         The content of ``results.json``.
     """
-    cfg = validate(cfg)
-    task = str(cfg.get("task") or "synthesis")
-    if task not in TASKS:
-        raise ConfigError(f"unknown task {task!r}", key="task", fix=f"use one of {list(TASKS)}")
-    return TASKS[task](cfg, None if out_dir is None else Path(out_dir))
+    run_cfg = run_config(cfg)
+    if run_cfg.task not in TASKS:
+        raise ConfigError(f"unknown task {run_cfg.task!r}", key="task", fix=f"use one of {list(TASKS)}")
+    return TASKS[run_cfg.task](run_cfg, None if out_dir is None else Path(out_dir))
 
 
 def suite_entry(entry: Any) -> tuple[str, str, list[str]]:
@@ -59,7 +59,7 @@ def suite_entry(entry: Any) -> tuple[str, str, list[str]]:
                       fix="give an experiment name or {name: ..., experiment: ..., overrides: [...]}")
 
 
-def run_suite(cfg: Mapping, out_dir: Path | None, *, keep_going: bool) -> dict[str, dict[str, Any]]:
+def run_suite(run_cfg: RunConfig, out_dir: Path | None, *, keep_going: bool) -> dict[str, dict[str, Any]]:
     """Each item of ``experiments`` as a nested tracked child run; the records by name.
 
     With ``keep_going`` a child refused with a :class:`~repro.errors.ReproError` is recorded
@@ -69,17 +69,17 @@ def run_suite(cfg: Mapping, out_dir: Path | None, *, keep_going: bool) -> dict[s
 
     records: dict[str, dict[str, Any]] = {}
     base = Path(out_dir) if out_dir is not None else None
+    cfg = run_cfg.plain
     for entry in cfg.get("experiments") or []:
         name, experiment, extra = suite_entry(entry)
-        sub = compose_experiment(experiment, list(cfg.get("overrides") or []) + extra)
-        sub["name"] = name
-        sub["tracking"] = dict(cfg.get("tracking") or {})
+        sub = compose_run(experiment, list(cfg.get("overrides") or []) + extra).named(name)
+        sub = sub.with_groups(tracking=dict(cfg.get("tracking") or {}))
         sub_dir = None if base is None else base / str(name)
         t0 = time.perf_counter()
         res: dict[str, Any] | None = None
         error = run_id = None
         try:
-            with Tracker(sub, sub_dir or Path.cwd(), nested=True) as tracker:
+            with Tracker(sub.plain, sub_dir or Path.cwd(), nested=True) as tracker:
                 res = run(sub, sub_dir)
                 if sub_dir is not None:
                     tracker.log_results(res)
@@ -97,10 +97,10 @@ def run_suite(cfg: Mapping, out_dir: Path | None, *, keep_going: bool) -> dict[s
     return records
 
 
-def run_paper(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
+def run_paper(run_cfg: RunConfig, out_dir: Path | None) -> dict[str, Any]:
     """``task=paper``: every experiment of the paper, each tracked as a child run, then the report."""
-    records = run_suite(cfg, out_dir, keep_going=False)
-    report_cfg = dict(cfg.get("report") or {})
+    records = run_suite(run_cfg, out_dir, keep_going=False)
+    report_cfg = dict(run_cfg.plain.get("report") or {})
     summary = [f"ran {len(records)} experiments: {', '.join(records)}"]
     if report_cfg.get("enabled", True):
         from repro.report.paper import build_report
@@ -111,12 +111,12 @@ def run_paper(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
             "metrics": {}}
 
 
-def run_benchmarks(cfg: Mapping, out_dir: Path | None) -> dict[str, Any]:
+def run_benchmarks(run_cfg: RunConfig, out_dir: Path | None) -> dict[str, Any]:
     """``task=benchmarks``: every ARCH-COMP benchmark experiment (child runs), then the comparison report."""
     t_suite = time.perf_counter()
-    records = run_suite(cfg, out_dir, keep_going=True)
+    records = run_suite(run_cfg, out_dir, keep_going=True)
     total = time.perf_counter() - t_suite
-    report_cfg = dict(cfg.get("report") or {})
+    report_cfg = dict(run_cfg.plain.get("report") or {})
     summary = [f"ran {len(records)} benchmark experiments in {total:.1f} s: {', '.join(records)}"]
     if report_cfg.get("enabled") is not False:        # the report is written unless disabled
         from repro.report.benchmarks import build_benchmarks_report

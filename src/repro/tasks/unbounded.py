@@ -39,6 +39,7 @@ from repro.base.schemas import SpecSchema
 from repro.core.abstraction import Abstraction
 from repro.core.synthesis import neighbourhood_extreme
 from repro.errors import ConfigError
+from repro.framework.build import RunConfig, run_config
 from repro.spec.automata import Spec
 
 
@@ -148,10 +149,10 @@ def interval_iteration(abstraction: Abstraction, spec: Spec, epsilon: float, del
                              converged=change <= threshold, seconds=time.perf_counter() - t0)
 
 
-def unbounded_settings(spec_cfg: Mapping) -> tuple[float, int]:
+def unbounded_settings(spec: SpecSchema) -> tuple[float, int]:
     """``spec.convergence`` and ``spec.max_horizon``, checked."""
-    threshold = float(spec_cfg.get("convergence", SpecSchema.convergence))
-    max_steps = int(spec_cfg.get("max_horizon", SpecSchema.max_horizon))
+    threshold = float(spec.convergence)
+    max_steps = int(spec.max_horizon)
     if not 0 < threshold < 1:
         raise ConfigError(f"spec.convergence = {threshold} is not in (0, 1)", key="spec.convergence",
                           fix="use a threshold such as 1e-6")
@@ -160,39 +161,36 @@ def unbounded_settings(spec_cfg: Mapping) -> tuple[float, int]:
     return threshold, max_steps
 
 
-def resolve_horizon(cfg: Mapping) -> tuple[dict, dict[str, Any] | None]:
+def resolve_horizon(cfg: RunConfig | Mapping) -> tuple[RunConfig, dict[str, Any] | None]:
     """Replace ``spec.horizon: inf`` by the horizon at which the lower iterate converged.
 
-    Returns the config to run (a copy with ``spec.horizon = m``) and the ``unbounded`` record of
+    Returns the run to do (a copy with ``spec.horizon = m``) and the ``unbounded`` record of
     ``results.json``: ``steps`` (m), ``threshold``, ``last_change``, ``converged``, ``gap_max``
     (max over cells of U_m − L_m), ``gap_at_x0`` (at x̂0's cell, when x̂0 is known before the
     synthesis: P = I or ``initial.x0_hat`` given), ``lower_at_x0``, ``upper_at_x0``, ``seconds``.
-    A config with a finite horizon is returned unchanged with None.
+    A run with a finite horizon is returned unchanged with None.
     """
     from repro.framework.stages import build_setup, label_epsilon
 
-    spec_cfg = dict(cfg.get("spec") or {})
-    if not is_unbounded(spec_cfg.get("horizon")):
-        return dict(cfg), None
-    threshold, max_steps = unbounded_settings(spec_cfg)
-    if str(spec_cfg.get("problem", SpecSchema.problem)) != "satisfaction":
-        delta = float((cfg.get("relation") or {}).get("delta") or 0.0)
+    run = run_config(cfg)
+    if not is_unbounded(run.spec.horizon):
+        return run, None
+    threshold, max_steps = unbounded_settings(run.spec)
+    if str(run.spec.problem) != "satisfaction":
+        delta = float(run.relation.delta or 0.0)
         raise ConfigError("spec.horizon: inf is supported for problem: satisfaction only"
                           + (f" (and violation with δ = {delta} > 0 can never be certified)" if delta > 0 else
                              "; the violation bound needs the iteration from above and a stationary policy, "
                              "which the controller does not play yet"),
                           key="spec.horizon", fix="use a finite horizon for safety properties")
-    probe = dict(cfg)
-    probe["spec"] = {**spec_cfg, "horizon": 1}
-    setup = build_setup(probe)
+    setup = build_setup(run.with_groups(spec={"horizon": 1}))
     it = interval_iteration(setup.abstraction, setup.spec, label_epsilon(setup.relation), setup.relation.delta,
                             threshold=threshold, max_steps=max_steps)
     record: dict[str, Any] = {"steps": it.steps, "threshold": threshold, "max_horizon": max_steps,
                               "last_change": it.last_change, "converged": it.converged,
                               "gap_max": it.gap, "seconds": round(it.seconds, 4),
                               "gap_at_x0": None, "lower_at_x0": None, "upper_at_x0": None}
-    x0_hat = (cfg.get("initial") or {}).get("x0_hat")
-    x0 = (cfg.get("initial") or {}).get("x0")
+    x0, x0_hat = run.initial.x0, run.initial.x0_hat
     point = x0_hat if x0_hat is not None else (x0 if setup.reduction.is_identity else None)
     if point is not None:
         cell = int(setup.abstraction.grid.locate(np.asarray(point, float)[None, :])[0])
@@ -202,10 +200,8 @@ def resolve_horizon(cfg: Mapping) -> tuple[dict, dict[str, Any] | None]:
             q = int(setup.spec.dfa.delta[setup.spec.dfa.initial, letter])
             record.update(lower_at_x0=float(it.lower[q, cell]), upper_at_x0=float(it.upper[q, cell]),
                           gap_at_x0=float(it.upper[q, cell] - it.lower[q, cell]))
-    out = dict(cfg)
-    out["spec"] = {**spec_cfg, "horizon": max(1, it.steps)}
     record["_lower"] = it.lower          # for the consistency check of the run; not written
-    return out, record
+    return run.with_groups(spec={"horizon": max(1, it.steps)}), record
 
 
 def check_against(record: dict[str, Any], V: np.ndarray) -> dict[str, Any]:
