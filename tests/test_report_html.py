@@ -243,3 +243,20 @@ def test_report_in_headless_chromium_fits_1280px_loads_every_image_and_table(rep
     assert classes[0] == "summary" and classes.count("facts") == 4 and classes.count("claims") >= 5
     assert {t["head"] for t in got["tables"]} >= {"summary", "claims", "soundness"}
     assert (tmp_path / "first_screen.png").stat().st_size > 10_000
+
+
+def test_a_new_report_section_is_one_function_and_one_entry(report, tmp_path, monkeypatch):
+    """The sections after the claims come from one list (repro.report.paper.SECTIONS): a function
+    added there appears in the Markdown and on the page, where its entry says."""
+    import repro.report.paper as paper
+
+    def _hello(records, out):
+        return ["## Hello section", "", f"{len(records)} records.", ""]
+
+    monkeypatch.setattr(paper, "SECTIONS", paper.SECTIONS + (paper.ReportSection("hello", _hello, "more"),))
+    _, records = report
+    paths = build_report(records, tmp_path / "reports")
+    md = paths["md"].read_text()
+    assert f"## Hello section\n\n{len(records)} records." in md
+    assert md.index("## Relations used") < md.index("## Hello section") < md.index("## Figures")
+    assert "Hello section" in parse(paths["html"].read_text()).headings

@@ -56,8 +56,8 @@ from repro.core.resources import MAX_MC_STEPS, MEMORY_FRACTION, Budget, availabl
 from repro.errors import ConfigError, DimensionError, GridError, InitialStateError, ReproError
 from repro.framework.config import compose_unvalidated, validate
 from repro.relation.record import Relation, check_relation_numbers
-from repro.spec.automata import Spec, check_problem, output_dimension
-from repro.spec.ltlf import spec_from_formula
+from repro.spec.automata import Spec
+from repro.spec.forms import translate
 
 S = TypeVar("S")
 
@@ -320,8 +320,8 @@ def reduction_from_config(game: Game, cfg: ReductionSchema | Mapping[str, Any] |
 def spec_from_config(cfg: SpecSchema | Mapping[str, Any], output_dim: int | None = None) -> Spec:
     """The property of a ``spec`` block: ``formula`` + ``atoms`` (LTLf), else an explicit DFA.
 
-    The translators are the spec layer's (:meth:`repro.spec.automata.Spec.from_config`,
-    :func:`repro.spec.ltlf.spec_from_formula`); a new form of property is a translator there.
+    The translators are the spec layer's (:data:`repro.spec.forms.SPEC_FORMS`: an LTLf formula, a
+    DFA written out); a new form of property is a translator there.
 
     Parameters
     ----------
@@ -344,9 +344,7 @@ def spec_from_config(cfg: SpecSchema | Mapping[str, Any], output_dim: int | None
         block = dict(cfg)
         block.pop("defaults", None)
         check_keys(SpecSchema, block, "spec")
-    if block.get("formula") is None:
-        return Spec.from_config(block, output_dim=output_dim)
-    return spec_from_formula(block, output_dimension(block, output_dim), check_problem(block))
+    return translate(block, output_dim)
 
 
 def input_restriction(cfg: AbstractionSchema | Mapping[str, Any] | None, game_r: Game) -> Box | None:

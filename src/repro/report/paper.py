@@ -25,8 +25,9 @@ import subprocess
 import sys
 import tempfile
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
@@ -213,7 +214,7 @@ def _heatmaps(run_dir: Path, name: str, out: Path, results: Mapping | None = Non
     return paths
 
 
-def _relations_section(records: Mapping[str, Mapping]) -> list[str]:
+def _relations_section(records: Mapping[str, Mapping], out: Path) -> list[str]:
     """The relations used, and how each published one was repaired to verify at zero tolerance."""
     rows = []
     for exp, rec in records.items():
@@ -239,7 +240,7 @@ def _relations_section(records: Mapping[str, Mapping]) -> list[str]:
             _md_table(pd.DataFrame(rows)), ""]
 
 
-def _soundness_section(records: Mapping[str, Mapping]) -> list[str]:
+def _soundness_section(records: Mapping[str, Mapping], out: Path) -> list[str]:
     """The counterexample to Assumption 5.2, with the numbers of its run."""
     rec = records.get("counterexample_assumption_5_2")
     if rec is None:
@@ -307,7 +308,7 @@ def _dfa_section(records: Mapping[str, Mapping], figs: Path,
 ARCH19_CS1BAS = [("FAUST²", "2940", "≥ 0.80"), ("StocHy", "0.43", "≥ 0.99"), ("SReachTools", "0.86–20.6", "—")]
 
 
-def _beyond_section(records: Mapping[str, Mapping]) -> list[str]:
+def _beyond_section(records: Mapping[str, Mapping], out: Path) -> list[str]:
     """Beyond the paper: the ARCH-COMP19 CS1BAS benchmark beside the published rows of its Table 10."""
     rec = records.get("arch_cs1bas")
     if rec is None:
@@ -332,7 +333,7 @@ def _beyond_section(records: Mapping[str, Mapping]) -> list[str]:
     return lines
 
 
-def _cross_checks_section(records: Mapping[str, Mapping]) -> list[str]:
+def _cross_checks_section(records: Mapping[str, Mapping], out: Path) -> list[str]:
     """Storm (MDP case) and paynt (game case) against the engine: sizes, max difference, both times."""
     rows = []
     for exp, rec in records.items():
@@ -352,7 +353,7 @@ def _cross_checks_section(records: Mapping[str, Mapping]) -> list[str]:
             "(README, \"Cross-checks\").", "", _md_table(pd.DataFrame(rows)), ""]
 
 
-def _scaling_section(out: Path) -> list[str]:
+def _scaling_section(records: Mapping[str, Mapping], out: Path) -> list[str]:
     """The engine's scaling with dimension (benchmarks/bench_scaling.py), if it has been run."""
     fig = out / "figures" / "scaling.png"
     table = out / "scaling.md"
@@ -364,6 +365,47 @@ def _scaling_section(out: Path) -> list[str]:
     if table.exists():
         lines += [table.read_text().strip(), ""]
     return lines
+
+
+def _memory_section(records: Mapping[str, Mapping], out: Path) -> list[str]:
+    """The paper's dense kernel against the band entries stored, with peak memory and synthesis time."""
+    mem = []
+    for exp, rec in records.items():
+        r = rec["results"]
+        if "memory_gib" not in r:
+            continue
+        m, s = r["memory_gib"], r["sizes"]
+        mem.append({"experiment": exp, "dense kernel (GiB, paper's count)": m["dense_kernel"],
+                    "band entries stored": s.get("kernel_band_entries"),
+                    "band memory (GiB, 8 B)": (s.get("kernel_band_entries") or 0) * 8 / 2**30,
+                    "peak RSS (GiB)": m.get("peak_rss"), "synthesis (s)": r["timings_s"].get("synthesis")})
+    if not mem:
+        return []
+    return ["## Memory: the paper's dense kernel against what we store", "", _md_table(pd.DataFrame(mem)), ""]
+
+
+@dataclass(frozen=True)
+class ReportSection:
+    """A section of the report after the claims and the guarantees.
+
+    ``build(records, out)`` returns its Markdown lines ([] when the records have nothing for it);
+    ``page`` is where the HTML page shows it (``soundness``: beside the claims; ``more``: below).
+    """
+
+    name: str
+    build: Callable[[Mapping[str, Mapping], Path], list[str]]
+    page: str
+
+
+#: The report's sections, in order: a new section is one function and one entry here.
+SECTIONS: tuple[ReportSection, ...] = (
+    ReportSection("relations", _relations_section, "soundness"),
+    ReportSection("soundness", _soundness_section, "soundness"),
+    ReportSection("beyond the paper", _beyond_section, "more"),
+    ReportSection("cross-checks", _cross_checks_section, "more"),
+    ReportSection("scaling", _scaling_section, "more"),
+    ReportSection("memory", _memory_section, "more"),
+)
 
 
 def _copy(src: Path, dst: Path) -> Path | None:
@@ -465,24 +507,11 @@ def _build_report(records: Mapping[str, Mapping], out: Path, name: str,
     if rows:
         md += [_md_table(pd.DataFrame(rows)), ""]
 
-    soundness_md = [_soundness_section(records), _relations_section(records)]
-    more_md = [_beyond_section(records), _cross_checks_section(records), _scaling_section(out)]
-    md += soundness_md[1] + soundness_md[0] + more_md[0] + more_md[1] + more_md[2]
-    mem = []
-    for exp, rec in records.items():
-        r = rec["results"]
-        if "memory_gib" not in r:
-            continue
-        m, s = r["memory_gib"], r["sizes"]
-        mem.append({"experiment": exp, "dense kernel (GiB, paper's count)": m["dense_kernel"],
-                    "band entries stored": s.get("kernel_band_entries"),
-                    "band memory (GiB, 8 B)": (s.get("kernel_band_entries") or 0) * 8 / 2**30,
-                    "peak RSS (GiB)": m.get("peak_rss"), "synthesis (s)": r["timings_s"].get("synthesis")})
-    mem_md = ["## Memory: the paper's dense kernel against what we store", ""]
-    if mem:
-        mem_md += [_md_table(pd.DataFrame(mem)), ""]
-        more_md.append(mem_md)
-    md += mem_md
+    sections = [(section, section.build(records, out)) for section in SECTIONS]
+    for _, lines in sections:
+        md += lines
+    soundness_md = [lines for section, lines in sections if section.page == "soundness"]
+    more_md = [lines for section, lines in sections if section.page == "more"]
 
     dfa_figures: dict[str, list[Figure]] = {}
     md += _dfa_section(records, figs, dfa_figures)
