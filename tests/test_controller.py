@@ -42,7 +42,7 @@ def setup_2d(U=(-5.0, 5.0), H=5, K=((-0.4, -0.3),), L=((0.2, 0.1),), reduction=N
 
 
 def test_interface_by_hand():
-    red = SimpleNamespace(P=np.eye(2), G=np.array([[0.7]]), Q=np.array([[0.25, -0.5]]))
+    red = SimpleNamespace(P=np.eye(2), G=np.array([[0.7]]), Q=np.array([[0.25, -0.5]]), g_c=np.zeros(1))
     g, ab, spec, rel, syn, c = setup_2d(reduction=red, R_tilde=np.array([[1.5]]))
     K, L = rel.K, rel.L
     x, xh, uh = np.array([0.31, -0.12]), np.array([0.25, -0.05]), np.array([0.2])

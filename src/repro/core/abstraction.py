@@ -1455,6 +1455,7 @@ class Abstraction:
         self.sigma = frozen(independent_noise_sigma(self.game.R))
         self.centers = frozen(self.grid.centers())
         self._kernel: GaussianGridKernel | None = None
+        self.kernel_seconds = 0.0          # the kernel's build time, once it is built
 
     @property
     def n_states(self) -> int:

@@ -723,7 +723,7 @@ class RefinedController:
             P, G, Q, g_c = np.eye(s), np.zeros((m, 1)), np.zeros((m, sh)), np.zeros(m)
         else:
             P, G, Q = reduction.P, reduction.G, reduction.Q
-            g_c = np.zeros(m) if getattr(reduction, "g_c", None) is None else np.ravel(reduction.g_c)
+            g_c = np.ravel(reduction.g_c)
         P = _f2(P, s, sh)
         G = _f2(G, m, 1)
         Q = _f2(Q, m, sh)

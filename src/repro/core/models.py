@@ -330,6 +330,11 @@ class Game:
         return self._phi(np.asarray(z, dtype=float))
 
     @property
+    def is_nonlinear(self) -> bool:
+        """True when the term E φ(F x) is present and φ has a non-zero slope."""
+        return bool(np.any(self.E @ self.F != 0)) and tuple(self.slope_bounds) != (0.0, 0.0)
+
+    @property
     def is_affine(self) -> bool:
         """True when the constant term c is not zero."""
         return bool(np.any(self.c != 0))

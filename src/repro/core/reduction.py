@@ -66,6 +66,8 @@ class Reduction:
     g_c: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.g_c is None:            # no affine term: the interface adds nothing
+            object.__setattr__(self, "g_c", np.zeros(np.shape(self.G)[0]))
         for name in ("P", "G", "Q", "S", "g_c"):
             value = getattr(self, name)
             if value is not None:

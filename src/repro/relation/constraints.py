@@ -31,8 +31,7 @@ def interface_offsets(game: Game, reduction, R_tilde: np.ndarray, x_hat_points,
 
 def _offset(reduction, m: int) -> np.ndarray:
     """g_c of an affine term (c = P ĉ_r − B g_c): the interface adds it (0 without c)."""
-    g_c = getattr(reduction, "g_c", None)
-    return np.zeros(m) if g_c is None else np.ravel(g_c)
+    return np.ravel(reduction.g_c)
 
 
 def constraint_polytope(game: Game, reduction, R_tilde: np.ndarray, x_hat_points,

@@ -22,8 +22,8 @@ def slope_values(game: Game) -> list[float]:
 
 
 def is_nonlinear(game: Game) -> bool:
-    """True when the term E φ(F x) is present and φ has a non-zero slope."""
-    return bool(np.any(game.E @ game.F != 0)) and tuple(game.slope_bounds) != (0.0, 0.0)
+    """True when the term E φ(F x) is present and φ has a non-zero slope (:attr:`Game.is_nonlinear`)."""
+    return game.is_nonlinear
 
 
 def closed_loop(game: Game, K: np.ndarray, L: np.ndarray | None, b: float) -> np.ndarray:

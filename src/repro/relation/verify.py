@@ -38,10 +38,6 @@ def arb_phi(name: str) -> tuple[Callable[[arb], arb], float]:
     return (lambda a: getattr(a, phi.arb)()), phi.sup
 
 
-def _is_nonlinear(game: Game) -> bool:
-    return bool(np.any(game.E @ game.F != 0)) and tuple(game.slope_bounds) != (0.0, 0.0)
-
-
 def _fast_reject(margin: float, scale: float) -> bool:
     """True when a float margin is so negative that no rounding could make the condition hold."""
     return margin < -X.FAST_REJECT * (1.0 + abs(scale))
@@ -97,7 +93,7 @@ def input_centre_bounds(game: Game, reduction, x_hat_points) -> tuple[np.ndarray
     Memoised by the content of everything it reads (it does not depend on the relation).
     """
     parts = [np.asarray(a, float) for a in (reduction.P, reduction.Q, reduction.G, game.F, x_hat_points,
-                                            np.zeros(0) if reduction.g_c is None else reduction.g_c)]
+                                            reduction.g_c)]
     key = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() + str(a.shape).encode() for a in parts)
                          + repr((game.nonlinearity, game.slope_bounds, game.m, game.s)).encode()).hexdigest()
     hit = _CENTRE_BOUNDS.get(key)
@@ -135,9 +131,9 @@ def _input_centre_bounds(game: Game, reduction, x_hat_points) -> tuple[np.ndarra
         ph_rad = _up(ph_rad + _up(a_rad * lip * (1 + 4 * U_ROUND)))
         pm, pr = _affine_rows_ball(ph_mid, G, ph_rad)
         mid, rad = _ball_add(mid, rad, pm, pr)
-    g_c = getattr(reduction, "g_c", None)
-    if g_c is not None and np.any(np.ravel(g_c) != 0):
-        mid, rad = _ball_add(mid, rad, np.ravel(g_c)[None, :], np.zeros((1, game.m)))
+    g_c = np.ravel(reduction.g_c)
+    if np.any(g_c != 0):
+        mid, rad = _ball_add(mid, rad, g_c[None, :], np.zeros((1, game.m)))
     hi = np.max(_up(mid + rad), axis=0, initial=-np.inf)
     lo = np.min(np.nextafter(mid - rad, -np.inf), axis=0, initial=np.inf)
     return np.nextafter(lo, -np.inf), _up(hi)
@@ -240,7 +236,7 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     exact["R_w_covering"] = bool(eps_t >= 0 and X.q(eps_t) * X.q(eps_t) >= radius2)
     # contraction (4.11)
     b_lo, b_hi = game.slope_bounds
-    slopes = sorted({float(b_lo), float(b_hi), 0.0}) if L is not None or _is_nonlinear(game) else [0.0]
+    slopes = sorted({float(b_lo), float(b_hi), 0.0}) if L is not None or game.is_nonlinear else [0.0]
     kap_b = {}
     for b in slopes:
         Ab = game.A + game.B @ K + b * ((game.B @ L if L is not None else 0.0) + game.E @ game.F)
@@ -280,8 +276,7 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     scales[name], scales["gamma_le_eps"] = 1.0, eps
     # Theorem 4.5 / (Cd.3): ν(x, x̂, û) ∈ U for all ‖x − Px̂‖_M ≤ ε, by enumeration of pairs
     Xpts = np.asarray(x_hat_points, float).reshape(-1, P.shape[1])
-    g_c = getattr(reduction, "g_c", None)
-    offset = np.zeros(game.m) if g_c is None else np.ravel(g_c)
+    offset = np.ravel(reduction.g_c)
     base_x = Xpts @ reduction.Q.T + game.phi(Xpts @ (game.F @ P).T) @ reduction.G.T + offset   # (n_x, m)
     base_u = U1 @ Rt.T                                                                          # (n_u, m)
     Minv = np.linalg.inv(M)
@@ -409,8 +404,7 @@ def _residual_matrices(game: Game, reduction) -> dict[str, fmpq_mat]:
     s_hat = qP.ncols()
     qB = X.qmat(game.B)
     k = game.F.reshape(-1, game.s).shape[0]
-    g_c = getattr(reduction, "g_c", None)
-    qgc = X.qmat(np.zeros((game.m, 1)) if g_c is None else np.ravel(g_c).reshape(-1, 1))
+    qgc = X.qmat(np.ravel(reduction.g_c).reshape(-1, 1))
     return {"A·P = P·Â_r − B·Q": X.qmat(game.A) * qP - qP * X.qmat(r.A) + qB * X.qmat(reduction.Q),
             "E = P·Ê_r − B·G": X.qmat(game.E.reshape(game.s, -1)) - qP * X.qmat(r.E.reshape(s_hat, -1))
             + qB * X.qmat(np.asarray(reduction.G, float).reshape(game.m, -1)),

@@ -138,7 +138,7 @@ def results_record(run: RunConfig, setup: Setup, cert: Certificate, init: Initia
         "sizes": sizes,
         "memory_gib": memory,
         "timings_s": {**{k: round(v, 4) for k, v in timer.seconds.items()},
-                      "kernel": round(float(abstraction.kernel_seconds) if abstraction.kernel_built else 0.0, 4)},
+                      "kernel": round(float(abstraction.kernel_seconds), 4)},
         "relation": rel,
         "dfa": dfa_record(spec),
         "environment": environment(),
