@@ -87,7 +87,7 @@ MUTANTS = [
     Mutant("phi_lower_tail", "φ mass (outside_mass, dense kernel): lower tail dropped", "core/abstraction.py",
            "b = (grid.box.hi[k] - means[:, k]) / sigma[k]\n        outside = ndtr(a) + ndtr(-b)",
            "b = (grid.box.hi[k] - means[:, k]) / sigma[k]\n        outside = ndtr(-b)", required=False),
-    Mutant("phi_lower_tail_fast", "φ mass (fast operator): lower tail dropped", "core/abstraction.py",
+    Mutant("phi_lower_tail_fast", "φ mass (fast operator): lower tail dropped", "core/kernel.py",
            "b = (grid.box.hi[k] - mu) / self.sigma[k]\n            outside = ndtr(a) + ndtr(-b)",
            "b = (grid.box.hi[k] - mu) / self.sigma[k]\n            outside = ndtr(-b)", required=False),
     Mutant("saddle_last_tie", "saddle: last index on ties", "core/synthesis.py",

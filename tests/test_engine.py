@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
-import repro.core.abstraction as abstraction_module
+import repro.core.kernel as kernel_module
 from repro.core.abstraction import (
     DROPPED_MASS_TOLERANCE,
     Abstraction,
@@ -128,11 +128,11 @@ def random_nd(seed: int, s: int, eta: list[float], sigma_scale: float, nonlinear
 @pytest.fixture
 def forced_modes(monkeypatch):
     """Class mode and blocking on tiny grids (their thresholds are sized for full-size cases)."""
-    monkeypatch.setattr(abstraction_module, "_FULL_LEVEL_BYTES", 256)
-    monkeypatch.setattr(abstraction_module, "_BLOCK_BYTES", 512)
-    monkeypatch.setattr(abstraction_module, "_CLASS_MIN_PARENTS", 2)
-    monkeypatch.setattr(abstraction_module, "_CLASS_ROW", 10**6)
-    monkeypatch.setattr(abstraction_module, "_CACHE_BYTES", 0)
+    monkeypatch.setattr(kernel_module, "_FULL_LEVEL_BYTES", 256)
+    monkeypatch.setattr(kernel_module, "_BLOCK_BYTES", 512)
+    monkeypatch.setattr(kernel_module, "_CLASS_MIN_PARENTS", 2)
+    monkeypatch.setattr(kernel_module, "_CLASS_ROW", 10**6)
+    monkeypatch.setattr(kernel_module, "_CACHE_BYTES", 0)
 
 
 # ---------------------------------------------------------------------------- truncation rule
@@ -264,16 +264,16 @@ def level_bytes(kernel: GaussianGridKernel) -> list[int]:
 @pytest.mark.parametrize("blocked", [False, True])
 def test_class_mode_matches_the_reference(name, blocked, monkeypatch):
     """Class mode on full tables, and as the blocking level (blocks of whole classes)."""
-    monkeypatch.setattr(abstraction_module, "_CLASS_MIN_PARENTS", 2)
-    monkeypatch.setattr(abstraction_module, "_CLASS_ROW", 10**6)
+    monkeypatch.setattr(kernel_module, "_CLASS_MIN_PARENTS", 2)
+    monkeypatch.setattr(kernel_module, "_CLASS_ROW", 10**6)
     probe = ND_CASES[name]().kernel
     sizes = level_bytes(probe)
     classes = [i for i, level in enumerate(probe.levels) if level.classes is not None]
     assert classes, "the coupled blocks joined by û form classes"
     if blocked:   # block at the first class level: the tables before it fit, its own does not
         c = classes[0]
-        monkeypatch.setattr(abstraction_module, "_FULL_LEVEL_BYTES", max(sizes[:c] + [0]) + 1)
-        monkeypatch.setattr(abstraction_module, "_BLOCK_BYTES", sizes[c] // 3)
+        monkeypatch.setattr(kernel_module, "_FULL_LEVEL_BYTES", max(sizes[:c] + [0]) + 1)
+        monkeypatch.setattr(kernel_module, "_BLOCK_BYTES", sizes[c] // 3)
         assert sizes[c] >= max(sizes[:c] + [0]) + 1
     ab = ND_CASES[name]()
     kernel = ab.kernel
@@ -292,8 +292,8 @@ def scratch_bytes(ab: Abstraction) -> int:
 def test_blocking_bounds_the_work_memory(monkeypatch):
     """Past the budget, the intermediates are evaluated in blocks: work memory stays bounded."""
     unbounded = scratch_bytes(cs1bas_like(eta12=0.2, eta34=0.5, n_u=4))
-    monkeypatch.setattr(abstraction_module, "_FULL_LEVEL_BYTES", 64 * 2**10)
-    monkeypatch.setattr(abstraction_module, "_BLOCK_BYTES", 16 * 2**10)
+    monkeypatch.setattr(kernel_module, "_FULL_LEVEL_BYTES", 64 * 2**10)
+    monkeypatch.setattr(kernel_module, "_BLOCK_BYTES", 16 * 2**10)
     ab = cs1bas_like(eta12=0.2, eta34=0.5, n_u=4)
     bounded = scratch_bytes(ab)
     assert ab.kernel._block_level is not None

@@ -53,7 +53,6 @@ from repro.core.reduction import default_R_tilde
 from repro.errors import ConfigError, DimensionError, NoiseError
 
 
-
 class Dynamics(NamedTuple):
     """One game's noise-free successor A x + B u + E φ(F x) + D w + c, and its noise map R."""
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from repro.errors import ConfigError, DimensionError
 
+
 @dataclass(frozen=True)
 class Nonlinearity:
     """A scalar nonlinearity φ of the games x⁺ = Ax + Bu + Eφ(Fx) + Dw + Rς, with what each layer needs.

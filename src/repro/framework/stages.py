@@ -572,9 +572,9 @@ def label_epsilon(relation: Relation) -> float:
 def notice_compiling() -> None:
     """"compiling kernels (first run only)…" on stdout when a numba kernel has no cache yet."""
     from repro.base.progress import compile_notice
-    from repro.core import abstraction, adversaries, controller, synthesis
+    from repro.core import adversaries, controller, kernel, synthesis
 
-    compile_notice((abstraction, synthesis, controller, adversaries))
+    compile_notice((kernel, synthesis, controller, adversaries))
 
 
 def synthesis_stage(setup: Setup, syn_cfg: SynthesisSchema | Mapping, cache_cfg: CacheSchema | Mapping | None,
