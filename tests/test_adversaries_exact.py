@@ -210,3 +210,33 @@ def test_summary_interval_is_the_99_percent_interval(case):
     assert binom.sf(k - 1, n, s["ci_low"]) == pytest.approx(0.005, rel=1e-6)
     assert binom.cdf(k, n, s["ci_high"]) == pytest.approx(0.005, rel=1e-6)
     assert res.interval() == (s["ci_low"], s["ci_high"])
+
+
+def _two_sided(mu, sigma, lo, hi):
+    """The greedy adversary's interval probability as first written (both erfc terms always), pinned."""
+    import math
+    if sigma <= 0.0:
+        return 1.0 if lo <= mu <= hi else 0.0
+    r2 = math.sqrt(2.0) * sigma
+    a = (lo - mu) / r2
+    b = (hi - mu) / r2
+    if a > 0.0:
+        return 0.5 * (math.erfc(a) - math.erfc(b))
+    if b < 0.0:
+        return 0.5 * (math.erfc(-b) - math.erfc(-a))
+    return 1.0 - 0.5 * math.erfc(-a) - 0.5 * math.erfc(b)
+
+
+def test_gauss_interval_on_half_lines_is_the_two_sided_formula_bit_for_bit():
+    """One erfc on a half-line (the other is erfc(±∞) = 0): every value as the two-sided formula gives it."""
+    from repro.core.adversaries import _gauss_interval
+
+    rng = np.random.default_rng(7)
+    bounds = [-np.inf, np.inf, -0.7, 0.7, 0.0, -1e-300, 5.0]
+    mus = np.concatenate([rng.normal(0, 1, 300), rng.normal(0, 30, 100), [0.0, -0.7, 0.7, np.inf, -np.inf, np.nan]])
+    for sigma in (0.0, 1e-3, 0.02, 1.0, 50.0, np.inf):
+        for lo in bounds:
+            for hi in bounds:
+                for mu in mus:
+                    got, want = _gauss_interval(mu, sigma, lo, hi), _two_sided(mu, sigma, lo, hi)
+                    assert (np.isnan(got) and np.isnan(want)) or got == want, (mu, sigma, lo, hi, got, want)

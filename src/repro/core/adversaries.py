@@ -93,10 +93,26 @@ def empty_greedy_tables(p: int, q: int) -> GreedyTables:
 
 @numba.njit(cache=True, inline="always")
 def _gauss_interval(mu, sigma, lo, hi):  # pragma: no cover - compiled
-    """P{lo ≤ N(μ, σ²) ≤ hi}, accurate in both tails (1 or 0 for σ = 0)."""
+    """P{lo ≤ N(μ, σ²) ≤ hi}, accurate in both tails (1 or 0 for σ = 0).
+
+    A half-line (lo = −∞ or hi = +∞) takes one erfc: the other term, erfc(±∞) = 0 exactly, is
+    dropped, which leaves every result bit for bit as the two-sided formula gives it
+    (x − 0.0 = x); ``tests/test_adversaries_exact.py`` pins it to that formula.
+    """
     if sigma <= 0.0:
         return 1.0 if lo <= mu <= hi else 0.0
     r2 = math.sqrt(2.0) * sigma
+    finite = -math.inf < mu < math.inf and r2 < math.inf   # (else the two-sided formula: its NaN path)
+    if finite and lo == -math.inf and hi != math.inf:
+        b = (hi - mu) / r2
+        if b < 0.0:
+            return 0.5 * math.erfc(-b)
+        return 1.0 - 0.5 * math.erfc(b)
+    if finite and hi == math.inf and lo != -math.inf:
+        a = (lo - mu) / r2
+        if a > 0.0:
+            return 0.5 * math.erfc(a)
+        return 1.0 - 0.5 * math.erfc(-a)
     a = (lo - mu) / r2
     b = (hi - mu) / r2
     if a > 0.0:

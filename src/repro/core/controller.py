@@ -389,11 +389,35 @@ def _letter(y, tab):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y):  # pragma: no cover - compiled
-    """Player II's greedy move: the predicted outputs of every candidate, then the riskiest one."""
+def _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y, pre):  # pragma: no cover - compiled
+    """Player II's greedy move: the predicted outputs of every candidate, then the riskiest one.
+
+    The drift A x + B u + E φ(F x) + D w + c of each candidate w is summed in :func:`_mean`'s order;
+    the part before D w (the same for every candidate, φ included) is summed once into ``pre``,
+    which leaves every sum bit for bit as it was.
+    """
     C = tab.C
+    A, B, E, F, D, cvec = plant.A, plant.B, plant.E, plant.F, plant.D, plant.c
+    fx = 0.0
+    for j in range(x.shape[0]):
+        fx += F[0, j] * x[j]
+    ph = _phi(plant.phicode, fx)
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for j in range(x.shape[0]):
+            acc += A[i, j] * x[j]
+        for j in range(u.shape[0]):
+            acc += B[i, j] * u[j]
+        acc += E[i, 0] * ph
+        pre[i] = acc
     for c in range(greedy.cands.shape[0]):
-        _drift(x, u, greedy.cands[c], plant, tmp)
+        w = greedy.cands[c]
+        for i in range(A.shape[0]):
+            acc = pre[i]
+            for j in range(w.shape[0]):
+                acc += D[i, j] * w[j]
+            acc += cvec[i]
+            tmp[i] = acc
         for r in range(C.shape[0]):
             acc = 0.0
             for j in range(tmp.shape[0]):
@@ -439,6 +463,7 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
     w = np.empty(p)
     y = np.empty(qdim)
     tmp = np.empty(s)
+    pre = np.empty(s)
     mu_y = np.empty((greedy.cands.shape[0], qdim))
     vs = np.empty(tab.Rpinv.shape[0])
     # the state of every realisation between two steps
@@ -539,7 +564,7 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
                     for j in range(p):
                         w[j] = w_hat[wi, j]
             elif mode == 6:
-                ci = _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y)
+                ci = _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y, pre)
                 for j in range(p):
                     w[j] = greedy.cands[ci, j]
             else:
