@@ -62,7 +62,7 @@ MUTANTS = [
            "self.sigma = frozen(independent_noise_sigma(self.game.R))",
            "self.sigma = frozen(1.5 * independent_noise_sigma(self.game.R))"),
     Mutant("lambda_zero", "synthesis: λ* table zeroed", "core/synthesis.py",
-           "adversary[k, live_idx] = w_star", "adversary[k, live_idx] = 0"),
+           "adversary[k, rows] = w_star", "adversary[k, rows] = 0"),
     Mutant("input_lower_flipped", "verifier: lower side of ν ∈ U uses centre + spread", "relation/verify.py",
            "float(np.min((centre - spread[j]) - lo[j]))", "float(np.min((centre + spread[j]) - lo[j]))"),
     Mutant("input_upper_flipped", "verifier: upper side of ν ∈ U uses centre − spread", "relation/verify.py",

@@ -10,7 +10,7 @@ from repro.baselines.grid_bound import (
     per_dimension_bound,
     required_eta,
 )
-from repro.baselines.haesaert import HaesaertResult, haesaert_operator
+from repro.baselines.haesaert import HAESAERT, HaesaertResult, haesaert_operator
 
 __all__ = [
     "GridBound",
@@ -21,6 +21,7 @@ __all__ = [
     "grid_bound_table",
     "per_dimension_bound",
     "required_eta",
+    "HAESAERT",
     "HaesaertResult",
     "haesaert_operator",
 ]

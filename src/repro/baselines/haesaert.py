@@ -35,20 +35,27 @@ Conventions (the same as ours, so that only the operator differs)
   (a robust reading, documented here; Section 6.4 has |Ŵ| = 1).
 * The kernel is the one of our abstraction: no truncation of small Gaussian
   cell probabilities.
+
+The operator is :data:`HAESAERT`, an instance of the protocol of :mod:`repro.core.operators`: it runs
+the backward induction of :func:`repro.core.synthesis.synthesize` (the same kernel, saddle and
+transform as ours, with L = clip_[0,1] and δ subtracted as the transform's offset) with its own value
+convention — V_0 = 0, every DFA state updated, W_k = max{1_F, V_k} before each step, φ a DFA-labelled
+state.  :func:`haesaert_operator` adds S of eq. (43).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from repro.core.abstraction import Abstraction
-from repro.core.synthesis import OperatorResult, neighbourhood_extreme
+from repro.core.operators import BellmanOperator, ProductFacts, StepTransform
+from repro.core.synthesis import OperatorResult, neighbourhood_extreme, synthesize
 from repro.spec.automata import Spec
 
-__all__ = ["HaesaertResult", "haesaert_operator", "haesaert_step", "effective_values"]
+__all__ = ["HAESAERT", "HaesaertOperator", "HaesaertResult", "haesaert_operator", "effective_values"]
 
 
 @dataclass(kw_only=True)
@@ -68,6 +75,11 @@ class HaesaertResult(OperatorResult):
 
     S: np.ndarray
     S_all: np.ndarray
+
+
+def _with_accepting(V: np.ndarray, V_phi: np.ndarray, accepting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """W = max{1_F(q'), V(x̂', q')} on the cells and at φ."""
+    return np.maximum(V, accepting[:, None].astype(float)), np.maximum(V_phi, accepting.astype(float))
 
 
 def effective_values(V: np.ndarray, V_phi: np.ndarray, nbh: np.ndarray, accepting: np.ndarray,
@@ -90,26 +102,45 @@ def effective_values(V: np.ndarray, V_phi: np.ndarray, nbh: np.ndarray, acceptin
     (numpy.ndarray, numpy.ndarray)
         Shapes ``(|Q|, n_cells)`` and ``(|Q|,)``.
     """
-    W = np.maximum(V, accepting[:, None].astype(float))
-    W_phi = np.maximum(V_phi, accepting.astype(float))
+    W, W_phi = _with_accepting(V, V_phi, accepting)
     return neighbourhood_extreme(W, nbh, minimise=True), W_phi[phi_next]
 
 
-def haesaert_step(abstraction: Abstraction, V_eff: np.ndarray, V_eff_phi: np.ndarray, delta: float,
-                  policy_t: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One application of eq. (41)/(42) to given effective values.
+@dataclass(frozen=True)
+class HaesaertOperator(BellmanOperator):
+    """L(Σ_x̂' T̂ · min_{q'∈τ̄} W_k − δ), W_k = max{1_F, V_k}, V_0 = 0: eqs. (41)–(42), satisfaction only.
 
-    Returns ``(V_next (|Q|, n_cells), V_next_phi (|Q|,), u_index (|Q|, n_cells))``.
-    """
-    E = abstraction.expect(V_eff, V_eff_phi).min(axis=3)       # (q, n_x, n_u): min over ŵ
-    if policy_t is None:
-        u_idx = np.argmax(E, axis=2)
-    else:
-        u_idx = np.asarray(policy_t, dtype=np.int64)
-    best = np.take_along_axis(E, u_idx[..., None], axis=2)[..., 0]
-    V_next = np.clip(best - delta, 0.0, 1.0)
-    V_next_phi = np.clip(V_eff_phi - delta, 0.0, 1.0)
-    return V_next, V_next_phi, u_idx
+    Its value convention (see :mod:`repro.core.operators`): every DFA state is updated (no dead
+    rule), W_k = max{1_F, V_k} is the value before each step, and φ is the state labelled
+    ``spec.sink_letter`` whose one successor is φ."""
+
+    def transform(self, delta: float, rounding: float, satisfaction: bool) -> StepTransform:
+        return StepTransform(1.0, -float(delta), False)           # L(· − δ): δ after the max, clip at 0
+
+    def updated_states(self, product: ProductFacts) -> np.ndarray:
+        return np.arange(product.accepting.size)
+
+    def initial_values(self, product: ProductFacts) -> tuple[np.ndarray, np.ndarray]:
+        nq = product.accepting.size
+        return np.zeros((nq, product.n_cells)), np.zeros(nq)
+
+    def values_before_step(self, V: np.ndarray, V_phi: np.ndarray, product: ProductFacts,
+                           rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        W, W_phi = _with_accepting(V, V_phi, product.accepting)
+        return W, W_phi[product.sink_next[rows]]                 # φ's letter is exact: τ(q, L(φ))
+
+    def values_after_step(self, V_rows: np.ndarray, V: np.ndarray, V_phi: np.ndarray, w_phi: np.ndarray | None,
+                          product: ProductFacts, rows: np.ndarray, dead_value: float,
+                          step: StepTransform) -> tuple[np.ndarray, np.ndarray]:
+        V_new, V_phi_new = V.copy(), V_phi.copy()
+        V_new[rows] = V_rows
+        V_phi_new[rows] = step.apply(w_phi, product.satisfaction)   # φ moves to φ: V(φ, q) = L(w(φ, q) − δ)
+        return V_new, V_phi_new
+
+
+#: The Haesaert–Soudjani operator (a baseline: no certificate; the sound operator evaluates its policy).
+HAESAERT = HaesaertOperator("haesaert", theorem="Haesaert & Soudjani (2021), eqs. (41)–(43)",
+                            certificate=False, certified_by="sound", problems=("satisfaction",))
 
 
 def haesaert_operator(abstraction: Abstraction, spec: Spec, epsilon: float, delta: float, *,
@@ -133,33 +164,21 @@ def haesaert_operator(abstraction: Abstraction, spec: Spec, epsilon: float, delt
     Returns
     -------
     HaesaertResult
-    """
-    if spec.problem != "satisfaction":
-        raise ValueError("the Haesaert–Soudjani operator (41)–(43) is for satisfaction (co-safe) properties")
-    t0 = time.perf_counter()
-    dfa = spec.dfa
-    H = int(spec.horizon if horizon is None else horizon)
-    nq, n_x = dfa.n_states, abstraction.grid.size
-    y_hat = abstraction.game.output(abstraction.centers)
-    nbh = spec.neighbourhood(y_hat, epsilon)
-    accepting = dfa.accepting_mask()
-    phi_next = np.asarray(dfa.delta[:, spec.sink_letter])
-    if policy is not None:
-        policy = np.asarray(policy)
-        if policy.shape != (H, nq, n_x):
-            raise ValueError(f"policy has shape {policy.shape}, expected {(H, nq, n_x)}")
 
-    V = np.zeros((nq, n_x))
-    V_phi = np.zeros(nq)
-    pol = np.zeros((H, nq, n_x), dtype=np.int16 if abstraction.u_hat.shape[0] < 2**15 else np.int32)
-    for n in range(H):
-        t = H - n - 1
-        V_eff, V_eff_phi = effective_values(V, V_phi, nbh, accepting, phi_next)
-        V, V_phi, u_idx = haesaert_step(abstraction, V_eff, V_eff_phi, delta,
-                                        None if policy is None else policy[t])
-        pol[t] = u_idx
-    S_all, _ = effective_values(V, V_phi, nbh, accepting, phi_next)
-    return HaesaertResult(V=V, V_phi=V_phi, S=S_all[dfa.initial].copy(), S_all=S_all, policy=pol,
-                          epsilon=float(epsilon), delta=float(delta),
-                          seconds=time.perf_counter() - t0,
+    Raises
+    ------
+    ConfigError
+        For a violation problem (a ``ValueError``).
+    DimensionError
+        For a policy of the wrong shape or with indices outside Û′ (a ``ValueError``).
+    """
+    t0 = time.perf_counter()
+    H = int(spec.horizon if horizon is None else horizon)
+    res = synthesize(abstraction, spec if H == spec.horizon else replace(spec, horizon=H), epsilon, delta,
+                     operator=HAESAERT, policy=policy, store_adversary=False, progress=False)
+    dfa = spec.dfa
+    nbh = spec.neighbourhood(abstraction.game.output(abstraction.centers), epsilon)
+    S_all, _ = effective_values(res.V, res.V_phi, nbh, dfa.accepting_mask(), np.asarray(dfa.delta[:, spec.sink_letter]))
+    return HaesaertResult(V=res.V, V_phi=res.V_phi, S=S_all[dfa.initial].copy(), S_all=S_all, policy=res.policy,
+                          epsilon=float(epsilon), delta=float(delta), seconds=time.perf_counter() - t0,
                           meta={"horizon": H, "evaluated_policy": policy is not None})

@@ -73,7 +73,7 @@ from tqdm.auto import tqdm
 
 from repro.base.progress import progress_enabled
 from repro.core.abstraction import Abstraction
-from repro.core.operators import BellmanOperator, operator_named
+from repro.core.operators import BellmanOperator, ProductFacts, operator_named
 from repro.errors import ConfigError, DimensionError
 from repro.spec.automata import Spec
 
@@ -328,6 +328,37 @@ def _nbh_extreme(V, nbh, minimise, out):  # pragma: no cover - compiled
             out[r, x] = best
 
 
+def checked_policy(policy: np.ndarray, shape: tuple[int, int, int], n_inputs: int) -> np.ndarray:
+    """A Markov policy ρ to evaluate, as an array, after checking its shape and its input indices.
+
+    Parameters
+    ----------
+    policy
+        ρ_k(x̂, q) as indices into Û′.
+    shape
+        ``(H, |Q|, n_cells)``.
+    n_inputs
+        |Û′|.
+
+    Returns
+    -------
+    numpy.ndarray
+
+    Raises
+    ------
+    DimensionError
+        A wrong shape or an index outside [0, |Û′|).
+    """
+    policy = np.asarray(policy)
+    if policy.shape != tuple(shape):
+        raise DimensionError(f"the policy to evaluate has shape {policy.shape}, expected "
+                             f"{tuple(shape)}", key="synthesis")
+    if policy.size and (policy.min() < 0 or policy.max() >= n_inputs):
+        raise DimensionError(f"the policy to evaluate has input indices outside [0, {n_inputs})",
+                             key="synthesis")
+    return policy
+
+
 def _nearest_zero(points: np.ndarray) -> int:
     return int(np.argmin(np.linalg.norm(points, axis=1)))
 
@@ -376,51 +407,45 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     op = operator_named(operator)
     if not 0.0 <= float(delta) < 1.0:
         raise ConfigError(f"δ = {delta} is not in [0, 1)", key="relation.delta")
+    if spec.problem not in op.problems:
+        raise ConfigError(f"the {op.name} operator is defined for {' and '.join(op.problems)} problems, and "
+                          f"{spec.name} is a {spec.problem} problem", key="spec.problem")
     t0 = time.perf_counter()
     dfa = spec.dfa
     nq, n_x, H = dfa.n_states, abstraction.grid.size, spec.horizon
     n_u, n_w = abstraction.u_hat.shape[0], abstraction.w_hat.shape[0]
     satisfaction = spec.problem == "satisfaction"
     if policy is not None:
-        policy = np.asarray(policy)
-        if policy.shape != (H, nq, n_x):
-            raise DimensionError(f"the policy to evaluate has shape {policy.shape}, expected "
-                                 f"{(H, nq, n_x)}", key="synthesis")
-        if policy.size and (policy.min() < 0 or policy.max() >= n_u):
-            raise DimensionError(f"the policy to evaluate has input indices outside [0, {n_u})",
-                                 key="synthesis")
+        policy = checked_policy(policy, (H, nq, n_x), n_u)
 
     y_hat = abstraction.game.output(abstraction.centers)
     # Q'_ε holds every letter within ε of the exact output ĥ(x̂): widen ε by the rounding of ŷ (0 mostly)
     y_err = abstraction.game.output_rounding(abstraction.centers) if op.charges_rounding else 0.0
     eps_nbh = float(epsilon) if y_err == 0.0 else float(np.nextafter(float(epsilon) + y_err, np.inf))
     nbh = spec.neighbourhood(y_hat, eps_nbh)            # (n_x, q, q')
-    accepting = dfa.accepting_mask()
-    live = dfa.can_reach_accepting() & ~accepting
-    dead = ~live & ~accepting
-    live_idx = np.flatnonzero(live)
-    nbh_live = nbh[:, live_idx, :]                       # (n_x, L, q')
+    product = ProductFacts(accepting=dfa.accepting_mask(), live=dfa.can_reach_accepting() & ~dfa.accepting_mask(),
+                           sink_next=np.asarray(dfa.delta[:, spec.sink_letter]), satisfaction=satisfaction,
+                           n_cells=n_x)
+    rows = op.updated_states(product)                   # the DFA states each step computes
+    nbh_rows = nbh[:, rows, :]                          # (n_x, R, q')
 
-    # leaving the region is failure; the kernel's dropped tail mass is violation
-    fail = 0.0 if satisfaction else 1.0
+    # the kernel's dropped tail mass is violation
     tail = 0.0 if satisfaction else float(abstraction.dropped_mass_bound)
     rounding = float(abstraction.rounding_bound) if op.charges_rounding else 0.0
     step = op.transform(float(delta), rounding, satisfaction)     # V ← clip(scale·E* + offset, 0, 1)
     scale, offset = step.scale, step.offset
 
-    V = np.repeat(accepting[:, None].astype(float), n_x, axis=1)
-    V_phi = np.where(accepting, 1.0, np.where(live, fail, 0.0))
+    V, V_phi = op.initial_values(product)
     u_dtype = np.int16 if n_u < 2**15 else np.int32
     w_dtype = np.int8 if n_w < 2**7 else np.int16
     out_policy = (policy.astype(u_dtype) if policy is not None else
                   np.full((H, nq, n_x), _nearest_zero(abstraction.u_hat), dtype=u_dtype))
     adversary = np.zeros((H, nq, n_x, n_u), dtype=w_dtype) if store_adversary else None
-    V_live = np.empty((live_idx.size, n_x))
+    V_rows = np.empty((rows.size, n_x))
     no_policy = np.zeros((0, 0), dtype=np.int64)
-    u_star = np.empty((live_idx.size, n_x), dtype=np.int64)
-    w_star = np.empty((live_idx.size, n_x, n_u), dtype=np.int64)
+    u_star = np.empty((rows.size, n_x), dtype=np.int64)
+    w_star = np.empty((rows.size, n_x, n_u), dtype=np.int64)
     dead_value = 0.0
-    v_phi_live = np.full(live_idx.size, fail)
 
     show = progress_enabled() if progress is None else progress
     threads = _ThreadChoice(H)
@@ -431,25 +456,21 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
                 threads.start()
                 k = H - n - 1
                 dead_value = op.dead_value(dead_value, delta, satisfaction)
-                if live_idx.size:
-                    V_eff = neighbourhood_extreme(V, nbh_live, minimise=satisfaction)   # (L, n_x)
-                    E = abstraction.expect(V_eff, v_phi_live)                          # (L, n_x, n_u, n_w)
+                w_phi = None
+                if rows.size:
+                    W, w_phi = op.values_before_step(V, V_phi, product, rows)
+                    V_eff = neighbourhood_extreme(W, nbh_rows, minimise=satisfaction)   # (R, n_x)
+                    E = abstraction.expect(V_eff, w_phi)                               # (R, n_x, n_u, n_w)
                     # + the dropped tail, the saddle (ρ's input when evaluating), scale and offset, the
                     # rounding of that addition towards the safe side (step.outward), clip to [0, 1]: one pass
                     fixed = (no_policy if policy is None
-                             else np.ascontiguousarray(policy[k, live_idx], dtype=np.int64))
-                    _saddle(E, tail, scale, offset, satisfaction, step.outward, fixed, V_live, u_star, w_star)
+                             else np.ascontiguousarray(policy[k, rows], dtype=np.int64))
+                    _saddle(E, tail, scale, offset, satisfaction, step.outward, fixed, V_rows, u_star, w_star)
                     if policy is None:
-                        out_policy[k, live_idx] = u_star
+                        out_policy[k, rows] = u_star
                     if adversary is not None:
-                        adversary[k, live_idx] = w_star
-                V_new = np.empty_like(V)
-                V_new[accepting] = 1.0
-                V_new[dead] = dead_value
-                if live_idx.size:
-                    V_new[live_idx] = V_live
-                V = V_new
-                V_phi[dead] = dead_value
+                        adversary[k, rows] = w_star
+                V, V_phi = op.values_after_step(V_rows, V, V_phi, w_phi, product, rows, dead_value, step)
                 threads.stop()
         finally:
             threads.close()
@@ -458,8 +479,8 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
                            adversary=adversary, epsilon=float(epsilon), delta=float(delta),
                            operator=op.name, evaluated=policy is not None,
                            seconds=time.perf_counter() - t0,
-                           meta={"live_states": [dfa.states[i] for i in live_idx],
-                                 "dead_states": [dfa.states[i] for i in np.flatnonzero(dead)],
+                           meta={"live_states": [dfa.states[i] for i in np.flatnonzero(product.live)],
+                                 "dead_states": [dfa.states[i] for i in np.flatnonzero(product.dead)],
                                  "dropped_mass_bound": tail,
                                  "rounding_bound_per_step": rounding,
                                  "output_rounding": y_err,
