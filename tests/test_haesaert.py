@@ -52,16 +52,34 @@ def two_stage(horizon: int) -> Spec:
                      "q1": {"a": "q1", "b": "q2", "c": "q1", "d": "q3"}, "q2": "q2", "q3": "q3"}))
 
 
-def random_system(seed: int, s: int) -> Abstraction:
-    """A random linear system without adversary on a small grid of [-1, 1]^s."""
+def phi_to_accepting(horizon: int) -> Spec:
+    """Leave [-0.6, 0.6] (φ's letter p3) to accept: φ is a DFA-labelled state in eqs. (41)–(43), failure in ours."""
+    return Spec.from_config(dict(
+        name="leave", problem="satisfaction", horizon=horizon, states=["q0", "q1"], initial="q0", accepting=["q1"],
+        labels={"p1": ["[-0.6, -0.1)", "(0.1, 0.6]"], "p2": "[-0.1, 0.1]", "p3": "else"}, sink_letter="p3",
+        transitions={"q0": {"p1": "q0", "p2": "q0", "p3": "q1"}, "q1": "q1"}))
+
+
+def phi_to_live(horizon: int) -> Spec:
+    """φ's letter toggles between two live states; reaching [-0.1, 0.1] accepts."""
+    return Spec.from_config(dict(
+        name="toggle", problem="satisfaction", horizon=horizon, states=["q0", "q1", "q2"], initial="q0",
+        accepting=["q2"], labels={"p1": ["[-0.6, -0.1)", "(0.1, 0.6]"], "p2": "[-0.1, 0.1]", "p3": "else"},
+        sink_letter="p3", transitions={"q0": {"p1": "q0", "p2": "q2", "p3": "q1"},
+                                       "q1": {"p1": "q1", "p2": "q2", "p3": "q0"}, "q2": "q2"}))
+
+
+def random_system(seed: int, s: int, n_w: int = 1) -> Abstraction:
+    """A random linear system on a small grid of [-1, 1]^s, without adversary unless ``n_w`` > 1."""
     rng = np.random.default_rng(seed)
     game = Game(A=rng.normal(size=(s, s)) * 0.5, B=rng.normal(size=(s, 1)) * 0.6, C=np.eye(1, s),
-                D=np.zeros((s, 1)), E=np.zeros(s), F=np.zeros(s),
-                R=np.diag(rng.uniform(0.08, 0.3, size=s)), U=Box([-1.0], [1.0]), W=Box([0.0], [0.0]),
-                name=f"random{s}")
+                D=rng.normal(size=(s, 1)) * 0.2 if n_w > 1 else np.zeros((s, 1)), E=np.zeros(s), F=np.zeros(s),
+                R=np.diag(rng.uniform(0.08, 0.3, size=s)), U=Box([-1.0], [1.0]),
+                W=Box([-0.5], [0.5]) if n_w > 1 else Box([0.0], [0.0]), name=f"random{s}")
     etas = {1: [0.1], 2: [0.2, 0.25]}[s]
     grid = UniformGrid(Box(-np.ones(s), np.ones(s)), etas)
-    return Abstraction(game, grid, input_points(Box([-1.0], [1.0]), 0.25, "u"), np.zeros((1, 1)))
+    w_hat = input_points(Box([-0.5], [0.5]), 1.0 / n_w, "w") if n_w > 1 else np.zeros((1, 1))
+    return Abstraction(game, grid, input_points(Box([-1.0], [1.0]), 0.25, "u"), w_hat)
 
 
 # ----------------------------------------------------------------------------- references
@@ -107,6 +125,29 @@ def haesaert_bruteforce(ab: Abstraction, spec: Spec, eps: float, delta: float, H
         V, Vphi = Vn, Vphin
     S = [min(max(one_F[qp], V[qp][x]) for qp in tau_bar[x][dfa.initial]) for x in range(n_x)]
     return np.array(V), np.array(Vphi), np.array(S)
+
+
+def haesaert_own_loop(ab: Abstraction, spec: Spec, eps: float, delta: float, H: int,
+                      policy: np.ndarray | None = None):
+    """The operator's own numpy loop before it became an instance of the protocol (commit 5670e6e),
+    kept as the reference that the shared backward induction reproduces bit for bit."""
+    dfa = spec.dfa
+    nq, n_x = dfa.n_states, ab.grid.size
+    nbh = spec.neighbourhood(ab.game.output(ab.centers), eps)
+    accepting = dfa.accepting_mask()
+    phi_next = np.asarray(dfa.delta[:, spec.sink_letter])
+    V, V_phi = np.zeros((nq, n_x)), np.zeros(nq)
+    pol = np.zeros((H, nq, n_x), dtype=np.int16)
+    for n in range(H):
+        t = H - n - 1
+        V_eff, V_eff_phi = effective_values(V, V_phi, nbh, accepting, phi_next)
+        E = ab.expect(V_eff, V_eff_phi).min(axis=3)
+        u_idx = np.argmax(E, axis=2) if policy is None else np.asarray(policy[t], dtype=np.int64)
+        best = np.take_along_axis(E, u_idx[..., None], axis=2)[..., 0]
+        V, V_phi = np.clip(best - delta, 0.0, 1.0), np.clip(V_eff_phi - delta, 0.0, 1.0)
+        pol[t] = u_idx
+    S_all, _ = effective_values(V, V_phi, nbh, accepting, phi_next)
+    return V, V_phi, S_all, pol
 
 
 def ours_policy_bruteforce(ab: Abstraction, spec: Spec, eps: float, delta: float, H: int,
@@ -163,6 +204,33 @@ def test_matches_bruteforce(spec_fn, eps, delta, H):
     ev = haesaert_operator(ab, spec, eps, delta, policy=hs.policy)
     np.testing.assert_allclose(ev.V, hs.V, atol=1e-12, rtol=0)
     np.testing.assert_allclose(ev.S, hs.S, atol=1e-12, rtol=0)
+
+
+@pytest.mark.parametrize("spec_fn", [reach_avoid, two_stage, phi_to_accepting, phi_to_live])
+@pytest.mark.parametrize("seed,s,n_w", [(3, 1, 1), (11, 2, 2), (7, 1, 3)])
+def test_the_protocol_instance_is_the_old_loop_bit_for_bit(spec_fn, seed, s, n_w):
+    """haesaert_operator (HAESAERT through synthesize's backward induction) against its former own loop:
+    V, V_φ, S, the policy, optimal and evaluated, with several ŵ and φ leading to a trap, F or live states."""
+    ab, spec, H = random_system(seed, s, n_w), spec_fn(5), 5
+    pol = np.random.default_rng(seed).integers(0, ab.u_hat.shape[0], size=(H, spec.dfa.n_states, ab.grid.size))
+    for eps, delta in [(0.0, 0.0), (0.13, 0.07)]:
+        for given in (None, pol):
+            hs = haesaert_operator(ab, spec, eps, delta, policy=given)
+            V, V_phi, S_all, p = haesaert_own_loop(ab, spec, eps, delta, H, given)
+            for got, want in [(hs.V, V), (hs.V_phi, V_phi), (hs.S_all, S_all), (hs.policy, p)]:
+                np.testing.assert_array_equal(got, want)
+
+
+def test_phi_is_a_labelled_state_bruteforce():
+    """Eqs. (41)–(43) by plain loops when φ's letter leads to F or to another live state."""
+    ab = random_system(3, 1)
+    for spec in (phi_to_accepting(4), phi_to_live(4)):
+        hs = haesaert_operator(ab, spec, 0.05, 0.02)
+        V, Vphi, S = haesaert_bruteforce(ab, spec, 0.05, 0.02, 4)
+        np.testing.assert_allclose(hs.V, V, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(hs.V_phi, Vphi, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(hs.S, S, atol=1e-12, rtol=0)
+    assert hs.V_phi.max() > 0          # φ → F: the baseline credits leaving the region (ours counts it as failure)
 
 
 def test_matches_bruteforce_2d_fixed_policy():
@@ -247,3 +315,11 @@ def test_refuses_violation_problems():
                                  sink_letter="p2", transitions={"q0": {"p1": "q0", "p2": "q1"}, "q1": "q1"}))
     with pytest.raises(ValueError, match="satisfaction"):
         haesaert_operator(random_system(0, 1), spec, 0.0, 0.0)
+
+
+def test_refuses_a_policy_of_the_wrong_shape_or_inputs():
+    ab, spec = random_system(0, 1), reach_avoid(2)
+    with pytest.raises(ValueError, match="shape"):
+        haesaert_operator(ab, spec, 0.0, 0.0, policy=np.zeros((3, 3, ab.grid.size), int))
+    with pytest.raises(ValueError, match="input indices"):
+        haesaert_operator(ab, spec, 0.0, 0.0, policy=np.full((2, 3, ab.grid.size), -1))
