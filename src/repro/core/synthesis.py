@@ -1,6 +1,9 @@
 """The Bellman operators of Section 5 on the product D̂ ⊗ A, and a sound variant.
 
-Two operators (``operator``), both over the live DFA states q ∉ F from which F
+:func:`synthesize` is the one backward induction of the package; the operator is an object of
+:mod:`repro.core.operators` that supplies the per-step transform and the value convention (the
+Haesaert–Soudjani baseline, :data:`repro.baselines.haesaert.HAESAERT`, runs here too).  Ours are
+two operators (``operator``), both over the live DFA states q ∉ F from which F
 can still be reached; V_n(·, q) = 1 for q ∈ F and V_0 = 1_F.
 
 ``"sound"`` (the default)::
@@ -127,7 +130,8 @@ class SynthesisResult(OperatorResult):
     adversary
         λ*_k(x̂, q, û) as indices into Ŵ, shape ``(H, |Q|, n_cells, |Û′|)``, or None.
     operator
-        ``"sound"`` or ``"paper"`` (see the module docstring).
+        The operator's name: ``"sound"`` or ``"paper"`` (see the module docstring), or another
+        :class:`~repro.core.operators.BellmanOperator`'s (``"haesaert"``).
     evaluated
         True when a given policy was evaluated instead of optimised.
     """
@@ -359,6 +363,27 @@ def checked_policy(policy: np.ndarray, shape: tuple[int, int, int], n_inputs: in
     return policy
 
 
+def _neighbourhood(abstraction: Abstraction, spec: Spec, epsilon: float,
+                   charges_rounding: bool) -> tuple[np.ndarray, float]:
+    """Q'_ε as a mask ``(n_cells, |Q|, |Q|)``, and the rounding of the outputs ŷ it charged.
+
+    Q'_ε holds every letter within ε of the exact output ĥ(x̂): an operator that charges rounding
+    widens ε by the rounding of ŷ = ĥ(x̂) (0 mostly), rounded up."""
+    y_hat = abstraction.game.output(abstraction.centers)
+    y_err = abstraction.game.output_rounding(abstraction.centers) if charges_rounding else 0.0
+    eps_nbh = float(epsilon) if y_err == 0.0 else float(np.nextafter(float(epsilon) + y_err, np.inf))
+    return spec.neighbourhood(y_hat, eps_nbh), y_err
+
+
+def _product_facts(spec: Spec, n_cells: int) -> ProductFacts:
+    """F, the live states, φ's successors and the problem kind of the DFA, for the value convention."""
+    dfa = spec.dfa
+    accepting = dfa.accepting_mask()
+    return ProductFacts(accepting=accepting, live=dfa.can_reach_accepting() & ~accepting,
+                        sink_next=np.asarray(dfa.delta[:, spec.sink_letter]),
+                        satisfaction=spec.problem == "satisfaction", n_cells=n_cells)
+
+
 def _nearest_zero(points: np.ndarray) -> int:
     return int(np.argmin(np.linalg.norm(points, axis=1)))
 
@@ -379,7 +404,8 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     operator
         A :class:`~repro.core.operators.BellmanOperator` or its name: ``"sound"`` (default; a
         bound under Theorem 4.5 alone) or ``"paper"`` (eqs. (5.9)/(5.17), valid under
-        Assumption 5.2); see the module docstring and :mod:`repro.core.operators`.
+        Assumption 5.2); see the module docstring and :mod:`repro.core.operators`.  An object
+        brings its own value convention (:data:`repro.baselines.haesaert.HAESAERT`).
     policy
         A Markov policy ρ, shape ``(H, |Q|, n_cells)`` (indices into Û′), to *evaluate*
         against the worst-case Player II instead of optimising over û.
@@ -391,6 +417,14 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     Returns
     -------
     SynthesisResult
+
+    Raises
+    ------
+    ConfigError
+        δ outside [0, 1) (``relation.delta``), or a problem kind the operator is not defined for
+        (``spec.problem``).
+    DimensionError
+        A policy to evaluate of the wrong shape or with indices outside Û′ (:func:`checked_policy`).
 
     Examples
     --------
@@ -418,14 +452,8 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     if policy is not None:
         policy = checked_policy(policy, (H, nq, n_x), n_u)
 
-    y_hat = abstraction.game.output(abstraction.centers)
-    # Q'_ε holds every letter within ε of the exact output ĥ(x̂): widen ε by the rounding of ŷ (0 mostly)
-    y_err = abstraction.game.output_rounding(abstraction.centers) if op.charges_rounding else 0.0
-    eps_nbh = float(epsilon) if y_err == 0.0 else float(np.nextafter(float(epsilon) + y_err, np.inf))
-    nbh = spec.neighbourhood(y_hat, eps_nbh)            # (n_x, q, q')
-    product = ProductFacts(accepting=dfa.accepting_mask(), live=dfa.can_reach_accepting() & ~dfa.accepting_mask(),
-                           sink_next=np.asarray(dfa.delta[:, spec.sink_letter]), satisfaction=satisfaction,
-                           n_cells=n_x)
+    nbh, y_err = _neighbourhood(abstraction, spec, epsilon, op.charges_rounding)   # (n_x, q, q')
+    product = _product_facts(spec, n_x)
     rows = op.updated_states(product)                   # the DFA states each step computes
     nbh_rows = nbh[:, rows, :]                          # (n_x, R, q')
 
