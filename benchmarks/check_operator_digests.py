@@ -106,7 +106,7 @@ def random_systems() -> dict:
 
 def comparison_system() -> dict:
     from repro.baselines import haesaert_operator
-    from repro.core.abstraction import abstraction_from_config
+    from repro.framework.build import abstraction_from_config
     from repro.core.synthesis import synthesize
     from repro.framework.testing import paper_case, paper_config
     from repro.spec.automata import Spec
