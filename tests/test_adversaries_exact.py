@@ -238,5 +238,6 @@ def test_gauss_interval_on_half_lines_is_the_two_sided_formula_bit_for_bit():
         for lo in bounds:
             for hi in bounds:
                 for mu in mus:
+                    mu = float(mu)          # Python floats: inf − inf is NaN without a warning
                     got, want = _gauss_interval(mu, sigma, lo, hi), _two_sided(mu, sigma, lo, hi)
                     assert (np.isnan(got) and np.isnan(want)) or got == want, (mu, sigma, lo, hi, got, want)
