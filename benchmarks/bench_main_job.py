@@ -2,6 +2,7 @@
 
     python benchmarks/bench_main_job.py                 # 3 repeats of each variant
     python benchmarks/bench_main_job.py --repeat 5 --json out.json
+    python benchmarks/bench_main_job.py --ref main      # this tree against another revision, interleaved
 
 Each run is a fresh process (as a user's command is), one after the other on the same machine:
 
@@ -14,6 +15,14 @@ relation, abstraction, kernel, synthesis, initial, validation).  The rest of the
 (``other``) is the interpreter start, the imports, the config composition and guard, MLflow
 tracking, the figures and the outputs.  Prints the best and the median of the repeats, the load
 average and the date.  No timing is asserted anywhere: this script is where they live.
+
+With ``--ref REV`` the same runs are made with a second tree, a git worktree of ``REV`` made in a
+temporary directory (removed at the end; ``--ref-dir DIR`` keeps it there and reuses it, with its
+compiled kernels, next time), interleaved with this tree's (ref, new, ref, new, …) so that both
+see the same load.  Before the timed runs each tree runs the job once untimed (it compiles its
+numba kernels on first use and fills its own cache).  Both trees are printed side by side, and the
+numbers each run computed (the guarantee, ε, the Monte Carlo estimate, its interval and the digest
+of every realisation's outcome) are checked to be identical between them.
 """
 
 from __future__ import annotations
@@ -29,6 +38,10 @@ import time
 from pathlib import Path
 
 STAGES = ("model", "relation", "abstraction", "kernel", "synthesis", "initial", "validation")
+ROOT = Path(__file__).resolve().parents[1]
+#: The numbers of ``results.json`` that must not depend on the tree (``--ref``).
+COMPUTED = ("guarantee", "guarantee_best", "guarantee_projection", "value", "epsilon", "delta", "x0_hat")
+EMPIRICAL = ("p", "ci_low", "ci_high", "hits", "n_runs", "outcome_digest", "input_faults")
 
 
 def _wall(cmd: list[str], env: dict[str, str], cwd: Path) -> float:
@@ -52,37 +65,138 @@ def main_job(root: Path, env: dict[str, str], cache: bool, tag: str) -> dict[str
     return row
 
 
+def computed_numbers(run_dir: Path) -> dict:
+    """What a run computed (not how long it took): the fields of :data:`COMPUTED` and :data:`EMPIRICAL`."""
+    results = json.loads((run_dir / "results.json").read_text())
+    empirical = results.get("empirical") or {}
+    return {**{k: results.get(k) for k in COMPUTED}, **{f"empirical.{k}": empirical.get(k) for k in EMPIRICAL}}
+
+
 def summarise(rows: list[dict[str, float]]) -> dict[str, tuple[float, float]]:
     return {k: (min(r[k] for r in rows), statistics.median(r[k] for r in rows)) for k in rows[0]}
+
+
+def _load() -> str:
+    return "%.2f %.2f %.2f" % os.getloadavg()
+
+
+def tree_env(root: Path, name: str, src: Path | None) -> dict[str, str]:
+    """The environment of one tree's runs: its own MLflow store and cache under ``root``, and its
+    ``src`` first on the path (None: whatever ``sys.executable`` imports)."""
+    env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{root / f'mlflow-{name}.db'}",
+           "REPRO_CACHE_DIR": str(root / f"cache-{name}"), "CI": "true"}
+    if src is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(src), *filter(None, [os.environ.get("PYTHONPATH")])])
+    return env
+
+
+def make_worktree(rev: str, dest: Path) -> Path:
+    """A detached git worktree of ``rev`` at ``dest`` (reused when it is already a checkout of ``rev``)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", f"{rev}^{{commit}}"], check=True,
+                         capture_output=True, text=True).stdout.strip()
+    if (dest / ".git").exists():
+        head = subprocess.run(["git", "-C", str(dest), "rev-parse", "HEAD"], capture_output=True, text=True)
+        if head.stdout.strip() == sha:
+            return dest
+        raise SystemExit(f"{dest} is a checkout of {head.stdout.strip()[:12]}, not of {rev} ({sha[:12]})")
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(dest), sha], check=True,
+                   capture_output=True)
+    return dest
+
+
+def remove_worktree(dest: Path) -> None:
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(dest)], capture_output=True)
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], capture_output=True)
+
+
+def measure(root: Path, envs: dict[str, dict[str, str]], repeat: int) -> dict[str, dict]:
+    """The import times and the main job, cache off then from the cache, for each tree, interleaved."""
+    names = list(envs)
+    out = {n: {"imports": {"repro": [], "mlflow": []}, "cache_off": [], "cache_on": [], "loads": []} for n in names}
+    for n in names:                          # untimed: compiles the tree's kernels, fills its cache
+        main_job(root, envs[n], True, f"{n}-fill")
+    for i in range(repeat):
+        for n in names:
+            for mod in ("repro", "mlflow"):
+                out[n]["imports"][mod].append(_wall([sys.executable, "-c", f"import {mod}"], envs[n], root))
+    for key, cache in (("cache_off", False), ("cache_on", True)):
+        for i in range(repeat):
+            for n in names:
+                out[n][key].append(main_job(root, envs[n], cache, f"{n}-{key}{i}"))
+                out[n]["loads"].append(_load())
+    for n in names:
+        out[n]["computed"] = computed_numbers(root / f"{n}-cache_on0")
+        out[n]["computed_off"] = computed_numbers(root / f"{n}-cache_off0")
+    return out
+
+
+def print_one(res: dict, repeat: int) -> None:
+    """The report of one tree (the script's output without ``--ref``)."""
+    print(f"bench_main_job {time.strftime('%Y-%m-%d %H:%M')}  load {_load()}  cpus {os.cpu_count()}  "
+          f"repeats {repeat} (best / median, seconds)")
+    for name, walls in res["imports"].items():
+        print(f"  python -c 'import {name}':{'':8s}{min(walls):7.2f} / {statistics.median(walls):7.2f}")
+    s_off, s_on = summarise(res["cache_off"]), summarise(res["cache_on"])
+    print(f"  {'':22s}{'cache off':>17s}   {'from the cache':>17s}")
+    for key in ("wall", *STAGES, "other"):
+        print(f"  {key:22s}{s_off[key][0]:7.2f} / {s_off[key][1]:7.2f}   {s_on[key][0]:7.2f} / {s_on[key][1]:7.2f}")
+
+
+def print_pair(res: dict, rev: str, repeat: int) -> bool:
+    """Both trees side by side; returns whether they computed the same numbers."""
+    ref, new = res["ref"], res["new"]
+    loads = sorted(set(ref["loads"] + new["loads"]))
+    print(f"bench_main_job {time.strftime('%Y-%m-%d %H:%M')}  ref {rev} against this tree ({ROOT})  "
+          f"cpus {os.cpu_count()}  repeats {repeat}, interleaved (best / median, seconds)")
+    print(f"  load after each run: {loads[0]} … {loads[-1]}; now {_load()}")
+    print(f"  {'':22s}{'ref':>17s}   {'new':>17s}   {'new / ref (best)':>16s}")
+    for name in ("repro", "mlflow"):
+        a, b = ref["imports"][name], new["imports"][name]
+        print(f"  {'import ' + name:22s}{min(a):7.2f} / {statistics.median(a):7.2f}   "
+              f"{min(b):7.2f} / {statistics.median(b):7.2f}   {min(b) / min(a):16.2f}")
+    for label, key in (("cache off", "cache_off"), ("from the cache", "cache_on")):
+        print(f"  {label}")
+        s_ref, s_new = summarise(ref[key]), summarise(new[key])
+        for k in ("wall", *STAGES, "other"):
+            ratio = f"{s_new[k][0] / s_ref[k][0]:16.2f}" if s_ref[k][0] > 0.005 else f"{'':16s}"
+            print(f"    {k:20s}{s_ref[k][0]:7.2f} / {s_ref[k][1]:7.2f}   {s_new[k][0]:7.2f} / {s_new[k][1]:7.2f}   {ratio}")
+    same = ref["computed"] == new["computed"] and ref["computed_off"] == new["computed_off"]
+    if same:
+        print("  computed numbers (guarantee, ε, Monte Carlo estimate, interval, outcome digest): identical")
+    else:
+        diff = {k: (ref["computed"].get(k), new["computed"].get(k)) for k in new["computed"]
+                if ref["computed"].get(k) != new["computed"].get(k)}
+        print(f"  computed numbers DIFFER: {diff}")
+    return same
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", help="also write every measurement here")
+    ap.add_argument("--ref", help="also run this git revision (a worktree of it), interleaved with this tree")
+    ap.add_argument("--ref-dir", help="with --ref: make the worktree here and keep it (reused next time)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{root / 'mlflow.db'}",
-               "REPRO_CACHE_DIR": str(root / "cache"), "CI": "true"}
-        imports = {name: [_wall([sys.executable, "-c", f"import {name}"], env, root) for _ in range(args.repeat)]
-                   for name in ("repro", "mlflow")}
-        off = [main_job(root, env, False, f"off{i}") for i in range(args.repeat)]
-        main_job(root, env, True, "fill")                                  # fills the cache
-        on = [main_job(root, env, True, f"on{i}") for i in range(args.repeat)]
-    load = "%.2f %.2f %.2f" % os.getloadavg()
-    print(f"bench_main_job {time.strftime('%Y-%m-%d %H:%M')}  load {load}  cpus {os.cpu_count()}  "
-          f"repeats {args.repeat} (best / median, seconds)")
-    for name, walls in imports.items():
-        print(f"  python -c 'import {name}':{'':8s}{min(walls):7.2f} / {statistics.median(walls):7.2f}")
-    s_off, s_on = summarise(off), summarise(on)
-    print(f"  {'':22s}{'cache off':>17s}   {'from the cache':>17s}")
-    for key in ("wall", *STAGES, "other"):
-        print(f"  {key:22s}{s_off[key][0]:7.2f} / {s_off[key][1]:7.2f}   {s_on[key][0]:7.2f} / {s_on[key][1]:7.2f}")
+        if args.ref is None:
+            res = measure(root, {"new": tree_env(root, "new", None)}, args.repeat)["new"]
+            print_one(res, args.repeat)
+            same = True
+        else:
+            dest = Path(args.ref_dir).absolute() if args.ref_dir else root / "ref-tree"
+            tree = make_worktree(args.ref, dest)
+            try:
+                envs = {"ref": tree_env(root, "ref", tree / "src"), "new": tree_env(root, "new", ROOT / "src")}
+                res = measure(root, envs, args.repeat)
+            finally:
+                if not args.ref_dir:
+                    remove_worktree(dest)
+            same = print_pair(res, args.ref, args.repeat)
     if args.json:
-        Path(args.json).write_text(json.dumps({"load": load, "imports": imports, "cache_off": off, "cache_on": on},
-                                              indent=1) + "\n")
-    return 0
+        record = {"ref": args.ref, **res} if args.ref else {"load": _load(), **res}
+        Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
+    return 0 if same else 1
 
 
 if __name__ == "__main__":
