@@ -21,13 +21,15 @@ temporary directory (removed at the end; ``--ref-dir DIR`` keeps it there and re
 compiled kernels, next time), interleaved with this tree's (ref, new, ref, new, …) so that both
 see the same load.  Before the timed runs each tree runs the job once untimed (it compiles its
 numba kernels on first use and fills its own cache).  Both trees are printed side by side, and the
-numbers each run computed (the guarantee, ε, the Monte Carlo estimate, its interval and the digest
-of every realisation's outcome) are checked to be identical between them.
+numbers each run computed (the guarantee, ε, the Monte Carlo estimate and its interval, the
+breaches per step, and a digest of every array of values.npz and policy.npz) are checked to be
+identical between them.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -41,7 +43,9 @@ STAGES = ("model", "relation", "abstraction", "kernel", "synthesis", "initial", 
 ROOT = Path(__file__).resolve().parents[1]
 #: The numbers of ``results.json`` that must not depend on the tree (``--ref``).
 COMPUTED = ("guarantee", "guarantee_best", "guarantee_projection", "value", "epsilon", "delta", "x0_hat")
-EMPIRICAL = ("p", "ci_low", "ci_high", "hits", "n_runs", "outcome_digest", "input_faults")
+EMPIRICAL = ("p", "ci_low", "ci_high", "n_runs", "input_faults", "breaches_per_step", "contradicts_guarantee")
+#: The run's arrays whose every bit must not depend on the tree (``--ref``).
+ARRAYS = ("values.npz", "policy.npz")
 
 
 def _wall(cmd: list[str], env: dict[str, str], cwd: Path) -> float:
@@ -65,11 +69,24 @@ def main_job(root: Path, env: dict[str, str], cache: bool, tag: str) -> dict[str
     return row
 
 
+def array_digests(path: Path) -> dict[str, str]:
+    """SHA-256 of each array of an ``.npz`` file (dtype, shape and bytes)."""
+    import numpy as np
+
+    with np.load(path, allow_pickle=False) as npz:
+        return {name: hashlib.sha256(f"{npz[name].dtype}{npz[name].shape}".encode()
+                                     + np.ascontiguousarray(npz[name]).tobytes()).hexdigest() for name in npz.files}
+
+
 def computed_numbers(run_dir: Path) -> dict:
-    """What a run computed (not how long it took): the fields of :data:`COMPUTED` and :data:`EMPIRICAL`."""
+    """What a run computed (not how long it took): the fields of :data:`COMPUTED` and :data:`EMPIRICAL`
+    of ``results.json``, and the digest of every array of :data:`ARRAYS` (the values, the policy)."""
     results = json.loads((run_dir / "results.json").read_text())
     empirical = results.get("empirical") or {}
-    return {**{k: results.get(k) for k in COMPUTED}, **{f"empirical.{k}": empirical.get(k) for k in EMPIRICAL}}
+    out = {**{k: results.get(k) for k in COMPUTED}, **{f"empirical.{k}": empirical.get(k) for k in EMPIRICAL}}
+    for name in ARRAYS:
+        out.update({f"{name}:{k}": v for k, v in array_digests(run_dir / name).items()})
+    return out
 
 
 def summarise(rows: list[dict[str, float]]) -> dict[str, tuple[float, float]]:
@@ -162,7 +179,8 @@ def print_pair(res: dict, rev: str, repeat: int) -> bool:
             print(f"    {k:20s}{s_ref[k][0]:7.2f} / {s_ref[k][1]:7.2f}   {s_new[k][0]:7.2f} / {s_new[k][1]:7.2f}   {ratio}")
     same = ref["computed"] == new["computed"] and ref["computed_off"] == new["computed_off"]
     if same:
-        print("  computed numbers (guarantee, ε, Monte Carlo estimate, interval, outcome digest): identical")
+        print("  computed numbers (guarantee, ε, Monte Carlo estimate and interval, breaches, values.npz and "
+              "policy.npz arrays): identical")
     else:
         diff = {k: (ref["computed"].get(k), new["computed"].get(k)) for k in new["computed"]
                 if ref["computed"].get(k) != new["computed"].get(k)}
