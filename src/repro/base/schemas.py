@@ -180,7 +180,7 @@ class ValidationSchema:
 
 @dataclass
 class ExecutorSchema:
-    backend: str = "loky"
+    backend: str = "threads"
     n_jobs: Optional[int] = -1
     address: Optional[str] = None
     n_workers: int = 2
