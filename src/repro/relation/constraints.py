@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import linprog
 
 from repro.core.models import Box, Game
 from repro.errors import RelationError
@@ -51,6 +50,8 @@ def constraint_polytope(game: Game, reduction, R_tilde: np.ndarray, x_hat_points
 
 def remove_redundant(A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
     """Drop rows of ``A z ≤ b`` implied by the others (one LP per row, HiGHS)."""
+    from scipy.optimize import linprog     # here, not at the top: `import repro` without it is 0.2-0.5 s shorter
+
     A = np.asarray(A, float)
     b = np.asarray(b, float)
     # exact duplicates (after normalisation) first: keep the tightest
