@@ -101,3 +101,27 @@ def test_built_wheel_runs_from_a_fresh_venv(tmp_path):
                    cwd=tmp_path, python=str(py), env=env)
     assert proc.returncode == 0, proc.stderr
     check_outputs(out)
+
+
+@pytest.mark.parametrize("code,status,stderr", [(None, 0, ""), (3, 3, ""), ("refused: why", 1, "refused: why\n")])
+def test_leaving_without_teardown_keeps_status_output_and_atexit(tmp_path, code, status, stderr):
+    """``python -m repro`` ends with os._exit after the run (issue 25: the interpreter's teardown took
+    ~1 s): the exit status and message of ``sys.exit``, buffered stdout and the atexit callbacks
+    (log files, MLflow's run end) are as with an ordinary exit."""
+    marker = tmp_path / "atexit.txt"
+    script = f"""
+import atexit, sys
+import repro.__main__ as cli
+atexit.register(lambda: open({str(marker)!r}, "w").write("ran"))
+CODE = {code!r}
+def fake_main():
+    sys.stdout.write("buffered, no newline")
+    if CODE is not None:
+        sys.exit(CODE)
+cli.main = fake_main
+cli.run_and_leave()
+print("not reached")
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert (proc.returncode, proc.stdout, proc.stderr) == (status, "buffered, no newline", stderr)
+    assert marker.read_text() == "ran"

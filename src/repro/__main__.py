@@ -413,5 +413,43 @@ def main() -> None:
         sys.exit(2)
 
 
+def _exit_status(exc: SystemExit) -> int:
+    """The status ``sys.exit(code)`` gives (a message is printed, as the interpreter does)."""
+    if exc.code is None or isinstance(exc.code, int):
+        return int(exc.code or 0)
+    print(exc.code, file=sys.stderr)
+    return 1
+
+
+def run_and_leave() -> None:
+    """``python -m repro``: :func:`main`, then leave without tearing the interpreter down.
+
+    The teardown of the thousands of modules a run imports (MLflow's store, SQLAlchemy, numba,
+    matplotlib) took about 1 s after the run had ended.  The ``atexit`` callbacks still run (the
+    log files, MLflow's own run end) and stdout and stderr are flushed; then ``os._exit``.  While
+    a thread that is not a daemon or a child process is alive, the ordinary exit is taken.
+    Other exceptions than ``SystemExit`` leave as usual (with their traceback).
+    """
+    import atexit
+    import multiprocessing
+    import threading
+
+    try:
+        main()
+        status = 0
+    except SystemExit as exc:
+        status = _exit_status(exc)
+    others = [t for t in threading.enumerate() if t is not threading.current_thread() and not t.daemon]
+    if others or multiprocessing.active_children():
+        sys.exit(status)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    main()
+    run_and_leave()
