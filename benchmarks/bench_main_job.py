@@ -18,8 +18,8 @@ average and the date.  No timing is asserted anywhere: this script is where they
 
 With ``--ref REV`` the same runs are made with a second tree, a git worktree of ``REV`` made in a
 temporary directory (removed at the end; ``--ref-dir DIR`` keeps it there and reuses it, with its
-compiled kernels, next time), interleaved with this tree's (ref, new, ref, new, …) so that both
-see the same load.  Before the timed runs each tree runs the job once untimed (it compiles its
+compiled kernels, next time), interleaved with this tree's (ref, new, new, ref, ref, new, …) so that
+both see the same load and neither always runs first.  Before the timed runs each tree runs the job once untimed (it compiles its
 numba kernels on first use and fills its own cache).  Both trees are printed side by side, and the
 numbers each run computed (the guarantee, ε, the Monte Carlo estimate and its interval, the
 breaches per step, and a digest of every array of values.npz and policy.npz) are checked to be
@@ -138,7 +138,7 @@ def measure(root: Path, envs: dict[str, dict[str, str]], repeat: int) -> dict[st
                 out[n]["imports"][mod].append(_wall([sys.executable, "-c", f"import {mod}"], envs[n], root))
     for key, cache in (("cache_off", False), ("cache_on", True)):
         for i in range(repeat):
-            for n in names:
+            for n in names if i % 2 == 0 else names[::-1]:      # ref, new, then new, ref: no order bias
                 out[n][key].append(main_job(root, envs[n], cache, f"{n}-{key}{i}"))
                 out[n]["loads"].append(_load())
     for n in names:
