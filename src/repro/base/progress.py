@@ -11,36 +11,32 @@ def progress_enabled() -> bool:
     return sys.stderr.isatty() and not os.environ.get("CI")
 
 
-_COMPILE_NOTICE_SHOWN = False
+_COMPILE_LISTENER = None
 
 
-def uncompiled_kernels(modules) -> list[str]:
-    """Names of numba kernels of these modules that have no on-disk cache yet (compiled on first use).
+def compile_notice() -> None:
+    """Print "compiling kernels (first run only)…" on stdout (a status line like the run summary) when
+    numba first compiles a kernel in this process.
 
-    Reads numba's cache index files (a private part of numba: any surprise means "unknown",
-    and no kernel is reported).
+    Listens to numba's ``numba:compile`` event, which fires on a compilation only: a kernel loaded
+    from its on-disk cache raises none, so a run whose kernels are all cached prints nothing.
+    Idempotent: the listener is registered once and prints once.
     """
-    missing = []
-    for module in modules:
-        for name, obj in vars(module).items():
-            cache = getattr(obj, "_cache", None)
-            index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-            if index is None:
-                continue
-            try:
-                if not os.path.exists(index):
-                    missing.append(f"{module.__name__}.{name}")
-            except (OSError, TypeError):
-                continue
-    return missing
+    global _COMPILE_LISTENER
+    if _COMPILE_LISTENER is not None:
+        return
+    from numba.core import event
 
+    class _Notice(event.Listener):
+        shown = False
 
-def compile_notice(modules) -> bool:
-    """Print "compiling kernels (first run only)…" (on stdout, a status line like the run summary) once per
-    process when a kernel has no cache yet."""
-    global _COMPILE_NOTICE_SHOWN
-    if _COMPILE_NOTICE_SHOWN or not uncompiled_kernels(modules):
-        return False
-    _COMPILE_NOTICE_SHOWN = True
-    print("compiling kernels (first run only)…", file=sys.stdout, flush=True)
-    return True
+        def on_start(self, ev) -> None:
+            if not self.shown:
+                self.shown = True
+                print("compiling kernels (first run only)…", file=sys.stdout, flush=True)
+
+        def on_end(self, ev) -> None:
+            pass
+
+    _COMPILE_LISTENER = _Notice()
+    event.register("numba:compile", _COMPILE_LISTENER)

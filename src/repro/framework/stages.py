@@ -570,11 +570,10 @@ def label_epsilon(relation: Relation) -> float:
 
 
 def notice_compiling() -> None:
-    """"compiling kernels (first run only)…" on stdout when a numba kernel has no cache yet."""
+    """"compiling kernels (first run only)…" on stdout when numba compiles a kernel (not when it loads one)."""
     from repro.base.progress import compile_notice
-    from repro.core import adversaries, controller, kernel, synthesis
 
-    compile_notice((kernel, synthesis, controller, adversaries))
+    compile_notice()
 
 
 def synthesis_stage(setup: Setup, syn_cfg: SynthesisSchema | Mapping, cache_cfg: CacheSchema | Mapping | None,
