@@ -9,6 +9,12 @@ band's tail and the exit to φ).  Storm (stormpy) solves it; our engine runs
 
     python benchmarks/bench_storm.py                      # drop below 1e-13
     python benchmarks/bench_storm.py --drop-below 0       # the full band (more memory)
+    python benchmarks/bench_storm.py --ref 5670e6e [--repeat 2]   # side by side with another commit
+
+With ``--ref COMMIT`` the ``src`` tree and this script of COMMIT are exported (``git archive``, kept
+in ``$TMPDIR`` so their compiled kernels are reused) and both trees run, each in its own process,
+interleaved with the order alternating between repeats; the best of each figure is printed side
+by side, with the largest |V_storm − V_engine| of each (the two engines must agree with Storm alike).
 
 Prints the sizes, both times, the peak RSS after each phase and the largest
 difference.  The memory the product will need is estimated first (before any
@@ -23,7 +29,11 @@ import gc
 import json
 import os
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -55,6 +65,52 @@ def setup():
     return ab, spec
 
 
+ROOT = Path(__file__).resolve().parents[1]
+#: The figures --ref prints side by side (best of the repeats: the smallest time, the largest ratio).
+REF_FIELDS = ("seconds_engine_kernel", "seconds_engine_kernel_warm", "seconds_engine", "seconds_product",
+              "seconds_storm", "ratio_storm_to_ours", "ratio_storm_to_ours_warm", "peak_rss_gib_after_storm",
+              "max_abs_diff")
+
+
+def export_tree(ref: str) -> Path:
+    """``src`` and this script of commit ``ref`` in a kept temporary directory (its root)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", ref], check=True, capture_output=True,
+                         text=True).stdout.strip()
+    dest = Path(tempfile.gettempdir()) / f"repro-bench-storm-{sha[:12]}"
+    if not (dest / "benchmarks" / "bench_storm.py").exists():
+        dest.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", sha, "src", "benchmarks/bench_storm.py"],
+                                 check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
+def run_tree(root: Path, extra: list[str]) -> dict:
+    """One run of ``root``'s bench_storm.py (``--json``) in its own process, on ``root``'s ``src``."""
+    env = {**os.environ, "PYTHONPATH": str(root / "src")}
+    out = subprocess.run([sys.executable, str(root / "benchmarks" / "bench_storm.py"), "--json", *extra],
+                         env=env, capture_output=True, text=True, cwd=root)
+    if out.returncode != 0:
+        raise SystemExit(f"{root}: bench_storm.py failed ({out.returncode}):\n{out.stderr[-2000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def compare(ref: str, repeat: int, extra: list[str]) -> None:
+    """``ref`` and this tree, interleaved (the order alternating), best of ``repeat`` side by side."""
+    trees = {"ref": export_tree(ref), "new": ROOT}
+    rows: dict[str, list[dict]] = {"ref": [], "new": []}
+    for rep in range(repeat):
+        for name in (("ref", "new") if rep % 2 == 0 else ("new", "ref")):
+            rows[name].append(run_tree(trees[name], extra))
+    print(f"bench_storm {time.strftime('%Y-%m-%d %H:%M')}  ref {ref} against this tree  cpus {os.cpu_count()}  "
+          f"repeats {repeat}, interleaved, best; load %.2f %.2f %.2f" % os.getloadavg())
+    print(f"  {'':30s} {'ref':>12s} {'new':>12s}")
+    for field in REF_FIELDS:
+        pick = max if field.startswith(("ratio", "max_abs")) else min
+        a, b = (pick(r[field] for r in rows[t]) for t in ("ref", "new"))
+        print(f"  {field:30s} {a:12.4g} {b:12.4g}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--drop-below", type=float, default=1e-13,
@@ -62,7 +118,13 @@ def main() -> None:
     parser.add_argument("--budget-gib", type=float, default=6.0,
                         help="refuse to build a product whose estimated memory exceeds this")
     parser.add_argument("--json", action="store_true", help="print one JSON record only")
+    parser.add_argument("--ref", default=None, help="also run this commit, interleaved, side by side")
+    parser.add_argument("--repeat", type=int, default=1, help="with --ref: runs of each tree")
     args = parser.parse_args()
+    if args.ref:
+        compare(args.ref, max(1, args.repeat), ["--drop-below", str(args.drop_below),
+                                                 "--budget-gib", str(args.budget_gib)])
+        return
 
     from repro.core.synthesis import synthesize
     from repro.crosscheck.product import (
