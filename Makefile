@@ -42,8 +42,8 @@ bench: install
 # the lock: every dependency of the package and its test extras at exact versions, for Python 3.11
 # and newer on every platform (uv's universal resolution; markers split where a release drops 3.11)
 lock: venv
-	$(BIN)/python -m pip install -q uv
-	$(BIN)/uv pip compile pyproject.toml requirements/build.in --extra test --universal --python-version 3.11 -o $(LOCK)
+	$(BIN)/python -m pip install -q -c $(LOCK) uv
+	$(BIN)/uv pip compile pyproject.toml requirements/build.in --extra test --extra slurm --universal --python-version 3.11 -o $(LOCK)
 
 # the suite against the newest releases, outside the lock: a breaking upstream release shows here first
 test-latest:
