@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import os
-import sys
 
 import numpy as np
+
+from _digests import compare, emit
 
 
 def _digest(a) -> str:
@@ -61,39 +61,19 @@ def certified() -> dict:
     return out
 
 
-def compare(paths: list[str]) -> int:
-    runs = [json.load(open(p)) for p in paths]
-    bad = 0
-    for section in ("algorithm1", "certified"):
-        for case in runs[0][section]:
-            vals = [r[section][case] for r in runs]
-            same = all(v == vals[0] for v in vals)
-            bad += not same
-            print(f"{section:10s} {case:26s} {'identical' if same else 'DIFFERENT'}")
-            if not same:
-                for p, v in zip(paths, vals):
-                    print(f"    {p}: {v}")
-    return 1 if bad else 0
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--compare", nargs="+", help="compare outputs of earlier runs")
     ap.add_argument("--out", help="write the JSON here (default: stdout)")
     args = ap.parse_args()
     if args.compare:
-        return compare(args.compare)
+        return compare(args.compare, lambda record: {s: record[s] for s in ("algorithm1", "certified")})
     from repro.framework.provenance import environment
 
     env = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                                           "OPENBLAS_CORETYPE")}
     record = {"environment": environment(), "variables": env, "algorithm1": algorithm1(), "certified": certified()}
-    text = json.dumps(record, indent=1, default=float) + "\n"
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
-    else:
-        sys.stdout.write(text)
+    emit(record, args.out, default=float)
     return 0
 
 

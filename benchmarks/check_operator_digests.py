@@ -17,24 +17,20 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import sys
 
 import numpy as np
 
-
-def _digest(a) -> str:
-    a = np.ascontiguousarray(np.asarray(a))
-    return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
+from _digests import array_digest, compare, emit
 
 
 def _haesaert(res) -> dict:
-    return {f: _digest(getattr(res, f)) for f in ("V", "V_phi", "S", "S_all", "policy")}
+    return {f: array_digest(getattr(res, f)) for f in ("V", "V_phi", "S", "S_all", "policy")}
 
 
 def _ours(res) -> dict:
-    out = {f: _digest(getattr(res, f)) for f in ("V", "V_phi", "policy")}
+    out = {f: array_digest(getattr(res, f)) for f in ("V", "V_phi", "policy")}
     if res.adversary is not None:
-        out["adversary"] = _digest(res.adversary)
+        out["adversary"] = array_digest(res.adversary)
     return out
 
 
@@ -106,8 +102,8 @@ def random_systems() -> dict:
 
 def comparison_system() -> dict:
     from repro.baselines import haesaert_operator
-    from repro.framework.build import abstraction_from_config
     from repro.core.synthesis import synthesize
+    from repro.framework.build import abstraction_from_config
     from repro.framework.testing import paper_case, paper_config
     from repro.spec.automata import Spec
     case, cfg = paper_case("comparison"), paper_config("compare_haesaert")
@@ -156,44 +152,19 @@ def compare_haesaert_task() -> dict:
             "gap": repr(rec["gap"]), "min_gap_all_states": repr(rec["min_gap_all_states"])}
 
 
-def _flatten(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def compare(paths: list[str]) -> int:
-    runs = [_flatten(json.load(open(p))["digests"]) for p in paths]
-    keys = sorted(set().union(*runs))
-    bad = [k for k in keys if len({r.get(k) for r in runs}) != 1]
-    for k in bad:
-        print(f"DIFFERENT {k}: " + " | ".join(str(r.get(k)) for r in runs))
-    print(f"{len(keys) - len(bad)} of {len(keys)} digests identical")
-    return 1 if bad else 0
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--compare", nargs="+", help="compare the JSON outputs of earlier runs")
     ap.add_argument("--out", help="write the JSON here (default: stdout)")
     args = ap.parse_args()
     if args.compare:
-        return compare(args.compare)
+        return compare(args.compare, lambda record: record["digests"])
     import repro
     record = {"repro": repro.__file__, "digests": {
         "random_systems": random_systems(), "comparison_system": comparison_system(),
         "counterexample_and_running_example": counterexample_and_running_example(),
         "compare_haesaert_task": compare_haesaert_task()}}
-    text = json.dumps(record, indent=1) + "\n"
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
-    else:
-        sys.stdout.write(text)
+    emit(record, args.out)
     return 0
 
 

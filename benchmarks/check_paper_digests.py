@@ -15,19 +15,14 @@ of the hit histogram and of the kept trajectories.  ``--compare`` exits 1 when a
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import sys
 import time
 
 import numpy as np
 
+from _digests import array_digest, compare, emit
+
 EXPERIMENTS = ("running_example_psi", "quadrotor_psi3", "quadrotor_psi2", "quadrotor_psi1")
-
-
-def _digest(a) -> str:
-    a = np.ascontiguousarray(np.asarray(a))
-    return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
 
 
 def digests(name: str, n_runs: int) -> dict:
@@ -38,31 +33,19 @@ def digests(name: str, n_runs: int) -> dict:
     p = repro.Problem.from_experiment(name, ["cache.enabled=false"])
     s = p.solve()
     out = {"epsilon": repr(float(p.relation.epsilon)), "delta": repr(float(p.relation.delta)),
-           "guarantee": repr(s.guarantee_at(p.x0)), "V": _digest(s.V), "policy": _digest(s.policy)}
+           "guarantee": repr(s.guarantee_at(p.x0)), "V": array_digest(s.V), "policy": array_digest(s.policy)}
     if n_runs:
         mc = s.simulate(n_runs=n_runs, seed=0, adversary="uniform", executor="serial")
         out["mc_outcomes"] = mc.outcome_digest
-        out["mc_hits"] = _digest(mc.hit_histogram)
-        out["mc_samples"] = _digest(np.concatenate([np.asarray(v, float).ravel() for _, v in sorted(mc.samples.items())]))
+        out["mc_hits"] = array_digest(mc.hit_histogram)
+        out["mc_samples"] = array_digest(np.concatenate([np.asarray(v, float).ravel() for _, v in sorted(mc.samples.items())]))
     out["seconds"] = round(time.perf_counter() - t, 1)
     return out
 
 
-def compare(paths: list[str]) -> int:
-    runs = [json.load(open(p)) for p in paths]
-    bad = 0
-    for name in runs[0]["experiments"]:
-        for field in runs[0]["experiments"][name]:
-            if field == "seconds":
-                continue
-            vals = [r["experiments"].get(name, {}).get(field) for r in runs]
-            same = all(v == vals[0] for v in vals)
-            bad += not same
-            print(f"{name:22s} {field:12s} {'identical' if same else 'DIFFERENT'}")
-            if not same:
-                for p, v in zip(paths, vals):
-                    print(f"    {p}: {v}")
-    return 1 if bad else 0
+def _certified(record: dict) -> dict:
+    """The fields compared: every experiment's, without its wall time."""
+    return {name: {k: v for k, v in fields.items() if k != "seconds"} for name, fields in record["experiments"].items()}
 
 
 def main() -> int:
@@ -73,19 +56,14 @@ def main() -> int:
     ap.add_argument("--n-runs", type=int, default=2000, help="Monte Carlo runs per experiment (0: none)")
     args = ap.parse_args()
     if args.compare:
-        return compare(args.compare)
+        return compare(args.compare, _certified)
     import repro
 
     record = {"repro": repro.__file__, "experiments": {}}
     for name in args.experiments:
         record["experiments"][name] = digests(name, args.n_runs)
         print(name, record["experiments"][name], file=sys.stderr)
-    text = json.dumps(record, indent=1) + "\n"
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
-    else:
-        sys.stdout.write(text)
+    emit(record, args.out)
     return 0
 
 
