@@ -205,19 +205,33 @@ def _drift(x, u, w, dyn, out):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, inline="always")
 def _mean(x, u, w, A, B, E, F, D, c, phicode, out):  # pragma: no cover - compiled
-    """:func:`_drift` on the arrays themselves."""
-    n = A.shape[0]
+    """:func:`_drift` on the arrays themselves: :func:`_mean_prefix`, then :func:`_mean_finish`."""
+    _mean_prefix(x, u, A, B, E, F, phicode, out)
+    _mean_finish(out, w, D, c, out)
+
+
+@numba.njit(cache=True, inline="always")
+def _mean_prefix(x, u, A, B, E, F, phicode, out):  # pragma: no cover - compiled
+    """out = A x + B u + E φ(F x), summed in this order (the part of the drift before D w)."""
     fx = 0.0
     for j in range(x.shape[0]):
         fx += F[0, j] * x[j]
     ph = _phi(phicode, fx)
-    for i in range(n):
+    for i in range(A.shape[0]):
         acc = 0.0
         for j in range(x.shape[0]):
             acc += A[i, j] * x[j]
         for j in range(u.shape[0]):
             acc += B[i, j] * u[j]
         acc += E[i, 0] * ph
+        out[i] = acc
+
+
+@numba.njit(cache=True, inline="always")
+def _mean_finish(pre, w, D, c, out):  # pragma: no cover - compiled
+    """out = pre + D w + c, continuing :func:`_mean_prefix`'s sum (``out`` may be ``pre``)."""
+    for i in range(pre.shape[0]):
+        acc = pre[i]
         for j in range(w.shape[0]):
             acc += D[i, j] * w[j]
         acc += c[i]
@@ -392,32 +406,14 @@ def _letter(y, tab):  # pragma: no cover - compiled
 def _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y, pre):  # pragma: no cover - compiled
     """Player II's greedy move: the predicted outputs of every candidate, then the riskiest one.
 
-    The drift A x + B u + E φ(F x) + D w + c of each candidate w is summed in :func:`_mean`'s order;
-    the part before D w (the same for every candidate, φ included) is summed once into ``pre``,
-    which leaves every sum bit for bit as it was.
+    The drift A x + B u + E φ(F x) + D w + c of each candidate w is :func:`_mean`'s sum; its part
+    before D w (the same for every candidate, φ included) is summed once into ``pre``, which
+    leaves every sum bit for bit as it was.
     """
     C = tab.C
-    A, B, E, F, D, cvec = plant.A, plant.B, plant.E, plant.F, plant.D, plant.c
-    fx = 0.0
-    for j in range(x.shape[0]):
-        fx += F[0, j] * x[j]
-    ph = _phi(plant.phicode, fx)
-    for i in range(A.shape[0]):
-        acc = 0.0
-        for j in range(x.shape[0]):
-            acc += A[i, j] * x[j]
-        for j in range(u.shape[0]):
-            acc += B[i, j] * u[j]
-        acc += E[i, 0] * ph
-        pre[i] = acc
+    _mean_prefix(x, u, plant.A, plant.B, plant.E, plant.F, plant.phicode, pre)
     for c in range(greedy.cands.shape[0]):
-        w = greedy.cands[c]
-        for i in range(A.shape[0]):
-            acc = pre[i]
-            for j in range(w.shape[0]):
-                acc += D[i, j] * w[j]
-            acc += cvec[i]
-            tmp[i] = acc
+        _mean_finish(pre, greedy.cands[c], plant.D, plant.c, tmp)
         for r in range(C.shape[0]):
             acc = 0.0
             for j in range(tmp.shape[0]):
