@@ -64,7 +64,7 @@ def test_a_command_line_run_validates_once_and_builds_each_object_once(tmp_path,
     for name in ("build_objects", "game_from_config", "reduction_from_config", "spec_from_config",
                  "abstraction_inputs", "relation_from_config", "budget_from_config", "input_restriction"):
         assert calls[name] == 1, (name, calls)
-    assert calls["initial_points"] == 2, calls    # the build's (x0 optional) and the task's (x0 required)
+    assert calls["initial_points"] == 1, calls    # read by the task that starts the run
 
 
 def test_the_python_api_goes_through_the_same_build():

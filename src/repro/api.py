@@ -220,7 +220,7 @@ class Problem:
             rel_cfg.pop("M", None)
             if inputs is not None:          # sizes and budgets before any heavy work
                 check_before_work(Built(self._run, self.game, self.reduction, self.spec, u_prime, inputs,
-                                        budget_from_config(self._run.resources), None, None))
+                                        budget_from_config(self._run.resources)))
             self.relation = build_relation(rel_cfg, self.game, self.reduction, inputs or self.abstraction,
                                            u_prime=u_prime)
             self._config["relation"] = rel_cfg

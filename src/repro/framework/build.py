@@ -2,7 +2,7 @@
 
     cfg (a composed mapping) ─► run_config ─► RunConfig (every group as its schema dataclass)
                              ─► build_objects ─► Built (Game, Reduction, Spec, Û′, the grid and
-                                                        the input points, the budget, x0)
+                                                        the input points, the budget)
 
 This is the one place where config mappings become objects: the parsers of every block
 (:func:`game_from_config`, :func:`reduction_from_config`, :func:`spec_from_config`,
@@ -187,7 +187,8 @@ class Built:
     """The objects of one run, each built once from its :class:`RunConfig`.
 
     ``reduction`` is the configured one; the relation may still change its R̂_r (eq. (4.17)),
-    see :func:`repro.framework.stages.build_setup`.
+    see :func:`repro.framework.stages.build_setup`.  The initial state is read by the tasks that
+    start a run (:func:`initial_points`), once.
     """
 
     run: RunConfig
@@ -197,12 +198,10 @@ class Built:
     u_prime: Box | None
     inputs: AbstractionInputs
     budget: Budget
-    x0: np.ndarray
-    x0_hat: np.ndarray | None
 
 
 def build_objects(cfg: Any) -> Built:
-    """The run's objects: model, reduction, property, Û′, grid and input points, budget, initial state.
+    """The run's objects: model, reduction, property, Û′, grid and input points, budget.
 
     Cheap: nothing of the size of the grid is allocated (the kernel and the relation are the
     stages' work).  ``cfg`` is a :class:`RunConfig` (or a composed config, validated here).
@@ -213,8 +212,7 @@ def build_objects(cfg: Any) -> Built:
     spec = spec_from_config(run.spec, output_dim=game.q)
     u_prime = input_restriction(run.abstraction, reduction.game_r)
     inputs = abstraction_inputs(reduction.game_r, run.abstraction, u_prime)
-    x0, x0_hat = initial_points(run.initial, required=False)
-    return Built(run, game, reduction, spec, u_prime, inputs, budget_from_config(run.resources), x0, x0_hat)
+    return Built(run, game, reduction, spec, u_prime, inputs, budget_from_config(run.resources))
 
 
 # ---------------------------------------------------------------------------------------- the parsers
@@ -459,16 +457,10 @@ def budget_from_config(cfg: ResourcesSchema | Mapping[str, Any] | None) -> Budge
     return Budget(mem, steps)
 
 
-def initial_points(cfg: InitialSchema | Mapping[str, Any] | None, required: bool = True
-                   ) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """``initial.x0`` and ``initial.x0_hat`` as arrays (numbers only, each blamed on its own key).
-
-    ``required=False``: a missing x0 is returned as None (the tasks that need it refuse it).
-    """
+def initial_points(cfg: InitialSchema | Mapping[str, Any] | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """``initial.x0`` and ``initial.x0_hat`` as arrays (numbers only, each blamed on its own key)."""
     init = group(InitialSchema, cfg, "initial")
     if init.x0 is None:
-        if not required:
-            return None, None
         raise InitialStateError("no initial state given", key="initial.x0", fix="set initial.x0=[...]")
     fixes = {"x0": "give initial.x0 as a list of numbers, one per state",
              "x0_hat": "give initial.x0_hat as a list of numbers, one per abstract state, or null for Π_x"}
