@@ -131,3 +131,15 @@ def test_old_names_of_the_parsers_forward_with_a_warning():
     with pytest.warns(FutureWarning):
         old = importlib.import_module("repro.abstraction")
     assert old.abstraction_from_config is build.abstraction_from_config
+
+
+def test_a_run_config_holds_every_group_of_the_schemas():
+    """RunConfig's fields are the groups of repro.base.schemas.GROUPS, each typed by its schema."""
+    import dataclasses
+
+    from repro.base.schemas import GROUPS
+
+    run = build.run_config({})
+    groups = [f.name for f in dataclasses.fields(build.RunConfig) if f.name not in ("plain", "name", "task")]
+    assert sorted(groups) == sorted(GROUPS)
+    assert all(isinstance(getattr(run, g), GROUPS[g]) for g in groups)

@@ -41,6 +41,7 @@ from repro.base.schemas import (
     SynthesisSchema,
     TrackingSchema,
     ValidationSchema,
+    GROUPS,
     check_keys,
 )
 from repro.core.abstraction import (
@@ -112,9 +113,9 @@ class RunConfig:
         (``plain`` changes with them; an unknown field is refused, naming it)."""
         plain, groups = dict(self.plain), {}
         for name, block in blocks.items():
-            if name not in RUN_GROUPS:
-                raise ConfigError(f"unknown config group {name!r}", key=name, fix=f"use one of {sorted(RUN_GROUPS)}")
-            fields = {f.name for f in dataclasses.fields(RUN_GROUPS[name])}
+            if name not in GROUPS:
+                raise ConfigError(f"unknown config group {name!r}", key=name, fix=f"use one of {sorted(GROUPS)}")
+            fields = {f.name for f in dataclasses.fields(GROUPS[name])}
             unknown = sorted(set(block) - fields)
             if unknown:
                 raise ConfigError(f"unknown key {name}.{unknown[0]!r}", key=f"{name}.{unknown[0]}",
@@ -122,14 +123,6 @@ class RunConfig:
             groups[name] = dataclasses.replace(getattr(self, name), **block)
             plain[name] = {**dict(plain.get(name) or {}), **dict(block)}
         return dataclasses.replace(self, plain=plain, **groups)
-
-
-#: The groups of a :class:`RunConfig` and their schemas.
-RUN_GROUPS: dict[str, type] = {
-    "model": ModelSchema, "reduction": ReductionSchema, "spec": SpecSchema, "abstraction": AbstractionSchema,
-    "relation": RelationSchema, "solver": SolverSchema, "synthesis": SynthesisSchema,
-    "validation": ValidationSchema, "executor": ExecutorSchema, "tracking": TrackingSchema,
-    "initial": InitialSchema, "cache": CacheSchema, "resources": ResourcesSchema, "check": CheckSchema}
 
 
 def run_config(cfg: Any) -> RunConfig:
@@ -143,7 +136,7 @@ def run_config(cfg: Any) -> RunConfig:
     if isinstance(cfg, RunConfig):
         return cfg
     plain = validate(cfg)
-    blocks = {name: group(schema, plain.get(name), name) for name, schema in RUN_GROUPS.items()}
+    blocks = {name: group(schema, plain.get(name), name) for name, schema in GROUPS.items()}
     return RunConfig(plain=plain, name=str(plain.get("name") or "custom"),
                      task=str(plain.get("task") or "synthesis"), **blocks)
 
