@@ -191,6 +191,7 @@ class TrackingSchema:
     enabled: bool = True
     experiment: str = "repro"
     uri: Optional[str] = None
+    background: bool = True   # drive MLflow from a helper process, overlapping its start with the run
 
 
 @dataclass

@@ -278,11 +278,17 @@ def _open_store(uri: str, experiment: str) -> None:
 class Tracker:
     """One tracked run (a context manager); does nothing when disabled.
 
+    By default (``tracking.background``) MLflow is driven from a helper process
+    (:mod:`repro.framework.tracking_process`): entering starts it and returns at once, so that
+    importing MLflow and opening the store (seconds) overlap the run instead of preceding it;
+    leaving waits until the helper has logged and ended the run, so that a ``with`` block that
+    has returned left the same store, warnings and :attr:`enabled` as the in-process tracker.
+
     Parameters
     ----------
     cfg
         The composed config as a plain dict (``tracking`` group: ``enabled``,
-        ``experiment``, ``uri``).
+        ``experiment``, ``uri``, ``background``).
     run_dir
         The Hydra run directory whose files become artifacts.
     sweep_dir
@@ -290,21 +296,54 @@ class Tracker:
         per sweep (under a file lock) and this run becomes its child.
     nested
         Start as a child of the active run (the experiments of ``experiment=paper``).
+    parent_run_id
+        Start as a child of this run (the helper's way of nesting in a caller's active run).
+    owner_pid
+        The process the run belongs to (its ``repro.pid`` tag); default: this one.
     """
 
     def __init__(self, cfg: Mapping, run_dir: Path, sweep_dir: Path | None = None,
-                 nested: bool = False):
+                 nested: bool = False, parent_run_id: str | None = None, owner_pid: int | None = None):
+        from repro.base.schemas import TrackingSchema
+
         tcfg = dict(cfg.get("tracking") or {})
         self.nested = nested
         self.enabled = bool(tcfg.get("enabled"))
+        self.background = bool(tcfg.get("background", TrackingSchema.background))
         self.cfg, self.run_dir, self.sweep_dir = cfg, Path(run_dir), sweep_dir
         self.tcfg = tcfg
-        self.run_id: str | None = None
-        self.parent_run_id: str | None = None
+        self.owner_pid = os.getpid() if owner_pid is None else int(owner_pid)
+        self._parent = parent_run_id
+        self._run_id: str | None = None
+        self._parent_run_id: str | None = None
         self.uri: str | None = None
+        self._remote = None              # the helper's handle of this run (background mode)
+
+    @property
+    def run_id(self) -> str | None:
+        """The MLflow run id (None: not tracked); in background mode, waits for the helper's start."""
+        if self._remote is not None:
+            self._remote.started()
+        return self._run_id
+
+    @property
+    def parent_run_id(self) -> str | None:
+        """The sweep's parent run id (a sweep job), else None; waits like :attr:`run_id`."""
+        if self._remote is not None:
+            self._remote.started()
+        return self._parent_run_id
 
     def __enter__(self) -> "Tracker":
         if not self.enabled:
+            return self
+        if self.background:
+            from repro.framework.tracking_process import open_remote
+
+            self.uri = tracking_uri(self.tcfg)
+            try:
+                self._remote = open_remote(self)
+            except OSError as exc:            # no helper process could start: the run goes on untracked
+                self.turn_off(f"the tracking helper process could not start: {exc}")
             return self
         try:
             self._start()
@@ -322,26 +361,25 @@ class Tracker:
         name = str(self.tcfg.get("experiment") or DEFAULT_EXPERIMENT)
         self.uri = tracking_uri(self.tcfg)
         _open_store(self.uri, name)
-        parent = self._parent_run_id(mlflow) if self.sweep_dir is not None else None
-        self.parent_run_id = parent
+        parent = self._parent_run_id_of_sweep(mlflow) if self.sweep_dir is not None else self._parent
+        self._parent_run_id = parent if self.sweep_dir is not None else None
         run = mlflow.start_run(run_name=str(self.cfg.get("name") or "run"), parent_run_id=parent,
                                nested=self.nested,
                                tags={"repro.experiment": str(self.cfg.get("name")),
-                                     "repro.run_dir": str(self.run_dir), **process_tags()})
-        self.run_id = run.info.run_id
+                                     "repro.run_dir": str(self.run_dir), **process_tags(self.owner_pid)})
+        self._run_id = run.info.run_id
         params = flatten({k: v for k, v in self.cfg.items() if k != "hydra"})
         mlflow.log_params({k[:250]: str(v)[:MAX_PARAM_CHARS] for k, v in params.items()})
 
     def _abandon(self, exc: BaseException) -> None:
         """Turn tracking off after a store fault: warn, and close the run if it was started."""
-        if self.run_id is not None:
+        if self._run_id is not None:
             with contextlib.suppress(Exception):
                 import mlflow
                 mlflow.end_run(status="FAILED")
-        self.enabled = False
-        tracking_off(_fault(exc), self.uri)
+        self.turn_off(_fault(exc))
 
-    def _parent_run_id(self, mlflow) -> str:
+    def _parent_run_id_of_sweep(self, mlflow) -> str:
         marker = self.sweep_dir / ".mlflow_parent"
         with file_lock(self.sweep_dir / ".mlflow_lock", timeout=lock_timeout(),
                        purpose=f"creating the parent run of the sweep {self.sweep_dir}"):
@@ -359,6 +397,9 @@ class Tracker:
     def log_results(self, results: Mapping) -> None:
         """Log the metrics of a results record and every file of the run directory."""
         if not self.enabled:
+            return
+        if self._remote is not None:
+            self._remote.log_results(results)
             return
         import mlflow
 
@@ -380,30 +421,60 @@ class Tracker:
 
     def _end(self, exc: BaseException | None) -> None:
         """End the run: FINISHED, KILLED (a signal) or FAILED (an error), with its message."""
-        if self.run_id is None:
+        status, message = ending(exc)
+        if self._remote is not None:
+            self._remote.end(status, message)
+            return
+        self.finish(status, message)
+
+    def finish(self, status: str, message: str | None) -> None:
+        """End the started run (in this process) with ``status`` and its ``error`` tag ``message``."""
+        if self._run_id is None:
             return
         import mlflow
 
-        stopped = interruption_message(exc) if exc is not None else None
-        if exc is None:
-            status, message = "FINISHED", None
-        elif stopped is not None:
-            status, message = "KILLED", stopped
-        else:
-            status, message = "FAILED", str(getattr(exc, "describe", lambda: str(exc))())
         try:
             if message:
                 mlflow.set_tag("error", message[:5000])
             mlflow.end_run(status=status)
         except Exception as err:  # noqa: BLE001 - a broken store must not hide the run's own outcome
-            self.enabled = False
-            tracking_off(_fault(err), self.uri)
-        self.run_id = None
+            self.turn_off(_fault(err))
+
+    def warn(self, text: str) -> None:
+        """Give a tracking warning (of the helper's run) here."""
+        warnings.warn(text, TrackingWarning, stacklevel=3)
+
+    def turn_off(self, reason: str) -> None:
+        """Tracking is off for this run (a store or helper fault), with a warning saying why."""
+        self.enabled = False
+        tracking_off(reason, self.uri)
+
+    @staticmethod
+    def reply_limit() -> float:
+        """Seconds a helper's reply may take: ``REPRO_LOCK_TIMEOUT`` (its default when the value
+        is refused: the helper reports the refusal as the run's fault) + ``REPLY_GRACE_S``."""
+        from repro.base.environment import VARIABLES
+        from repro.framework.tracking_process import REPLY_GRACE_S
+
+        try:
+            return lock_timeout() + REPLY_GRACE_S
+        except ReproError:
+            return float(VARIABLES["REPRO_LOCK_TIMEOUT"].default) + REPLY_GRACE_S
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        if self.enabled:
+        if self.enabled or self._remote is not None:     # a helper's run is always closed there
             self._end(exc)
         return False
+
+
+def ending(exc: BaseException | None) -> tuple[str, str | None]:
+    """How a run ended: (``FINISHED``, None), (``KILLED``, the signal) or (``FAILED``, the error)."""
+    if exc is None:
+        return "FINISHED", None
+    stopped = interruption_message(exc)
+    if stopped is not None:
+        return "KILLED", stopped
+    return "FAILED", str(getattr(exc, "describe", lambda: str(exc))())
 
 
 def finish_sweep_parent(sweep_dir: Path, cfg: Mapping) -> None:

@@ -1,0 +1,158 @@
+"""Issue 25: MLflow driven from a helper process (``tracking.background``, the default).
+
+The helper must leave the store exactly as the in-process tracker does (params, metrics, tags,
+artifacts, nesting), tag the run with the owner's pid (so that the stale-run reaper judges the
+right process), end the run KILLED when its owner dies without closing it, and, when the helper
+itself dies, turn tracking off with a :class:`TrackingWarning` while the run goes on."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+IGNORED_TAGS = {"mlflow.source.name", "mlflow.source.type", "mlflow.user", "mlflow.runName",
+                "mlflow.source.git.commit", "mlflow.parentRunId"}
+
+
+@pytest.fixture(scope="module")
+def shared_store(tmp_path_factory):
+    root = tmp_path_factory.mktemp("store")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MLFLOW_TRACKING_URI", uri)
+        mp.setenv("REPRO_LOCK_DIR", str(root / "locks"))
+        mp.chdir(root)
+        yield uri, root
+
+
+@pytest.fixture
+def client(shared_store):
+    import mlflow
+
+    uri, _ = shared_store
+    mlflow.set_tracking_uri(uri)
+    yield mlflow.tracking.MlflowClient(uri)
+    while mlflow.active_run() is not None:
+        mlflow.end_run()
+
+
+def _cfg(name: str, background: bool = True) -> dict:
+    return {"name": name, "delta": 0.01, "grid": {"eta": [0.5, 0.5]},
+            "tracking": {"enabled": True, "experiment": "repro", "background": background}}
+
+
+def _run_dir(path):
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "results.json").write_text('{"guarantee": 0.5}')
+    (path / "figures").mkdir(exist_ok=True)
+    (path / "figures" / "plot.txt").write_text("x")
+    return path
+
+
+def _record(client, run_id):
+    run = client.get_run(run_id)
+    arts = sorted(a.path for a in client.list_artifacts(run_id)) + \
+        sorted(a.path for a in client.list_artifacts(run_id, "figures"))
+    tags = {k: v for k, v in run.data.tags.items() if k not in IGNORED_TAGS and k != "repro.experiment"
+            and k != "repro.run_dir"}
+    return run.info.status, run.data.params, run.data.metrics, tags, arts
+
+
+def test_background_run_is_the_in_process_run(client, tmp_path):
+    """The same run, logged either way: status, params, metrics, tags (the owner's pid) and files."""
+    import mlflow
+
+    from repro.framework.tracking import Tracker
+
+    records = {}
+    for background in (True, False):
+        out = _run_dir(tmp_path / str(background))
+        with Tracker(_cfg(f"same-{background}", background), out) as tracker:
+            if background:
+                assert tracker._remote is not None and _active_run() is None
+            else:
+                assert tracker._remote is None and mlflow.active_run().info.run_id == tracker.run_id
+            tracker.log_results({"guarantee": 0.5, "epsilon": 0.1, "environment": {"python": "3.11"}})
+        records[background] = _record(client, tracker.run_id)
+    helper, here = records[True], records[False]
+    params = dict(helper[1])
+    assert params.pop("tracking.background") == "True" and dict(here[1]).pop("tracking.background") == "False"
+    assert helper[0] == here[0] == "FINISHED"
+    assert helper[2] == here[2] and helper[2]["guarantee"] == 0.5
+    assert helper[3] == here[3] and helper[3]["repro.pid"] == str(os.getpid())
+    assert helper[4] == here[4] == ["figures", "results.json", "figures/plot.txt"]
+
+
+def _active_run():
+    """This process's MLflow active run (a background tracker opens none here)."""
+    mlflow = sys.modules.get("mlflow")
+    return None if mlflow is None else mlflow.active_run()
+
+
+def test_nested_runs_in_the_helper_are_parent_and_child(client, tmp_path):
+    from repro.framework.tracking import Tracker
+
+    with Tracker(_cfg("outer"), tmp_path) as outer:
+        with Tracker(_cfg("inner"), tmp_path / "inner", nested=True) as inner:
+            pass
+    assert client.get_run(inner.run_id).data.tags["mlflow.parentRunId"] == outer.run_id
+    assert client.get_run(outer.run_id).info.status == client.get_run(inner.run_id).info.status == "FINISHED"
+
+
+def test_helper_death_turns_tracking_off_and_the_run_goes_on(client, tmp_path):
+    from repro.framework.tracking import Tracker, TrackingWarning
+
+    with pytest.warns(TrackingWarning, match="tracking helper process .* ended with exit code -9") as rec:
+        with Tracker(_cfg("helper-killed"), _run_dir(tmp_path)) as tracker:
+            assert tracker.run_id is not None
+            proc = tracker._remote.session.proc
+            proc.kill()
+            proc.wait()
+            tracker.log_results({"guarantee": 0.5})
+            assert not tracker.enabled
+    assert len(rec) == 1 and "Traceback" not in str(rec[0].message)
+
+
+def test_owner_killed_leaves_a_killed_run(client, shared_store, tmp_path):
+    """SIGKILL of the run's process: the helper sees its stdin close and ends the run KILLED."""
+    uri, root = shared_store
+    script = textwrap.dedent(f"""
+        import pathlib, sys, time
+        from repro.framework.tracking import Tracker
+        t = Tracker({_cfg("owner-killed")!r}, pathlib.Path({str(tmp_path)!r}))
+        t.__enter__()
+        print(t.run_id, flush=True)
+        time.sleep(600)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, cwd=root,
+                            env=dict(os.environ, MLFLOW_TRACKING_URI=uri))
+    try:
+        run_id = proc.stdout.readline().strip()
+        assert client.get_run(run_id).info.status == "RUNNING"
+    finally:
+        proc.kill()
+        proc.wait()
+    deadline = time.monotonic() + 120
+    while client.get_run(run_id).info.status == "RUNNING" and time.monotonic() < deadline:
+        time.sleep(0.2)
+    run = client.get_run(run_id)
+    assert run.info.status == "KILLED"
+    assert f"its process {proc.pid}" in run.data.tags["error"] and run.data.tags["repro.pid"] == str(proc.pid)
+
+
+def test_disabled_tracking_starts_no_helper(tmp_path, monkeypatch):
+    from repro.framework import tracking_process
+    from repro.framework.tracking import Tracker
+
+    monkeypatch.setattr(tracking_process, "_Session", None)       # starting one would fail
+
+    cfg = _cfg("off")
+    cfg["tracking"]["enabled"] = False
+    with Tracker(cfg, tmp_path) as tracker:
+        tracker.log_results({"guarantee": 0.5})
+    assert tracker._remote is None and tracker.run_id is None
