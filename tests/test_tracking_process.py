@@ -156,3 +156,58 @@ def test_disabled_tracking_starts_no_helper(tmp_path, monkeypatch):
     with Tracker(cfg, tmp_path) as tracker:
         tracker.log_results({"guarantee": 0.5})
     assert tracker._remote is None and tracker.run_id is None
+
+
+def test_prestarted_helper_takes_the_run_and_discard_spares_an_open_run(client, tmp_path):
+    """The command line starts the helper before composing; the run then uses that helper, and
+    ``discard`` (a refused or untracked run) stops it only while it holds no run."""
+    from repro.framework import tracking_process
+    from repro.framework.tracking import Tracker
+
+    tracking_process.discard()
+    tracking_process.prestart()
+    session = tracking_process._SESSION
+    assert session is not None and session.proc.poll() is None
+    with Tracker(_cfg("prestarted"), _run_dir(tmp_path)) as tracker:
+        assert tracker._remote.session is session
+        tracking_process.discard()                         # holds a run: left alone
+        assert session.proc.poll() is None
+        tracker.log_results({"guarantee": 0.5})
+    assert client.get_run(tracker.run_id).info.status == "FINISHED"
+    tracking_process.discard()
+    assert session.proc.poll() is not None and tracking_process._SESSION is None
+
+
+@pytest.mark.parametrize(("argv", "started"), [
+    (["experiment=quadrotor_psi3"], True),
+    (["experiment=quadrotor_psi3", "tracking=none"], False),
+    (["experiment=quadrotor_psi3", "tracking.enabled=false"], False),
+    (["experiment=quadrotor_psi3", "tracking.background=false"], False),
+    (["experiment=quadrotor_psi3", "--cfg", "job"], False),
+    (["--multirun", "experiment=quadrotor_psi3,quadrotor_psi1"], False),
+])
+def test_command_line_prestarts_the_helper_only_for_a_tracked_single_run(monkeypatch, argv, started):
+    from repro import __main__ as cli
+    from repro.framework import tracking_process
+
+    calls = []
+    monkeypatch.setattr(tracking_process, "prestart", lambda: calls.append(True))
+    cli._prestart_tracking(argv)
+    assert bool(calls) is started
+
+
+@pytest.mark.parametrize(("tracking", "kept"), [
+    ({"enabled": True, "background": True}, True),
+    ({"enabled": True}, True),
+    ({"enabled": True, "background": False}, False),
+    ({"enabled": False, "background": True}, False),
+    (None, False),
+])
+def test_composed_config_decides_whether_the_prestarted_helper_stays(monkeypatch, tracking, kept):
+    from repro import __main__ as cli
+    from repro.framework import tracking_process
+
+    calls = []
+    monkeypatch.setattr(tracking_process, "discard", lambda: calls.append(True))
+    cli._keep_helper_if_tracked({"tracking": tracking} if tracking is not None else {})
+    assert (not calls) is kept

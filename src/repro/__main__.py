@@ -41,13 +41,45 @@ SWEEP_REPORT_ENV = "REPRO_SWEEP_REPORT"
 
 
 def _fail(err: ReproError) -> None:
+    from repro.framework.tracking_process import discard
+
+    discard()                                      # a helper started for the run has nothing to track
     print(f"repro: error: {err.describe()}", file=sys.stderr)
     sys.exit(2)
 
 
+def _untracked(argv: list[str]) -> bool:
+    """The command line turns tracking off."""
+    return any(a in ("tracking=none", "tracking.enabled=false", "tracking.enabled=False") for a in argv)
+
+
+def _prestart_tracking(argv: list[str]) -> None:
+    """Start the tracking helper of a single tracked run now, so that it imports MLflow while the
+    config is composed and checked (:mod:`repro.framework.tracking_process`)."""
+    from repro.framework.configguard import hydra_args
+
+    args = hydra_args(argv)
+    if args is None or args.multirun or _skip_precheck(args) or _untracked(argv) \
+            or any(a.startswith("tracking.background=") and a.split("=", 1)[1].lower() == "false" for a in argv):
+        return
+    from repro.framework.tracking_process import prestart
+
+    prestart()
+
+
+def _keep_helper_if_tracked(plain: dict) -> None:
+    """Stop the prestarted helper when the composed config does not track in the background."""
+    from repro.base.schemas import TrackingSchema
+    from repro.framework.tracking_process import discard
+
+    tracking = plain.get("tracking") or {}
+    if not tracking.get("enabled") or not tracking.get("background", TrackingSchema.background):
+        discard()
+
+
 def _record_failure(argv: list[str], err: ReproError) -> None:
     """Track a run refused before it started as FAILED, with its message (unless tracking is off)."""
-    if any(a in ("tracking=none", "tracking.enabled=false", "tracking.enabled=False") for a in argv):
+    if _untracked(argv):
         return
     try:
         import warnings
@@ -198,6 +230,7 @@ def precheck(argv: list[str]) -> None:
         run = run_config(copy.deepcopy(plain))
         check_executor(run.executor)
         _PRECHECKED = (plain, run)
+        _keep_helper_if_tracked(plain)
         run_dir = _resolved_or_none(cfg, "hydra.run.dir")
         if run_dir is not None:
             check_output_dir(run_dir, "hydra.run.dir")
@@ -413,6 +446,7 @@ def main() -> None:
     argv = sys.argv[1:]
     check_env()
     guard_configs(argv)
+    _prestart_tracking(argv)
     register()
     precheck(argv)
     args = hydra_args(argv)

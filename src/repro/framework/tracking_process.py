@@ -227,17 +227,44 @@ _SESSION: _Session | None = None
 _SESSION_LOCK = threading.Lock()
 
 
+def _session() -> _Session:
+    """This process's helper, started if there is none (or it has died)."""
+    global _SESSION
+    with _SESSION_LOCK:
+        if _SESSION is None or _SESSION.dead is not None or _SESSION.proc.poll() is not None:
+            _SESSION = _Session()
+        return _SESSION
+
+
+def prestart() -> None:
+    """Start this process's helper now, before any run: it imports MLflow and its store while the
+    command line composes and checks the config (the command line calls it first thing)."""
+    try:
+        _session()
+    except OSError:
+        pass                                       # the run's tracker reports it when it starts
+
+
+def discard() -> None:
+    """Stop the helper if it holds no run (the run was refused, or is not tracked after all)."""
+    global _SESSION
+    with _SESSION_LOCK:
+        session = _SESSION
+        if session is None or session.remotes:
+            return
+        _SESSION = None
+    session.proc.kill()
+    session.proc.wait()
+    session.stderr.close()
+
+
 def open_remote(tracker) -> Remote:
     """Start ``tracker``'s run in this process's helper (started if there is none).
 
     A nested run whose parent is not in the helper (no run of this process is open there) is made
     the child of this process's active MLflow run, if MLflow is imported and a run is active.
     """
-    global _SESSION
-    with _SESSION_LOCK:
-        if _SESSION is None or _SESSION.dead is not None or _SESSION.proc.poll() is not None:
-            _SESSION = _Session()
-        session = _SESSION
+    session = _session()
     parent = tracker._parent
     if tracker.nested and parent is None and not session.remotes and "mlflow" in sys.modules:
         active = sys.modules["mlflow"].active_run()
@@ -297,6 +324,11 @@ def serve(owner: int, tracker_class: type, warning: type[Warning]) -> None:
         requests.put(None)
 
     threading.Thread(target=read, daemon=True).start()
+    try:                                           # at once: the run's start needs them (seconds)
+        import mlflow  # noqa: F401
+        import mlflow.store.tracking.sqlalchemy_store  # noqa: F401
+    except Exception:  # noqa: BLE001 - the first start reports the fault as the run's
+        pass
     trackers: dict[str, Any] = {}
     for message in iter(requests.get, None):
         with warnings.catch_warnings(record=True) as caught:
