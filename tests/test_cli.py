@@ -125,3 +125,47 @@ print("not reached")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert (proc.returncode, proc.stdout, proc.stderr) == (status, "buffered, no newline", stderr)
     assert marker.read_text() == "ran"
+
+
+@pytest.mark.parametrize("overrides", [["experiment=quadrotor_psi3"],
+                                       ["experiment=quadrotor_psi3", "hydra.mode=MULTIRUN"],
+                                       ["experiment=quadrotor_psi1", "hydra.mode=RUN"]])
+def test_precheck_mode_is_hydras_and_saves_its_composition(monkeypatch, overrides):
+    """Issue 25: Hydra composes the whole config once only to read ``hydra.mode``; the command line
+    answers it from the pre-check's composition of the same overrides, and that answer is the one
+    Hydra's own ``get_mode`` gives.  Other overrides still go to Hydra's ``get_mode``."""
+    from hydra import initialize_config_module
+    from hydra._internal.hydra import Hydra
+    from hydra.core.global_hydra import GlobalHydra
+
+    from repro import __main__ as cli
+
+    original = Hydra.get_mode
+    monkeypatch.setattr(Hydra, "get_mode", original)                 # restored after the test
+    with initialize_config_module("repro.conf", version_base="1.3"):
+        hydras = original(GlobalHydra.instance().hydra, "config", list(overrides))
+    try:
+        precheck_mode = cli._mode_of(cli._compose(list(overrides), []))
+    finally:
+        GlobalHydra.instance().clear()
+    assert precheck_mode == hydras
+
+    monkeypatch.setattr(cli, "_PRECHECKED_MODE", (list(overrides), precheck_mode))
+    cli.reuse_precheck_mode()
+    cli.reuse_precheck_mode()                                        # patched once, not wrapped twice
+
+    class NoComposition:
+        def compose_config(self, **kwargs):
+            raise AssertionError("composed again")
+
+    assert Hydra.get_mode(NoComposition(), "config", list(overrides)) == hydras
+    asked = []
+
+    class Composes:
+        def compose_config(self, **kwargs):
+            asked.append(kwargs["overrides"])
+            raise RuntimeError("no config here")                       # get_mode answers None
+
+    assert Hydra.get_mode(Composes(), "config", ["experiment=quadrotor_psi1"]) is None
+    assert Hydra.get_mode(Composes(), "other", list(overrides)) is None
+    assert asked == [["experiment=quadrotor_psi1"], list(overrides)]

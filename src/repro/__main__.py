@@ -196,6 +196,9 @@ def _skip_precheck(args) -> bool:
 #: The pre-check's validated config of a single run, with the plain config it was validated from
 #: (:func:`precheck`); the run uses it when Hydra composes the same config (:func:`validated_run`).
 _PRECHECKED: tuple[dict, Any] | None = None
+#: The command line's overrides and the ``hydra.mode`` the pre-check composed from them
+#: (:func:`reuse_precheck_mode`).
+_PRECHECKED_MODE: tuple[list[str], Any] | None = None
 
 
 def precheck(argv: list[str]) -> None:
@@ -206,7 +209,7 @@ def precheck(argv: list[str]) -> None:
     its sweep directory checked here; its jobs are validated one by one (a refused job does
     not stop the others).
     """
-    global _PRECHECKED
+    global _PRECHECKED, _PRECHECKED_MODE
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
@@ -226,6 +229,7 @@ def precheck(argv: list[str]) -> None:
             _check_sweep_dir(overrides, search)
             return
         cfg = _compose(overrides, search)
+        _PRECHECKED_MODE = (list(overrides), _mode_of(cfg))
         plain = plain_without_hydra(cfg)
         run = run_config(copy.deepcopy(plain))
         check_executor(run.executor)
@@ -243,6 +247,38 @@ def precheck(argv: list[str]) -> None:
         _fail(err)
     finally:
         GlobalHydra.instance().clear()
+
+
+def _mode_of(cfg):
+    """``cfg.hydra.mode``, or None where it cannot be read (as ``Hydra.get_mode`` answers)."""
+    try:
+        return OmegaConf.select(cfg, "hydra.mode")
+    except Exception:  # noqa: BLE001 - Hydra's get_mode answers None on any fault
+        return None
+
+
+def reuse_precheck_mode() -> None:
+    """Let Hydra take ``hydra.mode`` from the pre-check's composition instead of composing again.
+
+    Before a run, Hydra composes the whole config once only to read ``hydra.mode``
+    (``Hydra.get_mode``); the pre-check has composed the same config from the same overrides,
+    with the same primary config (0.3 s per composition).  For other overrides or another config
+    name, Hydra's own ``get_mode`` runs.  A Hydra without ``get_mode`` is left as it is.
+    """
+    from hydra._internal.hydra import Hydra
+
+    original = getattr(Hydra, "get_mode", None)
+    if _PRECHECKED_MODE is None or original is None or getattr(original, "reuses_precheck", False):
+        return
+
+    def get_mode(self, config_name, overrides):
+        known = _PRECHECKED_MODE
+        if known is not None and config_name == "config" and list(overrides) == known[0]:
+            return known[1]
+        return original(self, config_name, overrides)
+
+    get_mode.reuses_precheck = True
+    Hydra.get_mode = get_mode
 
 
 def _resolved_or_none(cfg, key: str) -> str | None:
@@ -449,6 +485,7 @@ def main() -> None:
     _prestart_tracking(argv)
     register()
     precheck(argv)
+    reuse_precheck_mode()
     args = hydra_args(argv)
     report = _open_sweep_report() if args is not None and args.multirun else None
     os.environ[DRIVER_PID_ENV] = str(os.getpid())
