@@ -228,3 +228,64 @@ def test_gamma3_two_dimensional_cell():
     rel = Relation(M=M, K=np.zeros((s, s)), L=None, epsilon=1.0, delta=0.01, R_tilde=np.eye(s)[:, :2])
     v = verify_relation(game, red, rel, x_hat_points=np.zeros((1, 2)), **kw)
     assert v["gamma"]["gamma3"] == pytest.approx(brute, rel=1e-12)
+
+
+# ----------------------------------------------------------------------------- the pairs' extremes
+def _table_extremes(a, b):
+    table = a[:, None, :] + b[None, :, :]                       # every pair (i, k), per column
+    return table.min(axis=(0, 1)), table.max(axis=(0, 1))
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_pair_sum_extremes_are_the_tables_floats(seed):
+    """fl(min a + min b) and fl(max a + max b) are, bit for bit, the extremes of the table of every
+    float sum (rounding is monotone): on values of mixed signs and magnitudes, repeats and
+    subnormals, where a sum rounds."""
+    from repro.relation.verify import pair_sum_extremes
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(1, 4))
+    pool = np.concatenate([rng.standard_normal(8) * 10.0 ** rng.integers(-20, 20, 8),
+                           [1.0, 1e16, -1e16, 3e-310, -5e-324, 0.1, 0.2, 0.3]])
+    a = rng.choice(pool, size=(int(rng.integers(1, 40)), m))
+    b = rng.choice(pool, size=(int(rng.integers(1, 15)), m))
+    got = pair_sum_extremes(a, b)
+    lo, hi = _table_extremes(a, b)
+    if got is None:                                             # only where the argument does not reach
+        assert np.any(lo == 0) or np.any(hi == 0)
+        return
+    assert got[0].tobytes() == lo.tobytes() and got[1].tobytes() == hi.tobytes()
+
+
+@pytest.mark.parametrize("a,b", [
+    (np.array([[np.inf], [1.0]]), np.array([[-np.inf], [0.0]])),      # inf − inf: NaN in the table
+    (np.array([[np.nan], [1.0]]), np.array([[1.0]])),
+    (np.array([[-1.0], [2.0]]), np.array([[1.0], [3.0]])),            # min sum 0: +0 or −0 in the table
+    (np.array([[1e308], [1.0]]), np.array([[1e308]])),                 # overflow
+    (np.zeros((0, 1)), np.array([[1.0]])),
+])
+def test_pair_sum_extremes_defer_where_the_argument_does_not_reach(a, b):
+    from repro.relation.verify import pair_sum_extremes
+
+    assert pair_sum_extremes(a, b) is None
+
+
+@pytest.mark.parametrize("name", ["running_example", "quadrotor"])
+def test_input_margin_from_extremes_is_the_tables(monkeypatch, name):
+    """The verifier's input margin and verdict are the same floats with the shortcut and with every
+    pair summed."""
+    from repro.relation import verify as V
+
+    case = paper_case(name)
+    rel = find_relation(case["game"], case["reduction"], delta=1e-3, eps_range=[0.01, 2.0], **abs_kwargs(case)) \
+        if name == "running_example" else relation_from_config(QUAD_PUBLISHED)
+    red = case["reduction"].with_R_r(rel.R_r) if rel.R_r is not None else case["reduction"]
+    runs = []
+    for shortcut in (True, False):
+        if not shortcut:
+            monkeypatch.setattr(V, "pair_sum_extremes", lambda a, b: None)
+        for scale in (1.0, 0.5, 1.5):
+            v = verify_relation(case["game"], red, replace(rel, epsilon=rel.epsilon * scale), **abs_kwargs(case))
+            runs.append((shortcut, scale, np.float64(v["margins"]["input_constraints"]).tobytes(),
+                         v["valid"], tuple(v["failed"])))
+    assert [r[1:] for r in runs[:3]] == [r[1:] for r in runs[3:]]

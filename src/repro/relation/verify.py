@@ -139,6 +139,26 @@ def _input_centre_bounds(game: Game, reduction, x_hat_points) -> tuple[np.ndarra
     return np.nextafter(lo, -np.inf), _up(hi)
 
 
+def pair_sum_extremes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per column j, the min and max over every pair (i, k) of the float sums a[i, j] + b[k, j].
+
+    Rounding to nearest is monotone (x ≤ y ⇒ fl(x) ≤ fl(y)), so fl(a + b) is monotone in each
+    argument and its extremes over the pairs are fl(min a + min b) and fl(max a + max b): the
+    same floats as the extremes of the (n_a, n_b) table of sums, without the table.  Where that
+    argument does not reach, None (the caller sums every pair): a value that is not finite
+    (inf − inf is NaN in the table), no pairs, or an extreme equal to zero (the table may hold
+    +0 and −0, and which one its min returns is not set by the values).
+    """
+    if a.shape[0] == 0 or b.shape[0] == 0 or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return None
+    with np.errstate(over="ignore"):
+        lo = np.min(a, axis=0) + np.min(b, axis=0)
+        hi = np.max(a, axis=0) + np.max(b, axis=0)
+    if np.any(lo == 0) or np.any(hi == 0) or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return None
+    return lo, hi
+
+
 def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_points, w_hat_points,
                     x_hat_points, M_tilde=1.0, eps_tilde: float | None = None,
                     chi2_reading: str = "sqrt", centre_bounds: tuple[np.ndarray, np.ndarray] | None = None
@@ -283,9 +303,14 @@ def verify_relation(game: Game, reduction, relation: Relation, *, eta, u_prime_p
     lo, hi = game.U.lo, game.U.hi
     worst = np.inf
     gains = [K + (b * L if L is not None else 0.0) for b in slopes]
+    extremes = pair_sum_extremes(base_x, base_u)
     for Gb in gains:
         spread = eps * np.sqrt(np.clip(np.einsum("ij,jk,ik->i", Gb, Minv, Gb), 0.0, None))  # support per coordinate
         for j in range(game.m):
+            if extremes is not None:                                       # the same floats, from two pairs
+                c_lo, c_hi = extremes[0][j], extremes[1][j]
+                worst = min(worst, float(hi[j] - (c_hi + spread[j])), float((c_lo - spread[j]) - lo[j]))
+                continue
             centre = base_x[:, j][:, None] + base_u[:, j][None, :]        # every pair (x̂, û)
             worst = min(worst, float(np.min(hi[j] - (centre + spread[j]))),
                         float(np.min((centre - spread[j]) - lo[j])))
