@@ -16,8 +16,10 @@ reports
 * the kernel's CPU time per simulated step (one stream block of 1000 realisations × H steps,
   run serially in the process, best of three; the draws excluded),
 * the draws' CPU time per step (``standard_normal`` and ``random`` of one block),
-* the Monte Carlo's wall time on ``--n-jobs`` loky workers (``--n-runs`` realisations), and the
-  CPU time of the simulation summed over the workers, per step,
+* the Monte Carlo's wall time on ``--n-jobs`` workers of ``--executor`` (threads, the run's
+  default, or loky processes; ``--n-runs`` realisations), and the time of its chunks (each
+  chunk's wall time, from its draws to its counts) summed over the chunks, per step: about the
+  CPU time per step when the workers are never descheduled,
 * P_e, the hit count and the outcome digest (SHA-256 over every realisation's outcome) plus a
   digest of the kept trajectories: old and new must print the same digests (bit-identical
   results for the same seed), and the script exits with status 1 when they do not.
@@ -72,7 +74,8 @@ def _load() -> str:
 
 
 # ---------------------------------------------------------------------------- one measurement
-def measure(n_runs: int, horizon: int, n_jobs: int, adversary: str, seed: int, syn_path: str) -> dict:
+def measure(n_runs: int, horizon: int, n_jobs: int, adversary: str, seed: int, syn_path: str,
+            executor: str = "threads") -> dict:
     """The figures of one engine (the ``repro`` on ``sys.path``), as a dict (see the module docstring)."""
     import dataclasses
 
@@ -109,7 +112,7 @@ def measure(n_runs: int, horizon: int, n_jobs: int, adversary: str, seed: int, s
     load_kernel = _load()
     t0 = time.perf_counter()
     res = monte_carlo(game, ab, spec, rel, syn, None, x0, cell0, n_runs=n_runs, adversary=adversary,
-                      seed=seed, executor="loky", n_jobs=n_jobs, latency_steps=0, controller=ctrl)
+                      seed=seed, executor=executor, n_jobs=n_jobs, latency_steps=0, controller=ctrl)
     t_mc = time.perf_counter() - t0
     samples = hashlib.sha256(b"".join(np.ascontiguousarray(res.samples[k]).tobytes()
                                       for k in ("y", "u", "cell", "q"))).hexdigest()
@@ -143,7 +146,7 @@ def compare(args) -> int:
             env = dict(os.environ, PYTHONPATH=str(trees[engine]))
             cmd = [sys.executable, __file__, "--worker", "--n-runs", str(args.n_runs), "--horizon",
                    str(args.horizon), "--n-jobs", str(args.n_jobs), "--adversary", args.adversary,
-                   "--seed", str(args.seed), "--synthesis", syn_path]
+                   "--seed", str(args.seed), "--synthesis", syn_path, "--executor", args.executor]
             out = subprocess.run(cmd, env=env, capture_output=True, text=True)
             if out.returncode:
                 sys.stderr.write(out.stderr)
@@ -153,7 +156,7 @@ def compare(args) -> int:
             rows.append(r)
             print(f"[{rep}] {engine}: kernel {r['kernel_ns_per_step']:6.1f} ns/step ({r['load_kernel']}), draws "
                   f"{r['rng_ns_per_step']:.1f} ns/step; MC {args.n_runs} x {args.horizon}: {r['mc_wall_s']:.1f} s wall, "
-                  f"{r['mc_cpu_ns_per_step']:.1f} ns CPU/step in workers ({r['load_mc']}); P_e = {r['p']:.6f}, "
+                  f"{r['mc_cpu_ns_per_step']:.1f} ns/step in the chunks ({r['load_mc']}); P_e = {r['p']:.6f}, "
                   f"hits {r['hits']}, digest {r['outcome_digest'][:16]}, samples {r['samples_digest'][:16]}",
                   flush=True)
     best = {e: {k: min(r[k] for r in rows if r["engine"] == e)
@@ -162,7 +165,7 @@ def compare(args) -> int:
           f"{best['new']['kernel_ns_per_step']:.1f} ns/step "
           f"({best['old']['kernel_ns_per_step'] / best['new']['kernel_ns_per_step']:.2f}x); MC wall "
           f"{best['old']['mc_wall_s']:.1f} -> {best['new']['mc_wall_s']:.1f} s "
-          f"({best['old']['mc_wall_s'] / best['new']['mc_wall_s']:.2f}x); CPU/step in workers "
+          f"({best['old']['mc_wall_s'] / best['new']['mc_wall_s']:.2f}x); per step in the chunks "
           f"{best['old']['mc_cpu_ns_per_step']:.1f} -> {best['new']['mc_cpu_ns_per_step']:.1f} ns")
     keys = ("p", "hits", "outcome_digest", "samples_digest", "breaches", "faults")
     same = all(r[k] == rows[0][k] for r in rows for k in keys)
@@ -178,7 +181,7 @@ def main() -> None:
     ap.add_argument("--n-runs", type=int, default=100_000)
     ap.add_argument("--horizon", type=int, default=1200)
     ap.add_argument("--n-jobs", type=int, default=-1)
-    ap.add_argument("--executor", default="loky")
+    ap.add_argument("--executor", default="threads", help="threads (the run's default), loky, serial")
     ap.add_argument("--adversary", default="uniform")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk-size", type=int, default=None)
@@ -191,7 +194,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.worker:
         print(json.dumps(measure(args.n_runs, args.horizon, args.n_jobs, args.adversary, args.seed,
-                                 args.synthesis), default=float))
+                                 args.synthesis, args.executor), default=float))
         return
     if args.ref:
         raise SystemExit(compare(args))
@@ -216,7 +219,7 @@ def main() -> None:
     own, kids = peak_rss_mib()
     s = res.summary()
     print(f"monte carlo: {args.n_runs} x {spec.horizon} steps in {t_mc:.1f} s "
-          f"(simulation {res.meta['simulation_seconds']:.1f} s CPU in workers), "
+          f"(simulation {res.meta['simulation_seconds']:.1f} s summed over the chunks), "
           f"peak RSS {own:.0f} MiB (main), {kids:.0f} MiB (largest worker); {_load()}")
     print(f"P_e = {100 * s['p']:.3f} %  99% CI [{100 * s['ci_low']:.3f}, {100 * s['ci_high']:.3f}] %")
     print(f"step latency {s['step_latency_ms'] * 1e3:.1f} us; breaches/step {s['breaches_per_step']:.3g} "
