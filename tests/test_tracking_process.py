@@ -211,3 +211,56 @@ def test_composed_config_decides_whether_the_prestarted_helper_stays(monkeypatch
     monkeypatch.setattr(tracking_process, "discard", lambda: calls.append(True))
     cli._keep_helper_if_tracked({"tracking": tracking} if tracking is not None else {})
     assert (not calls) is kept
+
+
+def test_one_helper_serves_the_runs_of_a_process_and_leaves_at_exit(client, tmp_path):
+    """A sweep's worker runs many jobs: they share one helper (MLflow imported once), each run is
+    in the store when its ``with`` block returns, and the exit hook closes the helper cleanly."""
+    from repro.framework import tracking_process
+    from repro.framework.tracking import Tracker
+
+    tracking_process.discard()
+    pids, ids = [], []
+    for i in range(3):
+        with Tracker(_cfg(f"serial-{i}"), _run_dir(tmp_path / str(i))) as tracker:
+            tracker.log_results({"guarantee": 0.5, "epsilon": 0.1})
+            pids.append(tracker._remote.session.proc.pid)
+        ids.append(tracker.run_id)
+        assert client.get_run(tracker.run_id).info.status == "FINISHED"
+        assert client.get_run(tracker.run_id).data.metrics["guarantee"] == 0.5
+    assert len(set(pids)) == 1 and len(set(ids)) == 3
+    proc = tracking_process._SESSION.proc
+    assert proc.poll() is None                                     # idle, kept for the next run
+    tracking_process.close_at_exit()
+    assert proc.returncode == 0 and tracking_process._SESSION is None
+
+
+def test_command_exits_without_waiting_on_an_idle_helper(shared_store, tmp_path):
+    """A process that tracked a run and exits: the helper leaves with it (exit code 0), not
+    later, and the run is FINISHED."""
+    uri, root = shared_store
+    script = textwrap.dedent(f"""
+        import pathlib, sys
+        from repro.framework.tracking import Tracker
+        with Tracker({_cfg("exits")!r}, pathlib.Path({str(tmp_path)!r})) as t:
+            pass
+        print(t.run_id, t._remote.session.proc.pid, flush=True)
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=root, timeout=300,
+                         env=dict(os.environ, MLFLOW_TRACKING_URI=uri))
+    assert out.returncode == 0, out.stderr
+    run_id, pid = out.stdout.split()
+    import mlflow
+
+    assert mlflow.tracking.MlflowClient(uri).get_run(run_id).info.status == "FINISHED"
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(pid), 0)                                       # gone with its owner (reaped at exit)
+
+
+def test_sweep_jobs_track_in_their_own_process(tmp_path):
+    """A sweep keeps the cores busy with its jobs: a job's tracker never starts a helper."""
+    from repro.framework.tracking import Tracker
+
+    assert Tracker(_cfg("single"), tmp_path).background
+    assert not Tracker(_cfg("job"), tmp_path, sweep_dir=tmp_path).background
+    assert not Tracker(_cfg("off", background=False), tmp_path).background

@@ -279,7 +279,8 @@ class Tracker:
     """One tracked run (a context manager); does nothing when disabled.
 
     By default (``tracking.background``) MLflow is driven from a helper process
-    (:mod:`repro.framework.tracking_process`): entering starts it and returns at once, so that
+    (:mod:`repro.framework.tracking_process`; not for a sweep's job, ``sweep_dir``, whose
+    sweep keeps the cores busy): entering starts it and returns at once, so that
     importing MLflow and opening the store (seconds) overlap the run instead of preceding it;
     leaving waits until the helper has logged and ended the run, so that a ``with`` block that
     has returned left the same store, warnings and :attr:`enabled` as the in-process tracker.
@@ -309,7 +310,9 @@ class Tracker:
         tcfg = dict(cfg.get("tracking") or {})
         self.nested = nested
         self.enabled = bool(tcfg.get("enabled"))
-        self.background = bool(tcfg.get("background", TrackingSchema.background))
+        # a sweep's jobs keep every core busy: a helper there only competes with them (a sweep of
+        # 6 jobs on 2 cores took 14-17 s with helpers, 12 s in-process), so they track in-process
+        self.background = bool(tcfg.get("background", TrackingSchema.background)) and sweep_dir is None
         self.cfg, self.run_dir, self.sweep_dir = cfg, Path(run_dir), sweep_dir
         self.tcfg = tcfg
         self.owner_pid = os.getpid() if owner_pid is None else int(owner_pid)

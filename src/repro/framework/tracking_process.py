@@ -7,7 +7,9 @@ start hides them.  A :class:`~repro.framework.tracking.Tracker` in background mo
 tracks: entering a run sends ``start`` and returns at once; :meth:`Remote.log_results` sends the
 results; leaving sends ``end`` and waits until the helper has done all three, so that when the
 ``with`` block has returned the store holds the same run, params, metrics, tags and artifacts
-as the in-process tracker would have written, and its warnings have been given here.
+as the in-process tracker would have written, and its warnings have been given here.  The
+helper serves every later run of the process too (a sweep's worker imports MLflow once) and
+leaves when the process exits (:func:`close_at_exit`) or closes its end of the pipe.
 
 The protocol is one JSON object per line: requests on the helper's stdin, one reply per request
 on its stdout (``key``, ``op``, ``run_id``, ``parent_run_id``, ``enabled``, ``warnings``).  The
@@ -28,6 +30,7 @@ tracker through the object it is given, and the helper's bootstrap hands :func:`
 
 from __future__ import annotations
 
+import atexit
 import datetime as _dt
 import itertools
 import json
@@ -118,7 +121,7 @@ class Remote:
         self.session.send(self, {"op": "results", "results": dict(results)})
 
     def end(self, status: str, message: str | None) -> None:
-        """End the run and wait until the helper has ended it; the last run closes the helper."""
+        """End the run and wait until the helper has ended it (the run is then in the store)."""
         try:
             self.session.send(self, {"op": "end", "status": status, "message": message})
             self.session.wait(self, "end")
@@ -208,23 +211,25 @@ class _Session:
                 remote.fail(self.dead)
 
     def release(self, remote: Remote) -> None:
-        """Forget an ended run; after the last one, close the helper and wait for it to finish."""
-        global _SESSION
+        """Forget an ended run.  The helper stays for this process's next run (a sweep's worker
+        runs many: MLflow is imported and the store opened once); it leaves when this process
+        closes its stdin (:meth:`close`, at exit) or dies."""
         with self.lock:
             self.remotes.pop(remote.key, None)
-            if self.remotes:
-                return
-            if _SESSION is self:
-                _SESSION = None
+
+    def close(self, timeout: float = 60.0) -> None:
+        """Close the helper's stdin and wait for it to leave (it first ends any run still open
+        KILLED); after ``timeout`` seconds it is left to finish on its own."""
+        with self.lock:
             try:
                 self.proc.stdin.close()
             except OSError:
                 pass
             if self.dead is None:
                 try:
-                    self.proc.wait(timeout=60)
+                    self.proc.wait(timeout=timeout)
                 except subprocess.TimeoutExpired:
-                    pass                              # it finishes on its own (stdin is closed)
+                    pass
             self.stderr.close()
 
 
@@ -237,8 +242,21 @@ def _session() -> _Session:
     global _SESSION
     with _SESSION_LOCK:
         if _SESSION is None or _SESSION.dead is not None or _SESSION.proc.poll() is not None:
+            if _SESSION is not None:
+                _SESSION.stderr.close()
             _SESSION = _Session()
         return _SESSION
+
+
+@atexit.register
+def close_at_exit() -> None:
+    """At this process's exit: close the helper and wait until it has left (``python -m repro``
+    runs the atexit callbacks before ``os._exit``), so that the store is complete on return."""
+    global _SESSION
+    with _SESSION_LOCK:
+        session, _SESSION = _SESSION, None
+    if session is not None:
+        session.close()
 
 
 def prestart() -> None:
