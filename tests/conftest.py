@@ -90,3 +90,27 @@ def compose_config():
         with initialize_config_module("repro.conf", version_base="1.3"):
             return compose("config", overrides=overrides)
     return _compose
+
+
+@pytest.fixture(scope="module")
+def shared_store(tmp_path_factory):
+    """One MLflow store (its schema takes seconds to create) and lock dir for the in-process tests."""
+    root = tmp_path_factory.mktemp("store")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MLFLOW_TRACKING_URI", uri)
+        mp.setenv("REPRO_LOCK_DIR", str(root / "locks"))
+        mp.chdir(root)
+        yield uri, root
+
+
+@pytest.fixture
+def store(shared_store):
+    """The URI of :func:`shared_store`, set in MLflow; runs a test left active are ended after it."""
+    import mlflow
+
+    uri, _ = shared_store
+    mlflow.set_tracking_uri(uri)
+    yield uri
+    while mlflow.active_run() is not None:
+        mlflow.end_run()

@@ -551,29 +551,6 @@ def test_sigterm_marks_the_run_killed(tmp_path):
     assert run.data.tags["repro.pid"] == str(proc.pid) and run.data.tags["repro.host"] == socket.gethostname()
 
 
-@pytest.fixture(scope="module")
-def shared_store(tmp_path_factory):
-    """One MLflow store (its schema takes seconds to create) and lock dir for the in-process tests."""
-    root = tmp_path_factory.mktemp("store")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MLFLOW_TRACKING_URI", uri)
-        mp.setenv("REPRO_LOCK_DIR", str(root / "locks"))
-        mp.chdir(root)
-        yield uri, root
-
-
-@pytest.fixture
-def store(shared_store):
-    import mlflow
-
-    uri, _ = shared_store
-    mlflow.set_tracking_uri(uri)
-    yield uri
-    while mlflow.active_run() is not None:
-        mlflow.end_run()
-
-
 def _cfg(name: str = "t") -> dict:
     return {"name": name, "tracking": {"enabled": True, "experiment": "repro"}}
 

@@ -19,26 +19,12 @@ IGNORED_TAGS = {"mlflow.source.name", "mlflow.source.type", "mlflow.user", "mlfl
                 "mlflow.source.git.commit", "mlflow.parentRunId"}
 
 
-@pytest.fixture(scope="module")
-def shared_store(tmp_path_factory):
-    root = tmp_path_factory.mktemp("store")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MLFLOW_TRACKING_URI", uri)
-        mp.setenv("REPRO_LOCK_DIR", str(root / "locks"))
-        mp.chdir(root)
-        yield uri, root
-
-
 @pytest.fixture
-def client(shared_store):
+def client(store):
+    """A client of the module's store (``store``, ``shared_store``: tests/conftest.py)."""
     import mlflow
 
-    uri, _ = shared_store
-    mlflow.set_tracking_uri(uri)
-    yield mlflow.tracking.MlflowClient(uri)
-    while mlflow.active_run() is not None:
-        mlflow.end_run()
+    yield mlflow.tracking.MlflowClient(store)
 
 
 def _cfg(name: str, background: bool = True) -> dict:
