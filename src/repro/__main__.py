@@ -512,33 +512,19 @@ def _exit_status(exc: SystemExit) -> int:
 
 
 def run_and_leave() -> None:
-    """``python -m repro``: :func:`main`, then leave without tearing the interpreter down.
-
-    The teardown of the thousands of modules a run imports (MLflow's store, SQLAlchemy, numba,
-    matplotlib) took about 1 s after the run had ended.  The ``atexit`` callbacks still run (the
-    log files, MLflow's own run end) and stdout and stderr are flushed; then ``os._exit``.  While
-    a thread that is not a daemon or a child process is alive, the ordinary exit is taken.
+    """``python -m repro``: :func:`main`, then leave without tearing the interpreter down
+    (:func:`repro.base.leaving.leave`: the ``atexit`` callbacks run, the log files and the
+    tracking helper's close among them; the teardown took about 1 s after the run had ended).
     Other exceptions than ``SystemExit`` leave as usual (with their traceback).
     """
-    import atexit
-    import multiprocessing
-    import threading
+    from repro.base.leaving import leave
 
     try:
         main()
         status = 0
     except SystemExit as exc:
         status = _exit_status(exc)
-    others = [t for t in threading.enumerate() if t is not threading.current_thread() and not t.daemon]
-    if others or multiprocessing.active_children():
-        sys.exit(status)
-    atexit._run_exitfuncs()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    os._exit(status)
+    leave(status)
 
 
 if __name__ == "__main__":

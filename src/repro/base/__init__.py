@@ -1,2 +1,2 @@
-"""The floor everything stands on: typed config schemas, the ``REPRO_*`` environment settings and
-progress output (with :mod:`repro.errors`).  Imports nothing else of ``repro``."""
+"""The floor everything stands on: typed config schemas, the ``REPRO_*`` environment settings,
+progress output and leaving a process (with :mod:`repro.errors`).  Imports nothing else of ``repro``."""

@@ -61,11 +61,8 @@ sys.modules["repro"] = pkg
 from repro.framework.tracking import Tracker, TrackingWarning
 from repro.framework.tracking_process import serve
 serve(int(sys.argv[2]), Tracker, TrackingWarning)
-import atexit, os, threading
-if not [t for t in threading.enumerate() if t is not threading.current_thread() and not t.daemon]:
-    atexit._run_exitfuncs()
-    sys.stderr.flush()
-    os._exit(0)                       # the owner waits for this exit: no teardown of MLflow's modules
+from repro.base.leaving import leave
+leave(0)                              # the owner waits for this exit: no teardown of MLflow's modules
 """
 
 
