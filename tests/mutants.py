@@ -40,6 +40,7 @@ FAST_TESTS = [
     "tests/test_controller.py", "tests/test_verifier.py", "tests/test_relation.py",
     "tests/test_grid_bound.py", "tests/test_haesaert.py", "tests/test_storm.py",
     "tests/test_automata.py", "tests/test_models.py", "tests/test_reduction.py", "tests/test_properties.py",
+    "tests/test_greedy_choice.py",
 ]
 
 
@@ -96,7 +97,18 @@ MUTANTS = [
            "if (v < worst) if maximise else (v > worst):", "if (v <= worst) if maximise else (v >= worst):",
            required=False),
     Mutant("greedy_nothing", "greedy adversary plays its first candidate", "core/controller.py",
-           "w[j] = greedy.cands[ci, j]", "w[j] = greedy.cands[0, j]", required=False),
+           "w[j] = cands[ci, j]", "w[j] = cands[0, j]", required=False),
+    Mutant("greedy_bounds_no_margin", "greedy choice decided by bounds within a factor e", "core/adversaries.py",
+           "if c != lead and not (risks[c] + 2.0 * _LOG_MARGIN < low):",
+           "if c != lead and not (risks[c] - 1.0 < low):"),
+    Mutant("greedy_prune_too_much", "greedy choice skips candidates within a factor e of the best",
+           "core/adversaries.py", "if scan or i == 0 or risks[c] + _LOG_MARGIN >= log_r:",
+           "if scan or i == 0 or risks[c] - 1.0 >= log_r:"),
+    Mutant("greedy_lower_is_upper", "greedy choice: the A&S upper bound taken as the lower one",
+           "core/adversaries.py", "out = -(x * x + math.log(_SQRT_PI * (x + math.sqrt(x * x + 2.0))))",
+           "out = -(x * x + math.log(_SQRT_PI * (x + math.sqrt(x * x + _FOUR_OVER_PI))))"),
+    Mutant("greedy_tail_sign", "greedy choice: the lower tail's argument with the wrong sign", "core/adversaries.py",
+           "return max((lo - mu) * inv_r2, (mu - hi) * inv_r2)", "return max((lo - mu) * inv_r2, (hi - mu) * inv_r2)"),
     Mutant("worst_case_ignores_table", "worst_case adversary plays ŵ[0]", "core/controller.py",
            "w[j] = w_hat[wi, j]", "w[j] = w_hat[0, j]", required=False),
     Mutant("coupling_without_w", "controller coupling: abstract successor without ŵ", "core/controller.py",
@@ -104,8 +116,13 @@ MUTANTS = [
            "_mean(xh, uh, wh * 0.0, Ah, Bh, Eh, Fh, Dh, ch, phicode, xhn)", required=False),
 ]
 
+#: Not copied: besides the bulky folders, numba's caches (``*.nbi``, ``*.nbc``).  A cached kernel is
+#: checked against its own source file only, so a mutant of a function that another module's
+#: kernel inlines (the greedy choice in ``core/controller.py``'s block kernel) would otherwise run
+#: the unmutated copy and survive.
 IGNORE = shutil.ignore_patterns(".venv", ".git", "outputs", "multirun", "mlruns", "mlflow.db", ".cache",
-                                ".pytest_cache", ".hypothesis", "build", "dist", "*.egg-info", "reports")
+                                ".pytest_cache", ".hypothesis", "build", "dist", "*.egg-info", "reports",
+                                "*.nbi", "*.nbc")
 
 
 def make_copy(dest: Path) -> Path:

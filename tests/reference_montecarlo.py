@@ -2,10 +2,14 @@
 
 ``_simulate_block_kernel`` and the compiled helpers it calls, copied unchanged from
 ``src/repro/controller.py`` at 0fd880c (realisation-outer loop: one trajectory after another).
-``tests/test_validation.py`` runs it beside the current kernel on the same stream blocks and
-compares every output array exactly, so that a faster kernel must reproduce the old results bit
-for bit.  It reads the same typed tables (``Dynamics``, ``Interface``, ``Tables``) and Player II's
-``greedy_choice`` from the package; nothing else is shared with the code under test.
+``tests/test_montecarlo_kernel.py`` runs it beside the current kernel on the same stream blocks
+and compares every output array exactly, so that a faster kernel must reproduce the old results
+bit for bit.  It reads the same typed tables (``Dynamics``, ``Interface``, ``Tables``) and the
+greedy adversary's interval probability ``_gauss_interval`` from the package (pinned to its first,
+two-sided formula by ``tests/test_adversaries_exact.py``); Player II's greedy choice is the
+full scan of every candidate as it was at 0fd880c, copied here, since the package's
+``greedy_choice`` skips the candidates that cannot win.  Nothing else is shared with the code
+under test.
 """
 
 # ruff: noqa
@@ -16,7 +20,39 @@ import math
 import numba
 import numpy as np
 
-from repro.core.adversaries import greedy_choice
+from repro.core.adversaries import _gauss_interval
+
+
+@numba.njit(cache=True)
+def greedy_choice(mu_y, q, tables):  # pragma: no cover - compiled
+    """Index of the candidate whose predicted outputs ``mu_y[c]`` (n_c, q) maximise the one-step risk."""
+    best = 0
+    best_r = -1.0
+    best_d = np.inf
+    for c in range(mu_y.shape[0]):
+        risk = 0.0
+        dist = np.inf
+        for t in range(tables.bad_n[q]):
+            pr = 1.0
+            d2 = 0.0
+            for j in range(mu_y.shape[1]):
+                lo = tables.bad_lo[q, t, j]
+                hi = tables.bad_hi[q, t, j]
+                m = mu_y[c, j]
+                pr *= _gauss_interval(m, tables.sig_y[j], lo, hi)
+                if m < lo:
+                    d2 += (lo - m) ** 2
+                elif m > hi:
+                    d2 += (m - hi) ** 2
+            risk += pr
+            dd = math.sqrt(d2)
+            if dd < dist:
+                dist = dd
+        if risk > best_r or (risk == best_r and dist < best_d):
+            best = c
+            best_r = risk
+            best_d = dist
+    return best
 
 
 # ----------------------------------------------------------------------------

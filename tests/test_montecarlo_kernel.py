@@ -23,19 +23,24 @@ from repro.spec.automata import Spec
 REACH = dict(name="reach", problem="satisfaction", states=["q0", "q1"], initial="q0",
              accepting=["q1"], labels={"t": "[-0.2,0.2]", "o": "else"}, sink_letter="o",
              transitions={"q0": {"t": "q1", "o": "q0"}, "q1": "q1"})
+#: A safety property (violation problem): Player II's greedy choice matters (with REACH every
+#: state can still reach F, no letter is bad, and the greedy adversary always plays its first candidate).
+AVOID = dict(name="avoid", problem="violation", states=["ok", "bad"], initial="ok", accepting=["bad"],
+             labels={"safe": "[-0.45, 0.45]", "out": "else"}, sink_letter="out",
+             transitions={"ok": {"safe": "ok", "out": "bad"}, "bad": "bad"})
 FIELDS = ("hit_time", "faults", "phi_time", "breach_count", "new_breach", "related_count",
           "keep_y", "keep_u", "keep_cell", "keep_q")
 
 
-def _controller(nonlinearity: str, H: int) -> RefinedController:
+def _controller(nonlinearity: str, H: int, spec: dict = REACH, D=((0.0,), (0.1,))) -> RefinedController:
     """A 2-D game with φ, Player II and a narrow U, synthesised on a coarse grid (λ* stored)."""
-    g = Game(A=[[1.0, 0.1], [-0.2, 0.9]], B=[[0.0], [1.0]], C=[[1.0, 0.0]], D=[[0.0], [0.1]],
+    g = Game(A=[[1.0, 0.1], [-0.2, 0.9]], B=[[0.0], [1.0]], C=[[1.0, 0.0]], D=np.array(D),
              E=[[0.0], [0.3]], F=[[1.0, 0.5]], R=np.array([[0.06, 0.0], [0.0, 0.05]]),
              U=Box([-0.3], [0.3]), W=Box([-0.5], [0.5]), nonlinearity=nonlinearity)
     ab = Abstraction(game=g, grid=UniformGrid(Box([-0.8, -0.8], [0.8, 0.8]), [0.1, 0.1]),
                      u_hat=input_points(Box([-0.4], [0.4]), [0.1], "u"),
                      w_hat=input_points(g.W, [0.25], "w"))
-    spec = Spec.from_config(dict(REACH, horizon=H))
+    spec = Spec.from_config(dict(spec, horizon=H))
     rel = Relation(M=np.array([[2.0, 0.3], [0.3, 1.0]]), K=np.array([[-0.4, -0.3]]),
                    L=np.array([[0.2, 0.1]]) if nonlinearity != "zero" else None, epsilon=0.08, delta=0.0)
     syn = synthesize(ab, spec, rel.epsilon, rel.delta, store_adversary=True, progress=False)
@@ -80,3 +85,24 @@ def test_kernel_bit_identical_to_pinned_kernel(controller, adversary):
         seen["breaches"] += int(new.new_breach.sum())
         seen["faults"] += int(new.faults.sum())
     assert all(v > 0 for v in seen.values()), seen       # every branch of the kernel was exercised
+
+
+def test_greedy_kernel_bit_identical_where_the_choice_matters():
+    """The greedy adversary on a safety property: the fast choice (bounds, skipped candidates) in the kernel
+    against the pinned kernel's full scan, on runs whose choices differ from one step to the next."""
+    c = _controller("tanh", H=25, spec=AVOID, D=((0.1,), (0.1,)))      # w moves the output y = x1
+    sim = c.simulator("greedy")
+    assert int(sim.greedy.bad_n.max()) > 0
+    H, nb = c.horizon, 400
+    differs = []
+    for x0, block in (([0.3, -0.2], 6), ([0.0, 0.1], 7), ([-0.4, 0.3], 8)):
+        x0 = np.array(x0)
+        rng = block_streams(11, block)
+        noise = rng.standard_normal((H, nb, 2))
+        new = _run(ctl._simulate_block_kernel, sim, x0, c.initial_cell(x0), noise, None, 0, nb)
+        old = _run(ref._simulate_block_kernel, sim, x0, c.initial_cell(x0), noise, None, 0, nb)
+        for f in FIELDS:
+            assert getattr(new, f).tobytes() == getattr(old, f).tobytes(), f
+        lo = c.simulator("lo").run(x0, c.initial_cell(x0), noise, None, 0, nb)     # the first candidate, always
+        differs.append(lo.keep_y.tobytes() != new.keep_y.tobytes())
+    assert any(differs)                    # the greedy moves are not all the first candidate's

@@ -47,7 +47,8 @@ from typing import Any, NamedTuple
 import numba
 import numpy as np
 
-from repro.core.adversaries import ADVERSARY_CODES, GreedyTables, empty_greedy_tables, greedy_choice, greedy_tables
+from repro.core.adversaries import (ADVERSARY_CODES, GreedyTables, empty_greedy_tables, greedy_index, greedy_scratch,
+                                    greedy_tables)
 from repro.core.models import NONLINEARITIES
 from repro.core.reduction import default_R_tilde
 from repro.errors import ConfigError, DimensionError, NoiseError
@@ -402,24 +403,31 @@ def _letter(y, tab):  # pragma: no cover - compiled
     return _label(y, tab.b_lo, tab.b_hi, tab.b_lo_closed, tab.b_hi_closed, tab.b_letter, tab.sink_letter)
 
 
-@numba.njit(cache=True)
-def _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y, pre):  # pragma: no cover - compiled
+@numba.njit(cache=True, inline="always")
+def _greedy_w(x, u, q, A, B, E, F, D, c, phicode, C, cands, bad_lo, bad_hi, bad_n, sig_y, inv_r2, g, lb, risks,
+              dists, done, tmp, mu_y, pre):  # pragma: no cover - compiled
     """Player II's greedy move: the predicted outputs of every candidate, then the riskiest one.
 
     The drift A x + B u + E φ(F x) + D w + c of each candidate w is :func:`_mean`'s sum; its part
     before D w (the same for every candidate, φ included) is summed once into ``pre``, which
-    leaves every sum bit for bit as it was.
+    leaves every sum bit for bit as it was; the rest is :func:`_mean_finish` written out on the
+    row ``cands[k]`` (a row view in the loop would keep reference counts).  The arrays are the
+    fields of the plant, the greedy tables and their scratch, bound once by the kernel.
     """
-    C = tab.C
-    _mean_prefix(x, u, plant.A, plant.B, plant.E, plant.F, plant.phicode, pre)
-    for c in range(greedy.cands.shape[0]):
-        _mean_finish(pre, greedy.cands[c], plant.D, plant.c, tmp)
+    _mean_prefix(x, u, A, B, E, F, phicode, pre)
+    for k in range(cands.shape[0]):
+        for i in range(pre.shape[0]):
+            acc = pre[i]
+            for j in range(cands.shape[1]):
+                acc += D[i, j] * cands[k, j]
+            acc += c[i]
+            tmp[i] = acc
         for r in range(C.shape[0]):
             acc = 0.0
             for j in range(tmp.shape[0]):
                 acc += C[r, j] * tmp[j]
-            mu_y[c, r] = acc
-    return greedy_choice(mu_y, q, greedy)
+            mu_y[k, r] = acc
+    return greedy_index(mu_y, q, bad_lo, bad_hi, bad_n, sig_y, inv_r2, g, lb, risks, dists, done)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -461,6 +469,9 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
     tmp = np.empty(s)
     pre = np.empty(s)
     mu_y = np.empty((greedy.cands.shape[0], qdim))
+    gwork = greedy_scratch(greedy, greedy.cands.shape[0])
+    cands, bad_lo, bad_hi, bad_n, sig_y = greedy.cands, greedy.bad_lo, greedy.bad_hi, greedy.bad_n, greedy.sig_y
+    inv_r2, g_g, g_l, g_risk, g_dist, g_done = gwork.inv_r2, gwork.g, gwork.l, gwork.risk, gwork.dist, gwork.done
     vs = np.empty(tab.Rpinv.shape[0])
     # the state of every realisation between two steps
     X = np.empty((Bn, s))
@@ -560,9 +571,10 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
                     for j in range(p):
                         w[j] = w_hat[wi, j]
             elif mode == 6:
-                ci = _greedy_w(x, u, q, plant, tab, greedy, tmp, mu_y, pre)
+                ci = _greedy_w(x, u, q, A, B, E, F, D, c, phicode, C, cands, bad_lo, bad_hi, bad_n, sig_y, inv_r2,
+                               g_g, g_l, g_risk, g_dist, g_done, tmp, mu_y, pre)
                 for j in range(p):
-                    w[j] = greedy.cands[ci, j]
+                    w[j] = cands[ci, j]
             else:
                 for j in range(p):
                     w[j] = 0.0
