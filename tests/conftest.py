@@ -27,6 +27,14 @@ sys.path.insert(0, str(Path(__file__).parent))  # the shared reference systems
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# The pinned reference kernel inlines functions of the package: its cached machine code is stale
+# when the package changes (see repro.base.numba_cache), so it is stamped with the package's digest too.
+import repro  # noqa: E402
+from repro.base import numba_cache  # noqa: E402
+
+_REFERENCE_KERNELS = Path(__file__).parent / "reference_montecarlo.py"
+numba_cache.install(_REFERENCE_KERNELS, numba_cache.source_digest(_REFERENCE_KERNELS, Path(repro.__file__).parent))
+
 
 def optional_modules() -> list[str]:
     """The modules the tests import with ``pytest.importorskip`` (read from the test files)."""

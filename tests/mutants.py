@@ -40,7 +40,7 @@ FAST_TESTS = [
     "tests/test_controller.py", "tests/test_verifier.py", "tests/test_relation.py",
     "tests/test_grid_bound.py", "tests/test_haesaert.py", "tests/test_storm.py",
     "tests/test_automata.py", "tests/test_models.py", "tests/test_reduction.py", "tests/test_properties.py",
-    "tests/test_greedy_choice.py",
+    "tests/test_greedy_choice.py", "tests/test_numba_cache.py",
 ]
 
 
@@ -109,6 +109,9 @@ MUTANTS = [
            "out = -(x * x + math.log(_SQRT_PI * (x + math.sqrt(x * x + _FOUR_OVER_PI))))"),
     Mutant("greedy_tail_sign", "greedy choice: the lower tail's argument with the wrong sign", "core/adversaries.py",
            "return max((lo - mu) * inv_r2, (mu - hi) * inv_r2)", "return max((lo - mu) * inv_r2, (hi - mu) * inv_r2)"),
+    Mutant("numba_cache_own_file_only", "a cached kernel stamped with its own file only (numba's rule)",
+           "base/numba_cache.py", "return super().get_source_stamp(), self._folder_digest",
+           "return super().get_source_stamp(), None"),
     Mutant("worst_case_ignores_table", "worst_case adversary plays ŵ[0]", "core/controller.py",
            "w[j] = w_hat[wi, j]", "w[j] = w_hat[0, j]", required=False),
     Mutant("coupling_without_w", "controller coupling: abstract successor without ŵ", "core/controller.py",
@@ -116,10 +119,10 @@ MUTANTS = [
            "_mean(xh, uh, wh * 0.0, Ah, Bh, Eh, Fh, Dh, ch, phicode, xhn)", required=False),
 ]
 
-#: Not copied: besides the bulky folders, numba's caches (``*.nbi``, ``*.nbc``).  A cached kernel is
-#: checked against its own source file only, so a mutant of a function that another module's
-#: kernel inlines (the greedy choice in ``core/controller.py``'s block kernel) would otherwise run
-#: the unmutated copy and survive.
+#: Not copied: besides the bulky folders, numba's caches (``*.nbi``, ``*.nbc``): every mutant changes
+#: the package's digest, which makes all of them stale anyway (``repro.base.numba_cache``; numba alone
+#: checks a kernel against its own file, and a mutant of a function that another module's kernel
+#: inlines would run unmutated and survive).
 IGNORE = shutil.ignore_patterns(".venv", ".git", "outputs", "multirun", "mlruns", "mlflow.db", ".cache",
                                 ".pytest_cache", ".hypothesis", "build", "dist", "*.egg-info", "reports",
                                 "*.nbi", "*.nbc")

@@ -17,6 +17,10 @@ import types as _types
 import warnings as _warnings
 
 from repro._version import __version__
+from repro.base import numba_cache as _numba_cache
+
+_numba_cache.install(__path__[0])   # before any kernel is defined: a change in any module recompiles the cached kernels
+
 from repro.api import Problem, RunResult, Solution, run
 from repro.core.abstraction import Abstraction
 from repro.core.models import Game
