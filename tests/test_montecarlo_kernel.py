@@ -48,8 +48,19 @@ def _controller(nonlinearity: str, H: int, spec: dict = REACH, D=((0.0,), (0.1,)
 
 
 def _run(kernel, sim, x0, cell0, noise, wu, first, n_keep):
-    """``sim.run`` with the module's block kernel replaced by ``kernel``."""
+    """``sim.run`` with the module's block kernel replaced by ``kernel``.
+
+    ``sim.run`` passes the greedy tables only to the greedy adversary (None otherwise: the kernel
+    is compiled without that code); the pinned kernel reads them in every mode and gets them always.
+    """
     saved = ctl._simulate_block_kernel
+    if kernel is not saved:
+        pinned = kernel
+
+        def kernel(*args):
+            args = list(args)
+            args[15] = sim.greedy if args[15] is None else args[15]
+            return pinned(*args)
     ctl._simulate_block_kernel = kernel
     try:
         return sim.run(x0, cell0, noise, wu, first_index=first, n_keep=n_keep)
@@ -106,3 +117,27 @@ def test_greedy_kernel_bit_identical_where_the_choice_matters():
         lo = c.simulator("lo").run(x0, c.initial_cell(x0), noise, None, 0, nb)     # the first candidate, always
         differs.append(lo.keep_y.tobytes() != new.keep_y.tobytes())
     assert any(differs)                    # the greedy moves are not all the first candidate's
+
+
+def test_only_the_greedy_adversary_gets_the_greedy_tables(controller):
+    """The kernel is specialised on ``greedy is None``: every other adversary runs a kernel compiled
+    without the greedy code (half the compile time, and a tighter loop), the greedy one gets its tables."""
+    from numba import types
+
+    seen = {}
+    for adversary in ("uniform", "greedy"):
+        sim = controller.simulator(adversary)
+        x0 = np.array([0.1, 0.0])
+        saved = ctl._simulate_block_kernel
+
+        def spy(*args, adversary=adversary):
+            seen[adversary] = args[15]
+            return saved(*args)
+        ctl._simulate_block_kernel = spy
+        try:
+            sim.run(x0, controller.initial_cell(x0), np.zeros((controller.horizon, 3, 2)), None, n_keep=0)
+        finally:
+            ctl._simulate_block_kernel = saved
+    assert seen["uniform"] is None and seen["greedy"] is not None
+    kinds = {isinstance(sig[15], types.NoneType) for sig in ctl._simulate_block_kernel.signatures}
+    assert kinds == {True, False}

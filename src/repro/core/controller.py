@@ -468,10 +468,11 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
     y = np.empty(qdim)
     tmp = np.empty(s)
     pre = np.empty(s)
-    mu_y = np.empty((greedy.cands.shape[0], qdim))
-    gwork = greedy_scratch(greedy, greedy.cands.shape[0])
-    cands, bad_lo, bad_hi, bad_n, sig_y = greedy.cands, greedy.bad_lo, greedy.bad_hi, greedy.bad_n, greedy.sig_y
-    inv_r2, g_g, g_l, g_risk, g_dist, g_done = gwork.inv_r2, gwork.g, gwork.l, gwork.risk, gwork.dist, gwork.done
+    if greedy is not None:      # (greedy is None: numba compiles the kernel without the greedy adversary's code)
+        mu_y = np.empty((greedy.cands.shape[0], qdim))
+        gwork = greedy_scratch(greedy, greedy.cands.shape[0])
+        cands, bad_lo, bad_hi, bad_n, sig_y = greedy.cands, greedy.bad_lo, greedy.bad_hi, greedy.bad_n, greedy.sig_y
+        inv_r2, g_g, g_l, g_risk, g_dist, g_done = gwork.inv_r2, gwork.g, gwork.l, gwork.risk, gwork.dist, gwork.done
     vs = np.empty(tab.Rpinv.shape[0])
     # the state of every realisation between two steps
     X = np.empty((Bn, s))
@@ -571,10 +572,11 @@ def _simulate_block_kernel(x0, cell0, q0, first_index, noise, w_unif, mode, plan
                     for j in range(p):
                         w[j] = w_hat[wi, j]
             elif mode == 6:
-                ci = _greedy_w(x, u, q, A, B, E, F, D, c, phicode, C, cands, bad_lo, bad_hi, bad_n, sig_y, inv_r2,
-                               g_g, g_l, g_risk, g_dist, g_done, tmp, mu_y, pre)
-                for j in range(p):
-                    w[j] = cands[ci, j]
+                if greedy is not None:
+                    ci = _greedy_w(x, u, q, A, B, E, F, D, c, phicode, C, cands, bad_lo, bad_hi, bad_n, sig_y, inv_r2,
+                                   g_g, g_l, g_risk, g_dist, g_done, tmp, mu_y, pre)
+                    for j in range(p):
+                        w[j] = cands[ci, j]
             else:
                 for j in range(p):
                     w[j] = 0.0
@@ -1026,7 +1028,7 @@ class BlockSimulator:
         _simulate_block_kernel(np.ascontiguousarray(x0, float).reshape(s), int(cell0), self.q0,
                                int(first_index), noise, np.ascontiguousarray(w_unif, float), self.mode,
                                self.plant, self.abstract, self.itf, self.tab, self.policy, self.adv, self.tau,
-                               self.accepting, self.greedy, int(first_index + nk),
+                               self.accepting, self.greedy if self.mode == 6 else None, int(first_index + nk),
                                res.hit_time, res.faults, res.phi_time, res.breach_count,
                                res.new_breach, res.related_count, res.keep_y, res.keep_u,
                                res.keep_cell, res.keep_q)
