@@ -40,7 +40,7 @@ FAST_TESTS = [
     "tests/test_controller.py", "tests/test_verifier.py", "tests/test_relation.py",
     "tests/test_grid_bound.py", "tests/test_haesaert.py", "tests/test_storm.py",
     "tests/test_automata.py", "tests/test_models.py", "tests/test_reduction.py", "tests/test_properties.py",
-    "tests/test_greedy_choice.py", "tests/test_numba_cache.py",
+    "tests/test_greedy_choice.py", "tests/test_numba_cache.py", "tests/test_precompile.py",
 ]
 
 
@@ -112,6 +112,11 @@ MUTANTS = [
     Mutant("numba_cache_own_file_only", "a cached kernel stamped with its own file only (numba's rule)",
            "base/numba_cache.py", "return super().get_source_stamp(), self._folder_digest",
            "return super().get_source_stamp(), None"),
+    Mutant("precompile_wrong_dtype", "the precompiled kernel's stand-in policy of another dtype than the synthesis'",
+           "core/precompile.py", "stand_in = _StandIn(policy=np.zeros((H, nq, n_x), u_dtype),",
+           "stand_in = _StandIn(policy=np.zeros((H, nq, n_x), np.int32),"),
+    Mutant("precompile_child_idle", "the precompiling child compiles nothing", "core/precompile.py",
+           "table[name].compile(tuple(sig))", "pass"),
     Mutant("worst_case_ignores_table", "worst_case adversary plays ŵ[0]", "core/controller.py",
            "w[j] = w_hat[wi, j]", "w[j] = w_hat[0, j]", required=False),
     Mutant("coupling_without_w", "controller coupling: abstract successor without ŵ", "core/controller.py",

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -871,6 +872,30 @@ class RefinedController:
                            u=np.zeros(self.game.m), faults=0)
         self.latencies = []
 
+    def _step_args(self, st: Mapping[str, Any], x, w_prev) -> tuple:
+        """The arguments of the compiled step for the memory ``st`` (see :meth:`step`); the output u is the last."""
+        k = st["k"]
+        x = np.ascontiguousarray(x, dtype=float).reshape(self.game.s)
+        first = k == 0
+        if first:
+            w = np.zeros(self.game.p)
+            q_prev = int(self.spec.dfa.initial)
+        else:
+            if w_prev is None:
+                raise ValueError("step(x, w_prev) needs Player II's previous input for k >= 1")
+            w = np.ascontiguousarray(w_prev, dtype=float).reshape(self.game.p)
+            q_prev = st["q"]
+        u = np.empty(self.game.m)
+        return (k, first, st["cell"], q_prev, st["x"], st["u"], st["ui"], w, x,
+                self._plant, self._abstract, self._itf, self._tab, self.policy, self._tau, u)
+
+    def step_signature(self) -> tuple:
+        """The numba argument types of :meth:`step`'s compiled call (the same at every step and state)."""
+        s = self.game.s
+        st = dict(k=0, x=np.zeros(s), cell=0, q=int(self.spec.dfa.initial), ui=self.u0_idx,
+                  u=np.zeros(self.game.m))
+        return tuple(_step_kernel.typeof_pyval(a) for a in self._step_args(st, np.zeros(s), None))
+
     def step(self, x, w_prev=None) -> np.ndarray:
         """One control step: measure x(k) (and w(k−1) for k ≥ 1), return u(k).
 
@@ -888,19 +913,9 @@ class RefinedController:
         k = st["k"]
         if k >= self.policy.shape[0]:
             raise IndexError(f"the policy ends at the horizon {self.policy.shape[0]}")
-        x = np.ascontiguousarray(x, dtype=float).reshape(self.game.s)
-        first = k == 0
-        if first:
-            w = np.zeros(self.game.p)
-            q_prev = int(self.spec.dfa.initial)
-        else:
-            if w_prev is None:
-                raise ValueError("step(x, w_prev) needs Player II's previous input for k >= 1")
-            w = np.ascontiguousarray(w_prev, dtype=float).reshape(self.game.p)
-            q_prev = st["q"]
-        u = np.empty(self.game.m)
-        cell, q, ui = _step_kernel(k, first, st["cell"], q_prev, st["x"], st["u"], st["ui"], w, x,
-                                   self._plant, self._abstract, self._itf, self._tab, self.policy, self._tau, u)
+        args = self._step_args(st, x, w_prev)
+        x, u = args[8], args[-1]           # x(k) as the kernel reads it, and the output u(k)
+        cell, q, ui = _step_kernel(*args)
         fault = bool(_input_fault(u, self._tab.u_lo, self._tab.u_hi))
         st.update(k=k + 1, x=x, cell=int(cell), q=int(q), ui=int(ui), u=u,
                   faults=st["faults"] + int(fault))
@@ -1010,6 +1025,13 @@ class BlockSimulator:
         n_keep
             Sample trajectories are kept for global indices below ``n_keep``.
         """
+        args, res = self.kernel_args(x0, cell0, noise, w_unif, first_index, n_keep)
+        _simulate_block_kernel(*args)
+        return res
+
+    def kernel_args(self, x0, cell0: int, noise: np.ndarray, w_unif: np.ndarray | None = None,
+                    first_index: int = 0, n_keep: int = 0) -> tuple[tuple, BlockResult]:
+        """The arguments of the compiled kernel for :meth:`run`, and the result it fills in."""
         s, m, p, d, qd = self.dims
         noise = np.ascontiguousarray(noise, dtype=float)
         H, Bn, dn = noise.shape
@@ -1025,11 +1047,20 @@ class BlockSimulator:
                           new_breach=np.zeros(H, np.int64), related_count=np.zeros(H, np.int64),
                           keep_y=np.zeros((nk, H + 1, qd)), keep_u=np.zeros((nk, H, m)),
                           keep_cell=np.zeros((nk, H + 1), np.int64), keep_q=np.zeros((nk, H + 1), np.int64))
-        _simulate_block_kernel(np.ascontiguousarray(x0, float).reshape(s), int(cell0), self.q0,
-                               int(first_index), noise, np.ascontiguousarray(w_unif, float), self.mode,
-                               self.plant, self.abstract, self.itf, self.tab, self.policy, self.adv, self.tau,
-                               self.accepting, self.greedy if self.mode == 6 else None, int(first_index + nk),
-                               res.hit_time, res.faults, res.phi_time, res.breach_count,
-                               res.new_breach, res.related_count, res.keep_y, res.keep_u,
-                               res.keep_cell, res.keep_q)
-        return res
+        args = (np.ascontiguousarray(x0, float).reshape(s), int(cell0), self.q0,
+                int(first_index), noise, np.ascontiguousarray(w_unif, float), self.mode,
+                self.plant, self.abstract, self.itf, self.tab, self.policy, self.adv, self.tau,
+                self.accepting, self.greedy if self.mode == 6 else None, int(first_index + nk),
+                res.hit_time, res.faults, res.phi_time, res.breach_count,
+                res.new_breach, res.related_count, res.keep_y, res.keep_u,
+                res.keep_cell, res.keep_q)
+        return args, res
+
+    def kernel_signature(self) -> tuple:
+        """The numba argument types of the kernel call of :meth:`run` (the same for every x0, H, B).
+
+        They depend on the tables' dtypes, dimensions and flags, not on their contents or sizes.
+        """
+        s, m, p, d, qd = self.dims
+        args, _ = self.kernel_args(np.zeros(s), 0, np.zeros((1, 1, d)), np.zeros((1, 1, p)), 0, 1)
+        return tuple(_simulate_block_kernel.typeof_pyval(a) for a in args)

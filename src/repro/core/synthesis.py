@@ -388,6 +388,16 @@ def _nearest_zero(points: np.ndarray) -> int:
     return int(np.argmin(np.linalg.norm(points, axis=1)))
 
 
+def index_dtypes(n_u: int, n_w: int) -> tuple[type, type]:
+    """The integer dtypes of the policy (indices into Û′, ``n_u`` inputs) and of λ* (indices into Ŵ, ``n_w``).
+
+    The smallest that hold every index, so that the tables of a long horizon stay small; the
+    Monte Carlo kernel is compiled for these dtypes (:mod:`repro.core.precompile` needs them
+    before the synthesis has run).
+    """
+    return (np.int16 if n_u < 2**15 else np.int32), (np.int8 if n_w < 2**7 else np.int16)
+
+
 def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: float, *,
                operator: str | BellmanOperator = "sound", policy: np.ndarray | None = None,
                store_adversary: bool = True, progress: bool | None = None) -> SynthesisResult:
@@ -464,8 +474,7 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     scale, offset = step.scale, step.offset
 
     V, V_phi = op.initial_values(product)
-    u_dtype = np.int16 if n_u < 2**15 else np.int32
-    w_dtype = np.int8 if n_w < 2**7 else np.int16
+    u_dtype, w_dtype = index_dtypes(n_u, n_w)
     out_policy = (policy.astype(u_dtype) if policy is not None else
                   np.full((H, nq, n_x), _nearest_zero(abstraction.u_hat), dtype=u_dtype))
     adversary = np.zeros((H, nq, n_x, n_u), dtype=w_dtype) if store_adversary else None

@@ -24,9 +24,10 @@ import numpy as np
 from repro.base.schemas import CacheSchema, RelationSchema, SolverSchema, SynthesisSchema
 from repro.core.abstraction import Abstraction, band_widths, cells_along
 from repro.core.models import Box, Game
+from repro.core.precompile import Precompile, monte_carlo_jobs
 from repro.core.reduction import Reduction
 from repro.core.synthesis import SynthesisResult, synthesize
-from repro.errors import ConfigError, InitialStateError, RelationError
+from repro.errors import ConfigError, InitialStateError, RelationError, ReproError
 from repro.framework.build import (
     AbstractionInputs,
     Built,
@@ -648,6 +649,28 @@ def monte_carlo_options(run: RunConfig) -> dict[str, Any]:
     return dict(n_runs=int(val.n_runs), adversary=str(val.adversary), seed=int(val.seed), executor=str(ex.backend),
                 n_jobs=ex.n_jobs, chunk_size=val.chunk_size, address=ex.address, block_size=int(val.block_size),
                 n_samples=int(val.n_samples), n_workers=int(ex.n_workers), latency_steps=int(val.latency_steps))
+
+
+def precompile_monte_carlo(run: RunConfig, setup: Setup) -> Precompile:
+    """Compile this run's Monte Carlo kernels in a child process while it synthesises (:mod:`repro.core.precompile`).
+
+    Only when the Monte Carlo runs on this machine (``executor.backend`` ``threads``, ``serial``
+    or ``loky``: they share numba's cache) and numba's cache lacks a kernel it needs.  Enter the
+    result around the synthesis and the Monte Carlo, and call its ``wait()`` before the Monte Carlo.
+    """
+    from repro.core.validation import ALL_ADVERSARIES, STRONG_ADVERSARIES
+
+    val, store = run.validation, bool(run.synthesis.store_adversary)
+    if not val.enabled or int(val.n_runs) <= 0 or str(run.executor.backend) not in ("threads", "serial", "loky"):
+        return Precompile(jobs=[])
+    adversaries = ([a for a in STRONG_ADVERSARIES if store or a != "worst_case"]
+                   if str(val.adversary) == ALL_ADVERSARIES else [str(val.adversary)])
+    try:
+        jobs = monte_carlo_jobs(setup.game, setup.abstraction, setup.spec, setup.relation, setup.reduction,
+                                adversaries, store_adversary=store, latency=int(val.latency_steps) > 0)
+    except ReproError:          # the run itself reports it, at its own stage
+        return Precompile(jobs=[])
+    return Precompile.start(jobs)
 
 
 def monte_carlo_validation(run: RunConfig, game: Game, reduction: Reduction, abstraction: Abstraction, spec: Spec,

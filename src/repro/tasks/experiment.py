@@ -31,6 +31,7 @@ from repro.framework.stages import (
     memory_gib,
     monte_carlo_validation,
     peak_rss_gib,
+    precompile_monte_carlo,
     synthesis_stage,
     unreduced_memory_gib,
     unreduced_sizes,
@@ -52,15 +53,17 @@ def run_synthesis(cfg: RunConfig | Mapping, out_dir: Path | str | None = None) -
     hits = dict(setup.cache_hits)
     x0, x0_hat = initial_points(run.initial)
     initial_cells(x0, x0_hat, game, abstraction, reduction, relation, spec)    # refuse before the work
-    with timer.stage("synthesis"):
-        cert = synthesis_stage(setup, run.synthesis, run.cache, hits)
-    result = cert.result
-    with timer.stage("initial"):
-        init = initial_state(x0, x0_hat, game, abstraction, reduction, relation, spec, cert.sound)
-    mc = None
-    if run.validation.enabled:
-        with timer.stage("validation"):
-            mc = monte_carlo_validation(run, game, reduction, abstraction, spec, relation, result, init)
+    with precompile_monte_carlo(run, setup) as warm:   # a first run: the Monte Carlo kernels compile meanwhile
+        with timer.stage("synthesis"):
+            cert = synthesis_stage(setup, run.synthesis, run.cache, hits)
+        result = cert.result
+        with timer.stage("initial"):
+            init = initial_state(x0, x0_hat, game, abstraction, reduction, relation, spec, cert.sound)
+        mc = None
+        if run.validation.enabled:
+            with timer.stage("validation"):
+                warm.wait()
+                mc = monte_carlo_validation(run, game, reduction, abstraction, spec, relation, result, init)
     results = results_record(run, setup, cert, init, timer)
     results["cache_hits"] = hits
     if unbounded is not None:
