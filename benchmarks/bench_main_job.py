@@ -9,6 +9,8 @@ Each run is a fresh process (as a user's command is), one after the other on the
 - ``import repro`` and ``import mlflow`` alone (the fixed cost of every command);
 - the main job with the cache off (``cache.enabled=false``: relation repair, kernel, synthesis
   and Monte Carlo computed) and with the cache on (the second of two runs: everything cached);
+- the first run after an install: the cache off and numba's cache empty (a fresh
+  ``NUMBA_CACHE_DIR`` per run), so that every kernel compiles;
 
 and, from each run's ``results.json``, the stages the run times itself (``timings_s``: model,
 relation, abstraction, kernel, synthesis, initial, validation).  The rest of the wall time
@@ -129,7 +131,8 @@ def remove_worktree(dest: Path) -> None:
 def measure(root: Path, envs: dict[str, dict[str, str]], repeat: int) -> dict[str, dict]:
     """The import times and the main job, cache off then from the cache, for each tree, interleaved."""
     names = list(envs)
-    out = {n: {"imports": {"repro": [], "mlflow": []}, "cache_off": [], "cache_on": [], "loads": []} for n in names}
+    out = {n: {"imports": {"repro": [], "mlflow": []}, "cache_off": [], "cache_on": [], "first_run": [], "loads": []}
+           for n in names}
     for n in names:                          # untimed: compiles the tree's kernels, fills its cache
         main_job(root, envs[n], True, f"{n}-fill")
     for i in range(repeat):
@@ -141,8 +144,14 @@ def measure(root: Path, envs: dict[str, dict[str, str]], repeat: int) -> dict[st
             for n in names if i % 2 == 0 else names[::-1]:      # ref, new, then new, ref: no order bias
                 out[n][key].append(main_job(root, envs[n], cache, f"{n}-{key}{i}"))
                 out[n]["loads"].append(_load())
+    for i in range(repeat):                  # the first run after an install: numba's cache empty
+        for n in names if i % 2 == 0 else names[::-1]:
+            env = {**envs[n], "NUMBA_CACHE_DIR": str(root / f"numba-{n}-{i}")}
+            out[n]["first_run"].append(main_job(root, env, False, f"{n}-first_run{i}"))
+            out[n]["loads"].append(_load())
     for n in names:
         out[n]["computed"] = computed_numbers(root / f"{n}-cache_on0")
+        out[n]["computed_first"] = computed_numbers(root / f"{n}-first_run0")
         out[n]["computed_off"] = computed_numbers(root / f"{n}-cache_off0")
     return out
 
@@ -153,10 +162,10 @@ def print_one(res: dict, repeat: int) -> None:
           f"repeats {repeat} (best / median, seconds)")
     for name, walls in res["imports"].items():
         print(f"  python -c 'import {name}':{'':8s}{min(walls):7.2f} / {statistics.median(walls):7.2f}")
-    s_off, s_on = summarise(res["cache_off"]), summarise(res["cache_on"])
-    print(f"  {'':22s}{'cache off':>17s}   {'from the cache':>17s}")
+    cols = [summarise(res[k]) for k in ("cache_off", "cache_on", "first_run")]
+    print(f"  {'':22s}{'cache off':>17s}   {'from the cache':>17s}   {'first run':>17s}")
     for key in ("wall", *STAGES, "other"):
-        print(f"  {key:22s}{s_off[key][0]:7.2f} / {s_off[key][1]:7.2f}   {s_on[key][0]:7.2f} / {s_on[key][1]:7.2f}")
+        print(f"  {key:22s}" + "   ".join(f"{c[key][0]:7.2f} / {c[key][1]:7.2f}" for c in cols))
 
 
 def print_pair(res: dict, rev: str, repeat: int) -> bool:
@@ -171,13 +180,15 @@ def print_pair(res: dict, rev: str, repeat: int) -> bool:
         a, b = ref["imports"][name], new["imports"][name]
         print(f"  {'import ' + name:22s}{min(a):7.2f} / {statistics.median(a):7.2f}   "
               f"{min(b):7.2f} / {statistics.median(b):7.2f}   {min(b) / min(a):16.2f}")
-    for label, key in (("cache off", "cache_off"), ("from the cache", "cache_on")):
+    for label, key in (("cache off", "cache_off"), ("from the cache", "cache_on"),
+                       ("first run after an install (numba's cache empty, cache off)", "first_run")):
         print(f"  {label}")
         s_ref, s_new = summarise(ref[key]), summarise(new[key])
         for k in ("wall", *STAGES, "other"):
             ratio = f"{s_new[k][0] / s_ref[k][0]:16.2f}" if s_ref[k][0] > 0.005 else f"{'':16s}"
             print(f"    {k:20s}{s_ref[k][0]:7.2f} / {s_ref[k][1]:7.2f}   {s_new[k][0]:7.2f} / {s_new[k][1]:7.2f}   {ratio}")
-    same = ref["computed"] == new["computed"] and ref["computed_off"] == new["computed_off"]
+    same = (all(ref[k] == new[k] for k in ("computed", "computed_off", "computed_first"))
+            and new["computed_first"] == new["computed_off"])      # a kernel compiled elsewhere computes the same
     if same:
         print("  computed numbers (guarantee, ε, Monte Carlo estimate and interval, breaches, values.npz and "
               "policy.npz arrays): identical")
