@@ -668,7 +668,7 @@ def precompile_monte_carlo(run: RunConfig, setup: Setup) -> Precompile:
     try:
         jobs = monte_carlo_jobs(setup.game, setup.abstraction, setup.spec, setup.relation, setup.reduction,
                                 adversaries, store_adversary=store, latency=int(val.latency_steps) > 0)
-    except ReproError:          # the run itself reports it, at its own stage
+    except (ReproError, ValueError, np.linalg.LinAlgError):    # the run reports it itself, at its own stage
         return Precompile(jobs=[])
     return Precompile.start(jobs)
 
