@@ -159,7 +159,7 @@ class Precompile:
 
 def main() -> int:
     """The child: compile each (kernel, signature) read from stdin into numba's cache."""
-    jobs = pickle.loads(sys.stdin.buffer.read())
+    jobs = pickle.load(sys.stdin.buffer)
     table = kernels()
     for name, sig in jobs:
         table[name].compile(tuple(sig))
