@@ -34,6 +34,13 @@ FIELDS = ("hit_time", "faults", "phi_time", "breach_count", "new_breach", "relat
 
 def _controller(nonlinearity: str, H: int, spec: dict = REACH, D=((0.0,), (0.1,))) -> RefinedController:
     """A 2-D game with φ, Player II and a narrow U, synthesised on a coarse grid (λ* stored)."""
+    g, ab, spec, rel = _problem(nonlinearity, H, spec, D)
+    syn = synthesize(ab, spec, rel.epsilon, rel.delta, store_adversary=True, progress=False)
+    return RefinedController(g, ab, spec, rel, syn)
+
+
+def _problem(nonlinearity: str, H: int, spec: dict = REACH, D=((0.0,), (0.1,))):
+    """The game, abstraction, spec and relation of :func:`_controller` (nothing synthesised)."""
     g = Game(A=[[1.0, 0.1], [-0.2, 0.9]], B=[[0.0], [1.0]], C=[[1.0, 0.0]], D=np.array(D),
              E=[[0.0], [0.3]], F=[[1.0, 0.5]], R=np.array([[0.06, 0.0], [0.0, 0.05]]),
              U=Box([-0.3], [0.3]), W=Box([-0.5], [0.5]), nonlinearity=nonlinearity)
@@ -43,8 +50,7 @@ def _controller(nonlinearity: str, H: int, spec: dict = REACH, D=((0.0,), (0.1,)
     spec = Spec.from_config(dict(spec, horizon=H))
     rel = Relation(M=np.array([[2.0, 0.3], [0.3, 1.0]]), K=np.array([[-0.4, -0.3]]),
                    L=np.array([[0.2, 0.1]]) if nonlinearity != "zero" else None, epsilon=0.08, delta=0.0)
-    syn = synthesize(ab, spec, rel.epsilon, rel.delta, store_adversary=True, progress=False)
-    return RefinedController(g, ab, spec, rel, syn)
+    return g, ab, spec, rel
 
 
 def _run(kernel, sim, x0, cell0, noise, wu, first, n_keep):

@@ -88,11 +88,14 @@ def test_no_child_when_the_cache_holds_every_kernel(monkeypatch):
 CHILD_RUN = """
     import numpy as np
     from repro.core import controller as ctl
-    from repro.core.precompile import Precompile, is_cached, monte_carlo_jobs
-    from test_montecarlo_kernel import AVOID, _controller
-    c = _controller("sin", 3, AVOID)
-    jobs = monte_carlo_jobs(c.game, c.abstraction, c.spec, c.relation, None, ["uniform"],
-                            store_adversary=True, latency=False)
+    from repro.core.precompile import Precompile, _StandIn, is_cached, monte_carlo_jobs
+    from repro.core.synthesis import index_dtypes
+    from test_montecarlo_kernel import AVOID, _problem
+    g, ab, spec, rel = _problem("sin", 3, AVOID)     # no synthesis: its kernels would compile here too
+    u_dtype, _ = index_dtypes(ab.u_hat.shape[0], ab.w_hat.shape[0])
+    policy = np.zeros((3, spec.dfa.n_states, ab.grid.size), u_dtype)
+    c = ctl.RefinedController(g, ab, spec, rel, _StandIn(policy=policy, adversary=None))
+    jobs = monte_carlo_jobs(g, ab, spec, rel, None, ["uniform"], store_adversary=False, latency=False)
     assert not any(is_cached(*job) for job in jobs), "the cache folder was not empty"
     with Precompile.start(jobs) as warm:
         assert warm.process is not None
