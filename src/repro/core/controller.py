@@ -889,12 +889,17 @@ class RefinedController:
         return (k, first, st["cell"], q_prev, st["x"], st["u"], st["ui"], w, x,
                 self._plant, self._abstract, self._itf, self._tab, self.policy, self._tau, u)
 
-    def step_signature(self) -> tuple:
-        """The numba argument types of :meth:`step`'s compiled call (the same at every step and state)."""
+    def step_signatures(self) -> dict[str, tuple]:
+        """The numba argument types of :meth:`step`'s compiled calls (the same at every step and state).
+
+        ``"step"``: the controller's step kernel; ``"input_fault"``: the check of u against U.
+        """
         s = self.game.s
         st = dict(k=0, x=np.zeros(s), cell=0, q=int(self.spec.dfa.initial), ui=self.u0_idx,
                   u=np.zeros(self.game.m))
-        return tuple(_step_kernel.typeof_pyval(a) for a in self._step_args(st, np.zeros(s), None))
+        args = self._step_args(st, np.zeros(s), None)
+        return {"step": tuple(_step_kernel.typeof_pyval(a) for a in args),
+                "input_fault": tuple(_input_fault.typeof_pyval(a) for a in (args[-1], self._tab.u_lo, self._tab.u_hi))}
 
     def step(self, x, w_prev=None) -> np.ndarray:
         """One control step: measure x(k) (and w(k−1) for k ≥ 1), return u(k).

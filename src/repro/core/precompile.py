@@ -8,7 +8,7 @@ compile and the controller's step kernel (the latency measurement) 4–6 s, so a
 for them after the synthesis.  Their argument types are known as soon as the abstraction is
 built: they depend on the dtypes, dimensions and flags of the tables, not on the policy's
 contents (:meth:`~repro.core.controller.BlockSimulator.kernel_signature`,
-:meth:`~repro.core.controller.RefinedController.step_signature`, computed on a controller
+:meth:`~repro.core.controller.RefinedController.step_signatures`, computed on a controller
 that holds a stand-in policy of the synthesis' dtypes, :func:`~repro.core.synthesis.index_dtypes`).
 So a child process compiles them on the other core meanwhile and writes them to numba's cache,
 and the run loads them from there.
@@ -87,11 +87,7 @@ def monte_carlo_jobs(game, abstraction, spec, relation, reduction, adversaries: 
         if job not in jobs:
             jobs.append(job)
     if latency:
-        from repro.core.controller import _input_fault
-
-        u_lo, u_hi = ctrl._tab.u_lo, ctrl._tab.u_hi
-        jobs.append(("step", ctrl.step_signature()))
-        jobs.append(("input_fault", tuple(_input_fault.typeof_pyval(a) for a in (np.empty(game.m), u_lo, u_hi))))
+        jobs.extend(ctrl.step_signatures().items())
     return jobs
 
 
