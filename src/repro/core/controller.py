@@ -868,9 +868,13 @@ class RefinedController:
         """Start a trajectory at x0 with x̂0 in ``cell0`` (default: :meth:`initial_cell`)."""
         x0 = np.ascontiguousarray(x0, dtype=float).reshape(self.game.s)
         cell = self.initial_cell(x0) if cell0 is None else int(cell0)
-        self._state = dict(k=0, x=x0.copy(), cell=cell, q=int(self.spec.dfa.initial), ui=self.u0_idx,
-                           u=np.zeros(self.game.m), faults=0)
+        self._state = self._memory(x0, cell)
         self.latencies = []
+
+    def _memory(self, x0: np.ndarray, cell: int) -> dict[str, Any]:
+        """The controller's memory before its first step: x0, the cell of x̂0, q0, û0, u = 0, no faults."""
+        return dict(k=0, x=x0.copy(), cell=int(cell), q=int(self.spec.dfa.initial), ui=self.u0_idx,
+                    u=np.zeros(self.game.m), faults=0)
 
     def _step_args(self, st: Mapping[str, Any], x, w_prev) -> tuple:
         """The arguments of the compiled step for the memory ``st`` (see :meth:`step`); the output u is the last."""
@@ -894,10 +898,8 @@ class RefinedController:
 
         ``"step"``: the controller's step kernel; ``"input_fault"``: the check of u against U.
         """
-        s = self.game.s
-        st = dict(k=0, x=np.zeros(s), cell=0, q=int(self.spec.dfa.initial), ui=self.u0_idx,
-                  u=np.zeros(self.game.m))
-        args = self._step_args(st, np.zeros(s), None)
+        x0 = np.zeros(self.game.s)
+        args = self._step_args(self._memory(x0, 0), x0, None)
         return {"step": tuple(_step_kernel.typeof_pyval(a) for a in args),
                 "input_fault": tuple(_input_fault.typeof_pyval(a) for a in (args[-1], self._tab.u_lo, self._tab.u_hi))}
 
