@@ -113,6 +113,11 @@ ALL_ADVERSARIES = "all"
 STRONG_ADVERSARIES = ("uniform", "extremes", "worst_case", "greedy")
 
 
+def strong_adversaries(store_adversary: bool) -> tuple[str, ...]:
+    """The adversaries ``validation.adversary=all`` plays, in order: ``worst_case`` only when λ* is stored."""
+    return tuple(a for a in STRONG_ADVERSARIES if store_adversary or a != "worst_case")
+
+
 def strongest_adversary(run, store_adversary: bool) -> "MonteCarloResult":
     """Run the Monte Carlo against every adversary of :data:`STRONG_ADVERSARIES` and keep the strongest.
 
@@ -122,11 +127,9 @@ def strongest_adversary(run, store_adversary: bool) -> "MonteCarloResult":
     """
     tried: dict[str, dict[str, float]] = {}
     best = None
-    skipped = []
-    for name in STRONG_ADVERSARIES:
-        if name == "worst_case" and not store_adversary:
-            skipped.append(name)
-            continue
+    played = strong_adversaries(store_adversary)
+    skipped = [name for name in STRONG_ADVERSARIES if name not in played]
+    for name in played:
         res = run(name)
         lo, hi = res.interval()
         tried[name] = {"p": float(res.p), "ci_low": lo, "ci_high": hi}

@@ -658,13 +658,12 @@ def precompile_monte_carlo(run: RunConfig, setup: Setup) -> Precompile:
     or ``loky``: they share numba's cache) and numba's cache lacks a kernel it needs.  Enter the
     result around the synthesis and the Monte Carlo, and call its ``wait()`` before the Monte Carlo.
     """
-    from repro.core.validation import ALL_ADVERSARIES, STRONG_ADVERSARIES
+    from repro.core.validation import ALL_ADVERSARIES, strong_adversaries
 
     val, store = run.validation, bool(run.synthesis.store_adversary)
     if not val.enabled or int(val.n_runs) <= 0 or str(run.executor.backend) not in ("threads", "serial", "loky"):
         return Precompile(jobs=[])
-    adversaries = ([a for a in STRONG_ADVERSARIES if store or a != "worst_case"]
-                   if str(val.adversary) == ALL_ADVERSARIES else [str(val.adversary)])
+    adversaries = strong_adversaries(store) if str(val.adversary) == ALL_ADVERSARIES else [str(val.adversary)]
     try:
         jobs = monte_carlo_jobs(setup.game, setup.abstraction, setup.spec, setup.relation, setup.reduction,
                                 adversaries, store_adversary=store, latency=int(val.latency_steps) > 0)
