@@ -83,9 +83,7 @@ def test_the_package_kernels_carry_the_package_digest():
     from repro.core import adversaries, controller, synthesis
 
     digest = numba_cache.source_digest(Path(repro.__file__).parent)
-    for kernel in (controller._simulate_block_kernel, adversaries.greedy_choice, synthesis.__dict__.get("_saddle")):
-        if kernel is None:
-            continue
+    for kernel in (controller._simulate_block_kernel, adversaries.greedy_choice, synthesis._saddle):
         locator = kernel._cache._impl.locator
         assert isinstance(locator, numba_cache.LOCATORS), type(locator)
         assert locator.get_source_stamp()[1] == digest
