@@ -1,9 +1,10 @@
 """The environment variables of ``repro`` (``REPRO_*``), parsed in one place.
 
 Every variable a user may set is listed in :data:`VARIABLES` and read through
-:func:`seconds`, :func:`folder` or :func:`flag` when it is used; a value that cannot be
-used is refused with a :class:`~repro.errors.ConfigError` naming the variable (exit status
-2 on the command line, which calls :func:`check_environment` before anything else).
+:func:`seconds`, :func:`folder`, :func:`file`, :func:`flag` or :func:`url` when it is used;
+a value that cannot be used is refused with a :class:`~repro.errors.ConfigError` naming the
+variable (exit status 2 on the command line, which calls :func:`check_environment` before
+anything else).
 Each raw value is parsed once (the parse is cached by the text).
 
 =========================== ======= ===================================================
@@ -16,6 +17,10 @@ variable                    default meaning
                                     answer the probe before the run goes on untracked
 ``REPRO_CACHE_DIR``         —       the content cache (else ``./.cache/repro``, or the
                                     per-user cache directory from Python)
+``REPRO_CACHE_KEY``         —       the file of the cache's secret key (else
+                                    ``cache.key`` in the per-user config folder,
+                                    :func:`repro.framework.cache.default_key_file`);
+                                    an absolute path to a file, never a folder
 ``REPRO_LOCK_DIR``          —       the private per-user lock folder
 ``REPRO_ALLOW_CONFIG_CODE`` 0       ``1`` lets config files and overrides name code
 ``REPRO_MLFLOW_UI``         —       where the HTML report links the MLflow runs
@@ -23,7 +28,9 @@ variable                    default meaning
 =========================== ======= ===================================================
 
 Timeouts must be finite numbers of seconds in (0, 10⁶]; flags ``1/true/yes`` or
-``0/false/no`` (or empty).
+``0/false/no`` (or empty); a key file an absolute path (after ``~``) that does not end in a
+separator, ``.`` or ``..`` (whether the file is usable is checked when it is read, see
+:mod:`repro.framework.cache`).
 """
 
 from __future__ import annotations
@@ -43,7 +50,7 @@ MAX_SECONDS = 1e6
 
 @dataclass(frozen=True)
 class Variable:
-    """One environment variable: its kind (``seconds``, ``folder``, ``flag``), default and meaning."""
+    """One environment variable: its kind (``seconds``, ``folder``, ``file``, ``flag``, ``url``), default and meaning."""
 
     kind: str
     default: str
@@ -55,6 +62,7 @@ VARIABLES: dict[str, Variable] = {
     "REPRO_DASK_TIMEOUT": Variable("seconds", "10", "seconds to wait for a Dask scheduler"),
     "REPRO_TRACKING_TIMEOUT": Variable("seconds", "5", "seconds to wait for an http(s) MLflow server"),
     "REPRO_CACHE_DIR": Variable("folder", "", "the content cache"),
+    "REPRO_CACHE_KEY": Variable("file", "", "the file of the cache's secret key"),
     "REPRO_LOCK_DIR": Variable("folder", "", "the per-user lock folder"),
     "REPRO_ALLOW_CONFIG_CODE": Variable("flag", "0", "let configs name code"),
     "REPRO_MLFLOW_UI": Variable("url", "http://127.0.0.1:5000", "where the report links MLflow runs"),
@@ -87,6 +95,15 @@ def _parse(name: str, raw: str) -> float | Path | bool | str | None:
         return value
     if kind == "folder":
         return Path(text).expanduser() if text else None
+    if kind == "file":
+        if not text:
+            return None
+        expanded = os.path.expanduser(text)
+        if not os.path.isabs(expanded) or os.path.basename(expanded) in ("", ".", ".."):
+            raise ConfigError(f"the environment variable {name}={raw!r} is not the absolute path of a file",
+                              key=name, fix=f"set {name} to an absolute file path such as ~/.config/repro/cache.key "
+                                            f"(outside the cache folder), or unset it")
+        return Path(expanded)
     if kind == "url":
         if not text.startswith(("http://", "https://")):
             raise ConfigError(f"the environment variable {name}={raw!r} is not an http(s) address", key=name,
@@ -115,6 +132,19 @@ def seconds(name: str, env: Mapping[str, str] | None = None) -> float:
 
 def folder(name: str, env: Mapping[str, str] | None = None) -> Path | None:
     """A folder variable (``~`` expanded), None when unset or empty."""
+    value = _parse(name, _raw(name, env))
+    assert value is None or isinstance(value, Path), name
+    return value
+
+
+def file(name: str, env: Mapping[str, str] | None = None) -> Path | None:
+    """A file variable (``~`` expanded, absolute), None when unset or empty.
+
+    Raises
+    ------
+    ConfigError
+        Naming the variable, for a relative path or one that names a folder (``dir/``, ``.``, ``..``).
+    """
     value = _parse(name, _raw(name, env))
     assert value is None or isinstance(value, Path), name
     return value
