@@ -80,9 +80,10 @@ def pytest_configure(config):
 
 @pytest.fixture(autouse=True, scope="session")
 def _private_cache(tmp_path_factory):
-    """Tests never read or write the user's cache."""
+    """Tests never read or write the user's cache, nor its secret key (``REPRO_CACHE_KEY``: created on first use)."""
     import os
     os.environ["REPRO_CACHE_DIR"] = str(tmp_path_factory.mktemp("cache"))
+    os.environ["REPRO_CACHE_KEY"] = str(tmp_path_factory.mktemp("cache-key") / "cache.key")
     os.environ.setdefault("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path_factory.mktemp('mlflow')}/mlflow.db")
     yield
 

@@ -138,7 +138,7 @@ def _entries(root: Path, stage: str) -> list[Path]:
 
 
 def test_a_synthesis_entry_copied_over_another_or_edited_is_a_miss(tmp_path):
-    """Entries record their key and a digest of their metadata: a copy or an edit is recomputed."""
+    """Entries record their key and are tagged with the cache's key: a copy or an edit is recomputed."""
     over = ["cache.enabled=true", "spec=psi2_formula"]
     wide = repro.Problem.from_experiment("quadrotor_psi2", over + ["spec.atoms.goal='[-0.5, 0.5]'"], cache_dir=tmp_path)
     g_wide = wide.solve().guarantee_at(wide.x0)
@@ -167,10 +167,13 @@ def test_a_synthesis_entry_copied_over_another_or_edited_is_a_miss(tmp_path):
 
 
 def test_a_tampered_cached_relation_is_reverified_and_refused(tmp_path):
-    """Algorithm 1's relation rewritten with M × 0.01 and its checksums recomputed: re-verified, refused."""
+    """Algorithm 1's relation rewritten with M × 0.01 and its checksum recomputed: without the cache's
+    key a miss (tests/test_cache_auth.py); tagged with the key (as whoever holds it could), re-verified
+    and refused."""
     import hashlib
 
-    from repro.framework.io import _entry_digest
+    from repro.framework.cache import cache_secret
+    from repro.framework.io import entry_tag
 
     over = ["relation=sdp", "cache.enabled=true"]
     repro.Problem.from_experiment("quadrotor_psi3", over, cache_dir=tmp_path)
@@ -185,7 +188,7 @@ def test_a_tampered_cached_relation_is_reverified_and_refused(tmp_path):
     npz.write_bytes(buf.getvalue())
     rec = json.loads(entry.read_text())
     rec["npz_sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
-    rec["digest"] = _entry_digest(rec)
+    rec["hmac"] = entry_tag(cache_secret(tmp_path), rec["key"], rec["type"], buf.getvalue(), rec["meta"])
     entry.write_text(json.dumps(rec))
     with pytest.raises(ReproError, match="does not verify"):
         repro.Problem.from_experiment("quadrotor_psi3", over, cache_dir=tmp_path)

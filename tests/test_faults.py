@@ -19,10 +19,12 @@ from repro.core.synthesis import SynthesisResult
 from repro.errors import ReproError
 from repro.framework.cache import cached
 from repro.framework.io import (
+    EntryAuthError,
     EntryError,
     OutputError,
     RunOutput,
-    _entry_digest,
+    entry_tag,
+    key_id,
     load_entry,
     manifest_ok,
     read_run,
@@ -42,26 +44,30 @@ def tiny_result(**kw) -> SynthesisResult:
 
 
 # ------------------------------------------------------------------------------------- cache
+SECRET = bytes(range(32))                                   # the cache's key in these tests (never a real one)
+
+
 def test_entry_round_trip_without_pickle(tmp_path):
     res = tiny_result(meta={"live_states": ["q0"], "dropped_mass_bound": 0.0})
-    save_entry(tmp_path / "e", res)
-    back = load_entry(tmp_path / "e", "SynthesisResult")
+    save_entry(tmp_path / "e", res, secret=SECRET)
+    back = load_entry(tmp_path / "e", "SynthesisResult", secret=SECRET)
     np.testing.assert_array_equal(back.V, res.V)
     np.testing.assert_array_equal(back.adversary, res.adversary)
     assert back.operator == "sound" and back.meta == res.meta
     with pytest.raises(EntryError, match="expected Relation"):
-        load_entry(tmp_path / "e", "Relation")                      # a valid entry of the wrong type
+        load_entry(tmp_path / "e", "Relation", secret=SECRET)      # a valid entry of the wrong type
 
 
 def test_a_pickle_in_the_cache_never_runs(tmp_path):
-    """An .npz holding a pickled object array, with a matching checksum: refused, not unpickled."""
+    """An .npz holding a pickled object array, with a matching checksum: refused, not unpickled —
+    as tampered without the key, and as undecodable even when tagged with the key."""
     marker = tmp_path / "planted"
 
     class Payload:
         def __reduce__(self):
             return (open, (str(marker), "w"))
 
-    save_entry(tmp_path / "e", tiny_result())
+    save_entry(tmp_path / "e", tiny_result(), secret=SECRET)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
         with zf.open("V.npy", "w") as fh:
@@ -70,18 +76,21 @@ def test_a_pickle_in_the_cache_never_runs(tmp_path):
     (tmp_path / "e.npz").write_bytes(data)
     meta = json.loads((tmp_path / "e.json").read_text())
     import hashlib
-    meta["npz_sha256"] = hashlib.sha256(data).hexdigest()
-    meta["digest"] = _entry_digest(meta)                      # a forger recomputes every checksum
+    meta["npz_sha256"] = hashlib.sha256(data).hexdigest()     # a forger recomputes every checksum
+    (tmp_path / "e.json").write_text(json.dumps(meta))
+    with pytest.raises(EntryAuthError, match="tampered"):      # but not the tag: refused before parsing
+        load_entry(tmp_path / "e", "SynthesisResult", secret=SECRET)
+    meta["hmac"] = entry_tag(SECRET, None, "SynthesisResult", data, meta["meta"])   # one who holds the key
     (tmp_path / "e.json").write_text(json.dumps(meta))
     with pytest.raises(EntryError, match="undecodable"):
-        load_entry(tmp_path / "e", "SynthesisResult")
+        load_entry(tmp_path / "e", "SynthesisResult", secret=SECRET)
     assert not marker.exists()
     # and a pickle file named like an entry is just bytes that fail the checksum
     (tmp_path / "f.npz").write_bytes(pickle.dumps(tiny_result()))
-    forged = {"type": "SynthesisResult", "key": None, "npz_sha256": "0" * 64, "meta": {}}
-    (tmp_path / "f.json").write_text(json.dumps({**forged, "digest": _entry_digest(forged)}))
+    forged = {"type": "SynthesisResult", "key": None, "npz_sha256": "0" * 64, "meta": {}, "key_id": key_id(SECRET)}
+    (tmp_path / "f.json").write_text(json.dumps({**forged, "hmac": "0" * 64}))
     with pytest.raises(EntryError, match="checksum"):
-        load_entry(tmp_path / "f", "SynthesisResult")
+        load_entry(tmp_path / "f", "SynthesisResult", secret=SECRET)
 
 
 def test_corrupt_or_wrong_type_entries_are_set_aside_and_recomputed(tmp_path):

@@ -14,9 +14,13 @@ incomplete, never one that looks complete but mixes two runs.
 Cache entries
 -------------
 An entry is ``<key>.npz`` (arrays, read with ``allow_pickle=False``) and ``<key>.json``
-(the type, the scalars and the SHA-256 of the ``.npz``), written in that order.  Only the
-types registered in :data:`CODECS` can be stored; decoding builds them from plain data,
-so nothing in a cache can run code.
+(the type, the content key, the scalars, the SHA-256 of the ``.npz``, the id of the secret
+key and an HMAC-SHA-256 tag), written in that order.  The tag (:func:`entry_tag`) is keyed
+with the user's secret (:func:`repro.framework.cache.cache_secret`, never stored in the
+cache) and covers everything :func:`load_entry` returns: the content key, the type, the
+``.npz``'s bytes (every array's name, dtype, shape and data) and the metadata; it is checked
+before any array is parsed.  Only the types registered in :data:`CODECS` can be stored;
+decoding builds them from plain data, so nothing in a cache can run code.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import hashlib
+import hmac
 import io as _io
 import json
 import os
@@ -316,17 +321,48 @@ class EntryError(ValueError):
     """A cache entry that is unreadable, fails its checksum or holds the wrong type."""
 
 
-def _entry_digest(record: Mapping[str, Any]) -> str:
-    """SHA-256 of everything an entry's JSON says (type, key, the arrays' checksum, metadata)."""
-    body = {k: record.get(k) for k in ("type", "key", "npz_sha256", "meta")}
-    return hashlib.sha256(json.dumps(body, sort_keys=True, default=json_default).encode()).hexdigest()
+class EntryAuthError(EntryError):
+    """A cache entry whose HMAC tag does not match its content (it may have been tampered with)."""
 
 
-def save_entry(stem: Path, value: Any, key: str | None = None) -> None:
+class EntryKeyMismatch(EntryError):
+    """A cache entry tagged with another secret key (another user's, or one since replaced)."""
+
+
+#: What an entry's tag means; part of every tag, so a tag of another format never verifies.
+ENTRY_FORMAT = "repro cache entry, HMAC-SHA-256, format 2"
+
+
+def _canonical(obj: Any) -> bytes:
+    """The canonical JSON of ``obj`` (sorted keys, no spaces, numpy converted)."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default).encode()
+
+
+def key_id(secret: bytes) -> str:
+    """A public name of a secret key (HMAC of a constant, 64 bits): tells one key from another."""
+    return hmac.new(secret, f"{ENTRY_FORMAT}: key id".encode(), hashlib.sha256).hexdigest()[:16]
+
+
+def entry_tag(secret: bytes, key: str | None, kind: str, npz: bytes, meta: Any) -> str:
+    """HMAC-SHA-256 under ``secret`` of an entry: its content key, type, ``.npz`` bytes and metadata.
+
+    Each part is length-prefixed (8 bytes, big-endian), after :data:`ENTRY_FORMAT`, so no
+    two different entries have the same message.  ``meta`` is taken as JSON reads it back
+    (canonical JSON of the parsed metadata), which is what the decoder is given.
+    """
+    mac = hmac.new(secret, digestmod=hashlib.sha256)
+    for part in (ENTRY_FORMAT.encode(), _canonical(key), kind.encode(), npz, _canonical(meta)):
+        mac.update(len(part).to_bytes(8, "big"))
+        mac.update(part)
+    return mac.hexdigest()
+
+
+def save_entry(stem: Path, value: Any, key: str | None = None, *, secret: bytes) -> None:
     """Write ``value`` (a type of :data:`CODECS`) as ``<stem>.npz`` then ``<stem>.json``.
 
     The JSON holds the type, the full ``key`` the entry is written under, the checksum of the
-    arrays, the metadata, and a digest of all of these.
+    arrays, the metadata, the :func:`key_id` of ``secret`` and the :func:`entry_tag` of all of
+    these under ``secret``.
     """
     name = type(value).__name__
     if name not in CODECS:
@@ -335,21 +371,27 @@ def save_entry(stem: Path, value: Any, key: str | None = None) -> None:
     arrays, meta = encode(value)
     data = npz_bytes(arrays)
     write_atomic(stem.with_suffix(".npz"), data)
-    record = {"type": name, "key": key, "npz_sha256": hashlib.sha256(data).hexdigest(), "meta": meta}
-    record["digest"] = _entry_digest(json.loads(json.dumps(record, default=json_default)))
+    meta = json.loads(json.dumps(meta, default=json_default))          # as load_entry will read it
+    record = {"type": name, "key": key, "npz_sha256": hashlib.sha256(data).hexdigest(), "meta": meta,
+              "key_id": key_id(secret), "hmac": entry_tag(secret, key, name, data, meta)}
     write_atomic(stem.with_suffix(".json"), json.dumps(record, default=json_default).encode())
 
 
-def load_entry(stem: Path, expected: str, key: str | None = None) -> Any:
-    """Read an entry written by :func:`save_entry`; ``FileNotFoundError`` when absent.
+def load_entry(stem: Path, expected: str, key: str | None = None, *, secret: bytes) -> Any:
+    """Read an entry written by :func:`save_entry` with the same ``secret``; ``FileNotFoundError`` when absent.
 
     Raises
     ------
+    EntryKeyMismatch
+        When the entry was tagged with another secret key (its :func:`key_id` differs).
+    EntryAuthError
+        When its HMAC tag does not match its content under ``secret``, or it has none (written
+        by an older version): it may have been tampered with.
     EntryError
         When the JSON is unreadable, the type is not ``expected``, the entry was written under
-        another key than ``key`` (an entry copied over another), its digest does not match what
-        it says (metadata edited), the ``.npz`` does not match its checksum, or the arrays do
-        not decode (no pickle is ever loaded).
+        another key than ``key`` (an entry copied over another), the ``.npz`` does not match its
+        checksum, or the arrays do not decode (no pickle is ever loaded).  The tag is checked
+        before the arrays are parsed.
     """
     try:
         record = json.loads(stem.with_suffix(".json").read_text())
@@ -362,12 +404,21 @@ def load_entry(stem: Path, expected: str, key: str | None = None) -> Any:
                          f"expected {expected}")
     if key is not None and record.get("key") != key:
         raise EntryError(f"was written under another key ({str(record.get('key'))[:16]}…)")
-    if record.get("digest") != _entry_digest(record):
-        raise EntryError("its metadata do not match their digest")
+    tag = record.get("hmac")
+    if not isinstance(tag, str):
+        raise EntryAuthError("has no authentication tag (written by an older version of repro, or edited)")
+    ours = key_id(secret)
+    if record.get("key_id") != ours:
+        raise EntryKeyMismatch(f"was tagged with another secret key (key id {str(record.get('key_id'))[:16]}, "
+                               f"this user's is {ours})")
     path = stem.with_suffix(".npz")
     data = path.read_bytes()
     if hashlib.sha256(data).hexdigest() != record.get("npz_sha256"):
         raise EntryError("the arrays do not match their checksum")
+    if not hmac.compare_digest(tag.encode(), entry_tag(secret, record.get("key"), expected, data,
+                                                       record.get("meta")).encode()):
+        raise EntryAuthError("fails its authentication (its HMAC-SHA-256 tag does not match its content): "
+                             "it may have been tampered with")
     try:
         with np.load(_io.BytesIO(data), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
