@@ -8,15 +8,27 @@ the game and of the abstraction, the relation's interface, the grid, the labelli
 the policy) and the certificate the guarantee rests on: ε, δ, the relation (M, K, L, R̃ and
 the verifier's margins), the reduction, the grid, the spec, and the guarantee with its x0.
 Both run the step in the same order of floating-point operations as the compiled kernel, so
-they return the same inputs bit for bit (C: built with ``-ffp-contract=off`` and the same libm).
+they return the same inputs bit for bit (C: built with ``-ffp-contract=off`` and the same libm),
+also at the edges of φ and of the slope b (zero, subnormal, huge, infinite and NaN arguments).
 A controller whose relation is not verified is refused: it certifies nothing.
+
+The certificate carries the SHA-256 of the tables it was issued for (``certificate["tables"]``,
+in the ``.json``, inside the ``.npz`` and in the C source): the numpy runtime recomputes it on
+loading (:func:`repro.export.runtime.tables_digest`) and refuses tables, or a ``.json``, that do
+not match; the C code recomputes it in ``<prefix>_check_tables()`` (:func:`c_tables_digest`:
+SHA-256 over the ``static const`` tables and the scalar macros as compiled) and compares it with
+``<PREFIX>_TABLES_SHA256`` of the header.  **This is not authentication**: anyone can recompute a
+plain digest.  It catches a corrupted file and files mixed from two exports, not a deliberate
+edit, which can rewrite the digest too.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -26,13 +38,18 @@ import numpy as np
 from repro._version import __version__
 from repro.core.controller import RefinedController
 from repro.errors import ConfigError, RelationError
+from repro.export.runtime import DIGEST_ENCODING, FORMAT_VERSION, tables_digest
 from repro.framework.io import json_default, npz_bytes, write_atomic
 from repro.spec.dfa_ops import dfa_record
 
 #: The export formats: ``npz`` (tables + a numpy-only Python module) and ``c`` (C99 source + header).
 FORMATS = ("npz", "c")
-#: The layout version of the exported tables (``controller_runtime.FORMAT_VERSION`` reads it).
-FORMAT_VERSION = 2
+#: What :func:`c_tables_digest` hashes first (``certificate["tables"]["encoding"]`` of a C export).
+C_DIGEST_ENCODING = "repro.controller.tables/c"
+#: What the digest record of the certificate says it is for.
+DIGEST_MEANING = ("a checksum of the tables this certificate was issued for: it catches a corrupted file and "
+                  "files mixed from two exports; it is not authentication (anyone can recompute it, so a "
+                  "deliberate edit can rewrite it too)")
 #: File suffixes a user may give with ``path``; they are replaced by each format's own.
 _SUFFIXES = (".npz", ".py", ".c", ".h", ".json")
 #: The tables of :meth:`RefinedController.step_tables` that the C step reads, with their C names.
@@ -41,6 +58,12 @@ _C_DOUBLE = {**{f"{p}{k}": f"{p}{k}" for p in ("plant_", "abstract_") for k in (
              "g_c": "g_c", "C": "C", "Rpinv": "Rpinv", "u_lo": "u_lo", "u_hi": "u_hi", "u_hat": "u_hat",
              "w_hat": "w_hat", "centers": "centers", "g_lo": "g_lo", "g_hi": "g_hi", "g_eta": "g_eta",
              "b_lo": "b_lo", "b_hi": "b_hi", "slope": "slope"}
+#: The scalar macros of the C source that the digest covers (through its ``scalars`` table), in order.
+_C_SCALARS = ("S", "M", "P", "ND", "NY", "SH", "MH", "NU", "NW", "NQ", "NL", "NB", "NCELL", "HORIZON",
+              "PHICODE", "U0", "Q_INITIAL", "SINK_LETTER", "EPSILON")
+#: The C element types of the tables and their codes in the template's digest loop.
+_C_KINDS = {"double": "T_DOUBLE", "unsigned char": "T_UCHAR", "uint8_t": "T_U8", "uint16_t": "T_U16",
+            "int32_t": "T_I32", "int64_t": "T_I64"}
 
 
 @dataclass(frozen=True)
@@ -160,15 +183,22 @@ def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=No
     cert = certificate_record(solution, controller, init)
     stem = _stem(path)
     tables = controller.step_tables()
-    files = (_write_npz if fmt == "npz" else _write_c)(stem, tables, cert, controller)
+    files = (_write_npz if fmt == "npz" else _write_c)(stem, tables, cert)      # both add cert["tables"]
     files["certificate"] = stem.with_suffix(".json")
     write_atomic(files["certificate"], json.dumps(cert, indent=2, default=json_default).encode())
     return ControllerExport(format=fmt, files=files, certificate=cert)
 
 
-def _write_npz(stem: Path, tables: Mapping[str, Any], cert: Mapping, controller) -> dict[str, Path]:
+def digest_record(digest: str, encoding: str) -> dict[str, str]:
+    """``certificate["tables"]``: the SHA-256 of the tables, how it was computed, and what it is not."""
+    return {"sha256": digest, "encoding": encoding, "meaning": DIGEST_MEANING}
+
+
+def _write_npz(stem: Path, tables: Mapping[str, Any], cert: dict) -> dict[str, Path]:
+    """``<stem>.npz`` and ``<stem>.py``; adds the tables' digest to ``cert`` before writing it in."""
     arrays = {k: np.asarray(v) for k, v in tables.items()}
     arrays["format_version"] = np.asarray(FORMAT_VERSION)
+    cert["tables"] = digest_record(tables_digest(arrays), DIGEST_ENCODING)
     arrays["certificate"] = np.asarray(json.dumps(cert, default=json_default))
     tab, mod = stem.with_suffix(".npz"), stem.with_suffix(".py")
     write_atomic(tab, npz_bytes(arrays, compressed=True))
@@ -198,8 +228,18 @@ def _int_type(values: np.ndarray) -> str:
     return "int64_t"
 
 
-def c_array(name: str, values, ctype: str | None = None, per_line: int = 8) -> str:
-    """``static const <type> name[n] = {...};`` of a flattened array (one dummy entry when empty)."""
+@dataclass(frozen=True)
+class CTable:
+    """One ``static const`` array of the C source: its name, element type, elements and declaration."""
+
+    name: str
+    ctype: str
+    values: np.ndarray      # the elements as compiled (flat; the one dummy 0 of an empty table)
+    text: str
+
+
+def c_table(name: str, values, ctype: str | None = None, per_line: int = 8) -> CTable:
+    """The :class:`CTable` of a flattened array: ``static const <type> name[n] = {...};`` (one dummy entry when empty)."""
     a = np.asarray(values)
     flat = a.ravel()
     if ctype is None:
@@ -208,8 +248,42 @@ def c_array(name: str, values, ctype: str | None = None, per_line: int = 8) -> s
     items = [fmt(v) for v in flat] or ["0"]
     lines = [", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line)]
     shape = "×".join(str(n) for n in a.shape) or "scalar"
-    return (f"/* {name}: {shape} */\nstatic const {ctype} {name}[{max(len(flat), 1)}] = {{\n    "
+    text = (f"/* {name}: {shape} */\nstatic const {ctype} {name}[{max(len(flat), 1)}] = {{\n    "
             + ",\n    ".join(lines) + "\n};")
+    return CTable(name, ctype, flat if flat.size else np.zeros(1, flat.dtype), text)
+
+
+def c_array(name: str, values, ctype: str | None = None, per_line: int = 8) -> str:
+    """``static const <type> name[n] = {...};`` of a flattened array (one dummy entry when empty)."""
+    return c_table(name, values, ctype, per_line).text
+
+
+def c_tables_digest(tables) -> str:
+    """SHA-256 (hexadecimal) of C tables as ``<prefix>_check_tables()`` recomputes it.
+
+    Hashed: :data:`C_DIGEST_ENCODING` and a NUL, then per table in the order of the source its
+    name and a NUL, its C type and a NUL, its number of elements (8 bytes, little-endian), and
+    each element as 8 little-endian bytes: a double's IEEE 754 bits (every NaN as
+    0x7ff8000000000000), an integer as a two's complement int64.  Not authentication: anyone can
+    recompute it.
+
+    Parameters
+    ----------
+    tables
+        :class:`CTable` objects (or anything with ``name``, ``ctype`` and flat ``values``).
+    """
+    h = hashlib.sha256(C_DIGEST_ENCODING.encode() + b"\0")
+    for t in tables:
+        values = np.asarray(t.values).ravel()
+        h.update(t.name.encode() + b"\0" + t.ctype.encode() + b"\0" + struct.pack("<Q", values.size))
+        if t.ctype == "double":
+            v = values.astype("<f8")
+            bits = v.view("<u8").copy()
+            bits[np.isnan(v)] = 0x7FF8000000000000
+            h.update(bits.tobytes())
+        else:
+            h.update(values.astype("<i8").tobytes())
+    return h.hexdigest()
 
 
 def _comment(text: str) -> str:
@@ -223,29 +297,42 @@ def c_identifier(name: str) -> str:
     return ident if not ident[0].isdigit() else f"c_{ident}"
 
 
-def _write_c(stem: Path, tables: Mapping[str, Any], cert: Mapping, controller) -> dict[str, Path]:
+def _write_c(stem: Path, tables: Mapping[str, Any], cert: dict) -> dict[str, Path]:
+    """``<stem>.c`` and ``<stem>.h``; adds the tables' digest to ``cert`` before writing it in."""
     import jinja2
 
     prefix = c_identifier(stem.name)
     env = jinja2.Environment(loader=jinja2.PackageLoader("repro", "templates"), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
     t = tables
-    arrays = [c_array(cname, t[key]) for key, cname in _C_DOUBLE.items()]
-    arrays += [c_array("g_shape", t["g_shape"], "int64_t"), c_array("b_lo_closed", t["b_lo_closed"]),
-               c_array("b_hi_closed", t["b_hi_closed"]), c_array("b_letter", t["b_letter"], "int32_t"),
-               c_array("tau", t["tau"], "int32_t"), c_array("accepting", t["accepting"]),
-               c_array("policy", t["policy"], per_line=24)]
-    text = json.dumps(cert, default=json_default).encode()          # ASCII: \u escapes
-    arrays.append(c_array("certificate_json", np.frombuffer(text + b"\0", np.uint8), "char", per_line=24))
     g = cert["game"]
-    guarantee = cert["guarantee"]
     dims = dict(s=g["s"], m=g["m"], p=g["p"], d=g["d"], q=g["q"], s_hat=int(t["centers"].shape[1]),
                 m_hat=int(t["u_hat"].shape[1]), n_u_hat=int(t["u_hat"].shape[0]), n_w_hat=int(t["w_hat"].shape[0]),
                 n_q=int(t["tau"].shape[0]), n_letters=int(t["tau"].shape[1]), n_boxes=int(t["b_lo"].shape[0]),
                 n_cells=int(t["centers"].shape[0]), horizon=int(t["policy"].shape[0]))
+    scalars = dict(S=dims["s"], M=dims["m"], P=dims["p"], ND=dims["d"], NY=dims["q"], SH=dims["s_hat"],
+                   MH=dims["m_hat"], NU=dims["n_u_hat"], NW=dims["n_w_hat"], NQ=dims["n_q"], NL=dims["n_letters"],
+                   NB=dims["n_boxes"], NCELL=dims["n_cells"], HORIZON=dims["horizon"], PHICODE=int(t["phicode"]),
+                   U0=int(t["u0_idx"]), Q_INITIAL=int(t["q_initial"]), SINK_LETTER=int(t["sink_letter"]),
+                   EPSILON=float(t["epsilon"]))
+    ctables = [c_table(cname, t[key]) for key, cname in _C_DOUBLE.items()]
+    ctables += [c_table("g_shape", t["g_shape"], "int64_t"), c_table("b_lo_closed", t["b_lo_closed"]),
+                c_table("b_hi_closed", t["b_hi_closed"]), c_table("b_letter", t["b_letter"], "int32_t"),
+                c_table("tau", t["tau"], "int32_t"), c_table("accepting", t["accepting"]),
+                c_table("policy", t["policy"], per_line=24)]
+    # the scalar macros as compiled: the template writes this table as {(double)S, ..., EPSILON}
+    scalar_table = CTable("scalars", "double", np.array([float(scalars[k]) for k in _C_SCALARS]), "")
+    digest = c_tables_digest([*ctables, scalar_table])
+    cert["tables"] = digest_record(digest, C_DIGEST_ENCODING)
+    text = json.dumps(cert, default=json_default).encode()          # ASCII: \u escapes
+    arrays = [c.text for c in ctables]
+    arrays.append(c_array("certificate_json", np.frombuffer(text + b"\0", np.uint8), "char", per_line=24))
+    guarantee = cert["guarantee"]
     x0_c = "{" + ", ".join(c_double(v) for v in guarantee["x0"]) + "}"
     ctx = dict(stem=stem.name, prefix=prefix, PREFIX=prefix.upper(), version=__version__, dims=dims,
-               tables=arrays, phicode=int(t["phicode"]), u0_idx=int(t["u0_idx"]), q_initial=int(t["q_initial"]),
+               tables=arrays, digest_tables=[dict(name=c.name, ctype=c.ctype, kind=_C_KINDS[c.ctype]) for c in ctables],
+               scalar_names=list(_C_SCALARS), tables_sha256=digest,
+               phicode=int(t["phicode"]), u0_idx=int(t["u0_idx"]), q_initial=int(t["q_initial"]),
                sink_letter=int(t["sink_letter"]), epsilon=c_double(t["epsilon"]),
                epsilon_text=f"epsilon = {cert['epsilon']:.17g}", delta=c_double(cert["delta"]),
                delta_text=f"delta = {cert['delta']:.17g}", guarantee=c_double(guarantee["guarantee"]),

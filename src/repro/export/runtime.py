@@ -26,42 +26,139 @@ At φ the policy has no entry: ν(x, x̄, û₀) with x̄ = (PᵀMP)⁻¹PᵀM x
 nearest 0; the certificate does not cover those steps.  An input outside U (beyond 1e-9)
 is returned as computed and counted in :attr:`ExportedController.faults`.
 
-``python <this file> [controller.npz]`` prints the certificate.
+The tables and the certificate belong together: the certificate carries the SHA-256 of the
+tables (``certificate["tables"]["sha256"]``, over every array of the ``.npz`` but the
+certificate, sorted by name, each as its name, dtype, shape and bytes: :func:`tables_digest`).
+Loading recomputes it and refuses (:class:`TablesMismatchError`) a file whose tables do not
+match, and a certificate ``.json`` (the one beside the ``.npz``, or the one passed) that
+certifies other tables or differs from the certificate inside the ``.npz``.  **This is not
+authentication**: anyone can recompute a plain digest, so it catches a corrupted file and
+files mixed from two exports, not a deliberate edit (who edits the tables can write the
+matching digest into the certificate).  Trust in the certificate rests on where the files
+came from, or on checking the relation and the policy again with ``repro``.
+
+``python <this file> [controller.npz]`` checks the tables and prints the certificate.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import sys
 from pathlib import Path
+from typing import Any, Mapping
 
 import numpy as np
 
-#: The layout of the ``.npz`` this runtime reads.
-FORMAT_VERSION = 2
+#: The layout of the ``.npz`` this runtime reads (3: the certificate carries the tables' SHA-256).
+FORMAT_VERSION = 3
+
+#: What :func:`tables_digest` hashes first: the name of its encoding (``certificate["tables"]["encoding"]``).
+DIGEST_ENCODING = "repro.controller.tables/npz"
 
 #: Tolerance of the input-constraint check u ∈ U (absolute, per coordinate).
 INPUT_TOL = 1e-9
 
 
+class TablesMismatchError(ValueError):
+    """The tables are not the ones the certificate was issued for.
+
+    The file is corrupted, was edited, or mixes files of two exports.  Export the controller
+    again.  (The digest is a checksum, not a signature: it does not prove who wrote the files.)
+    """
+
+
+def tables_digest(arrays: Mapping[str, Any]) -> str:
+    """SHA-256 (hexadecimal) of the tables of an exported ``.npz``.
+
+    Hashed: :data:`DIGEST_ENCODING` and a NUL, then for every array but ``certificate``, in
+    the order of their names, the header ``"<name>\\0<dtype.str>\\0<shape, comma-separated>\\0<nbytes>\\0"``
+    (UTF-8) and the array's bytes in C order.  A plain digest: it catches corruption and
+    mix-ups, not a deliberate edit (anyone can recompute it).
+
+    Parameters
+    ----------
+    arrays
+        Name → array, as ``np.load`` returns them (or as the export writes them).
+    """
+    h = hashlib.sha256(DIGEST_ENCODING.encode() + b"\0")
+    for name in sorted(arrays):
+        if name == "certificate":
+            continue
+        a = np.asarray(arrays[name])
+        head = f"{name}\0{a.dtype.str}\0{','.join(str(n) for n in a.shape)}\0{a.nbytes}\0"
+        h.update(head.encode())
+        h.update(a.tobytes(order="C"))
+    return h.hexdigest()
+
+
+def check_digest(certificate: Any, digest: str, where: str) -> None:
+    """Raise :class:`TablesMismatchError` unless ``certificate["tables"]["sha256"]`` is ``digest``.
+
+    Parameters
+    ----------
+    certificate
+        A certificate record (parsed JSON).
+    digest
+        The SHA-256 of the tables at hand (:func:`tables_digest`).
+    where
+        What the certificate is, for the message.
+    """
+    record = certificate.get("tables") if isinstance(certificate, dict) else None
+    want = record.get("sha256") if isinstance(record, dict) else None
+    if not isinstance(want, str):
+        raise TablesMismatchError(f"{where} carries no digest of the tables (certificate['tables']['sha256']), "
+                                  "so nothing ties it to them; export the controller again with repro")
+    if want != digest:
+        raise TablesMismatchError(f"{where} was issued for other tables: it gives their SHA-256 as {want}, the "
+                                  f"tables at hand hash to {digest}. The files are corrupted, edited, or mixed "
+                                  "from two exports; export the controller again (a checksum, not a signature)")
+
+
+def _sin(z: float) -> float:
+    """sin(z) as the C library computes it: NaN at ±inf (``math.sin`` raises there)."""
+    return math.nan if math.isinf(z) else math.sin(z)
+
+
+def _cos(z: float) -> float:
+    """cos(z) as the C library computes it: NaN at ±inf (``math.cos`` raises there)."""
+    return math.nan if math.isinf(z) else math.cos(z)
+
+
+def _cosh(z: float) -> float:
+    """cosh(z) as the C library computes it: +inf on overflow (``math.cosh`` raises there)."""
+    try:
+        return math.cosh(z)
+    except OverflowError:
+        return math.inf
+
+
 def _phi(code: int, z: float) -> float:
+    """φ(z): 0 (code 0), sin (1) or tanh (2), the compiled kernel's ``_phi`` (NaN where libm gives NaN)."""
     if code == 0:
         return 0.0
     if code == 1:
-        return math.sin(z)
+        return _sin(z)
     return math.tanh(z)
 
 
 def _slope(code: int, fx: float, fpx: float, fe: float, b_lo: float, b_hi: float) -> float:
-    """(φ(fx) − φ(fpx))/fe without cancellation (product forms), clamped to [b_lo, b_hi]."""
+    """(φ(fx) − φ(fpx))/fe without cancellation (product forms), clamped to [b_lo, b_hi].
+
+    The compiled kernel's ``_slope`` operation for operation: 0 at fe = 0; for sin,
+    cos((fx + fpx)/2)·sin(h)/h with h = fe/2, and 1 (the limit) when h rounds to 0 (fe = ±5e-324);
+    for tanh, (sinh(fe)/fe)/(cosh fx · cosh fpx) for |fe| < 1 (fe ≠ 0 there: no division by 0,
+    and sinh(fe) = fe for subnormal fe), else the quotient of differences.  No argument raises:
+    inf and NaN give what the C library gives (NaN is not clamped).
+    """
     if code == 0 or fe == 0.0:
         return 0.0
     if code == 1:
         h = 0.5 * fe
-        b = math.cos(0.5 * (fx + fpx)) * (math.sin(h) / h)
+        b = _cos(0.5 * (fx + fpx)) * ((_sin(h) / h) if h != 0.0 else 1.0)
     elif abs(fe) < 1.0:
-        b = (math.sinh(fe) / fe) / (math.cosh(fx) * math.cosh(fpx))
+        b = (math.sinh(fe) / fe) / (_cosh(fx) * _cosh(fpx))
     else:
         b = (math.tanh(fx) - math.tanh(fpx)) / fe
     if b < b_lo:
@@ -115,38 +212,79 @@ class ExportedController:
     path
         The ``.npz`` written by ``export_controller``; default: the file beside this module
         with the suffix ``.npz``.
+    certificate
+        A certificate ``.json`` to check against the tables; default: the ``.json`` beside
+        the ``.npz``, when there is one.
 
     Attributes
     ----------
     certificate
         What the guarantee depends on: ε, δ, the relation (M, K, L, R̃, margins), the
-        reduction, the grid, the spec (DFA and labels), and the guarantee with its x0.
+        reduction, the grid, the spec (DFA and labels), the guarantee with its x0, and
+        ``tables``: the SHA-256 of the tables it was issued for.
+    tables_sha256
+        The SHA-256 of the tables as loaded (:func:`tables_digest`).
+
+    Raises
+    ------
+    TablesMismatchError
+        When the tables do not hash to the digest in the certificate inside the ``.npz``, or
+        the certificate ``.json`` gives another digest or differs from that certificate:
+        a corrupted file, an edited one, or files of two exports.  A checksum, not a
+        signature: it does not catch a deliberate edit that rewrites the digest too.
+    ValueError
+        When the ``.npz`` is of another format version.
     """
 
-    def __init__(self, path: str | Path | None = None):
+    def __init__(self, path: str | Path | None = None, certificate: str | Path | None = None):
         path = Path(__file__).with_suffix(".npz") if path is None else Path(path)
-        with np.load(path, allow_pickle=False) as z:
-            version = int(z["format_version"])
-            if version != FORMAT_VERSION:
-                raise ValueError(f"{path} has format version {version}; this runtime reads {FORMAT_VERSION}")
-            self.certificate = json.loads(str(z["certificate"]))
-            code = int(z["phicode"])
-            self._plant = _Dyn(z, "plant_", code)
-            self._abstract = _Dyn(z, "abstract_", code)
-            self.phicode = code
-            for name in ("P", "M", "Pfit", "K", "L", "Q", "Rt", "G", "C", "Rpinv", "u_hat", "w_hat", "centers",
-                         "b_lo", "b_hi", "b_lo_closed", "b_hi_closed", "tau"):
-                setattr(self, "_" + name, z[name].tolist())
-            for name in ("g_c", "u_lo", "u_hi", "g_lo", "g_hi", "g_eta", "g_shape", "b_letter", "accepting", "slope"):
-                setattr(self, "_" + name, z[name].tolist())
-            self.epsilon = float(z["epsilon"])
-            self.u0_idx = int(z["u0_idx"])
-            self.sink_letter = int(z["sink_letter"])
-            self.initial_q = int(z["q_initial"])
-            self.policy = np.ascontiguousarray(z["policy"])
+        with np.load(path, allow_pickle=False) as npz:
+            z = {name: npz[name] for name in npz.files}      # each array read (decompressed) once
+        if "format_version" not in z or "certificate" not in z:
+            raise TablesMismatchError(f"{path} is not a controller exported by repro (no format_version or "
+                                      "certificate in it)")
+        version = int(z["format_version"])
+        if version != FORMAT_VERSION:
+            raise ValueError(f"{path} has format version {version}; this runtime reads {FORMAT_VERSION} "
+                             "(use the runtime exported with it, or export the controller again)")
+        self.certificate = json.loads(str(z["certificate"]))
+        self.tables_sha256 = tables_digest(z)
+        check_digest(self.certificate, self.tables_sha256, f"the certificate inside {path}")
+        json_path = path.with_suffix(".json") if certificate is None else Path(certificate)
+        if certificate is not None or json_path.exists():
+            self._check_json(json_path, path)
+        code = int(z["phicode"])
+        self._plant = _Dyn(z, "plant_", code)
+        self._abstract = _Dyn(z, "abstract_", code)
+        self.phicode = code
+        for name in ("P", "M", "Pfit", "K", "L", "Q", "Rt", "G", "C", "Rpinv", "u_hat", "w_hat", "centers",
+                     "b_lo", "b_hi", "b_lo_closed", "b_hi_closed", "tau"):
+            setattr(self, "_" + name, z[name].tolist())
+        for name in ("g_c", "u_lo", "u_hi", "g_lo", "g_hi", "g_eta", "g_shape", "b_letter", "accepting", "slope"):
+            setattr(self, "_" + name, z[name].tolist())
+        self.epsilon = float(z["epsilon"])
+        self.u0_idx = int(z["u0_idx"])
+        self.sink_letter = int(z["sink_letter"])
+        self.initial_q = int(z["q_initial"])
+        self.policy = np.ascontiguousarray(z["policy"])
         self.s, self.m = len(self._P), len(self._K)
         self.p = len(self._w_hat[0])
         self._state: dict | None = None
+
+    def _check_json(self, json_path: Path, npz_path: Path) -> None:
+        """The certificate ``.json`` certifies these tables and is the certificate inside the ``.npz``."""
+        cert = json.loads(Path(json_path).read_text())
+        check_digest(cert, self.tables_sha256, str(json_path))
+
+        def canon(v):
+            return json.dumps(v, sort_keys=True)
+
+        if canon(cert) != canon(self.certificate):
+            keys = sorted(k for k in set(cert) | set(self.certificate)
+                          if canon(cert.get(k)) != canon(self.certificate.get(k)))
+            raise TablesMismatchError(f"{json_path} is not the certificate inside {npz_path}: they differ at "
+                                      f"{keys}. One of them was edited or comes from another export; export the "
+                                      "controller again")
 
     # ------------------------------------------------------------------ pieces of one step
     @property
@@ -334,7 +472,7 @@ class ExportedController:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Print the certificate of the exported controller."""
+    """Check the tables of the exported controller against its certificate and print the certificate."""
     args = sys.argv[1:] if argv is None else argv
     ctrl = ExportedController(args[0] if args else None)
     print(json.dumps(ctrl.certificate, indent=2))
