@@ -176,6 +176,8 @@ int main(int argc, char **argv)
         fputs(ctrl_certificate(), stdout);
         return 0;
     }
+    if (ctrl_check_tables() != CTRL_OK)     /* the tables are the certified ones (their SHA-256) */
+        return 6;
     in = fopen(argv[1], "rb");
     out = fopen(argv[2], "wb");
     n_traj = atol(argv[3]);

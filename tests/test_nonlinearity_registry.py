@@ -58,7 +58,7 @@ def test_compiled_and_exported_slope_agree_and_stay_in_the_bounds(name):
     rng = np.random.default_rng(1)
     for _ in range(300):
         fpx = float(rng.normal(0, 2))
-        fe = float(rng.choice([rng.normal(0, 2), rng.normal(0, 1e-6), 1e-17]))
+        fe = float(rng.choice([rng.normal(0, 2), rng.normal(0, 1e-6), 1e-17, 5e-324, -5e-324]))   # h = fe/2 = 0
         fx = fpx + fe
         b = C._slope(phi.code, fx, fpx, fe, lo, hi)
         assert b == RT._slope(phi.code, fx, fpx, fe, lo, hi)
