@@ -77,7 +77,9 @@ class ControllerExport:
     files
         Role → path: ``tables`` and ``module`` (npz), ``source`` and ``header`` (c), ``certificate``.
     certificate
-        The certificate record (also in ``files["certificate"]``).
+        The certificate record (also in ``files["certificate"]``), with ``tables``: the SHA-256
+        of the tables it was issued for (a checksum against corruption and mix-ups, not
+        authentication).
     """
 
     format: str
@@ -152,7 +154,10 @@ def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=No
         ``"npz"``: ``<stem>.npz`` (the tables and the certificate) and ``<stem>.py`` (a
         module that needs numpy only, :mod:`repro.export.runtime`); ``"c"``: ``<stem>.c``
         and ``<stem>.h`` (C99, ``static const`` tables, one step function, no allocation).
-        Both also write ``<stem>.json``, the certificate.
+        Both also write ``<stem>.json``, the certificate.  The certificate carries the SHA-256
+        of the tables (``certificate["tables"]``), which the numpy runtime checks on loading and
+        the C code in ``<prefix>_check_tables()``; a plain digest that anyone can recompute, so
+        it catches corruption and files mixed from two exports, not a deliberate edit.
     x0, x0_hat
         The initial state the guarantee is stated for (default: the problem's ``x0``) and its
         pinned abstract state, chosen as :meth:`repro.Solution.guarantee_at` chooses it.
