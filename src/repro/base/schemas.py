@@ -164,6 +164,7 @@ class SynthesisSchema:
     operator: str = "sound"           # sound | paper (eqs. (5.9)/(5.17), valid under Assumption 5.2)
     store_adversary: bool = True
     save_policy: bool = True
+    max_rounding_share: float = 0.01  # refuse when the rounding charge over the horizon exceeds this probability
 
 
 @dataclass

@@ -32,6 +32,7 @@ from scipy.special import ndtr
 
 from repro.core.grid import UniformGrid, axis_cells, cells_along, grid_steps, input_points
 from repro.core.kernel import GaussianGridKernel
+from repro.core.kernel import rounding_bound as kernel_rounding_bound
 from repro.core.models import NONLINEARITIES, Game, frozen
 from repro.core.truncation import (
     DROPPED_MASS_TOLERANCE,
@@ -40,7 +41,10 @@ from repro.core.truncation import (
     BandTruncation,
     band_truncation,
     cell_probabilities,
+    gamma_n,
     independent_noise_sigma,
+    noise_correlation_charge,
+    sigma_rounding,
 )
 from repro.errors import DimensionError
 
@@ -123,6 +127,65 @@ def _mean_parts_by_axis(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
             np.add(xs[:, None, None], us[None, :, None], out=out[i])
             out[i] += ws[None, None, :]
     return out, rests
+
+
+def mean_error_bound(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis, a bound of |μ̃_i − μ_i| for the float means of :func:`_mean_parts_by_axis`, and the scale.
+
+    μ_i = Σ_j A_ij x_j + E_i φ(Σ_j F_j x_j) + c_i + Σ_k B_ik u_k + Σ_l D_il w_l is the exact mean of the
+    float data (real arithmetic, the exact φ); μ̃_i is what the code computes, for every x among the
+    rows of ``x``, u of ``u`` and w of ``w``.
+
+    Returns
+    -------
+    error, scale : numpy.ndarray
+        ``error[i]`` bounds |μ̃_i − μ_i|, ``scale[i]`` bounds Σ|terms| of μ_i (and |μ̃_i|).
+
+    Notes
+    -----
+    The derivation (IEEE-754 binary64, unit roundoff u, γ_n = nu/(1 − nu); Higham, *Accuracy and
+    Stability of Numerical Algorithms*, Lemma 3.1 and eq. (3.4)):
+
+    * The argument of φ, z̃ = fl(Σ_{F_j ≠ 0} F_j x_j), summed left to right from 0 over n_F
+      products: |z̃ − z| ≤ γ_{n_F + 1}·S_F with S_F = Σ_j |F_j|·max|x_j|.
+    * φ: |φ(z̃) − φ(z)| ≤ Lip·|z̃ − z| (Lip = max(|b_lo|, |b_hi|) of the registered slope bounds), and
+      the library's value fl(φ(z̃)) is within ``rel·u·|φ(z̃)| + 2⁻¹⁰⁷⁴`` of φ(z̃) (the float model
+      :attr:`Nonlinearity.float_rel`: numpy's sin and tanh, checked against arb in
+      ``tests/test_rounding.py``).  So Δφ ≤ Lip·γ_{n_F+1}·S_F + rel·u·min(sup|φ|, S_F(1 + γ)) + 2⁻¹⁰⁷⁴.
+    * The mean is a sum of T_i leaves (the products A_ij x_j, E_i·φ̃, the constant c_i, B_ik u_k,
+      D_il w_l, and x_i itself along a shift axis): xs, us and ws are each summed left to right from
+      0, then (xs + us) + ws, then x_i + rest along a shift axis.  Every leaf passes through at most
+      T_i + 4 roundings (its product, the additions of its own chain, the two outer additions, the
+      shift), in whatever order, so |μ̃_i − μ̂_i| ≤ γ_{T_i + 4}·Σ|leaves| where μ̂_i is the same sum of
+      the computed leaves (a bound in the number of terms: for a thousand inputs it is a thousand
+      times larger than for one).  The one leaf that is not exact is E_i·φ̃, off by |E_i|·Δφ.
+
+    Hence error_i = γ_{T_i+4}·scale_i + |E_i|·Δφ·(1 + γ_{T_i+4}), with scale_i = Σ_j |A_ij| max|x_j| +
+    |E_i|·(min(sup|φ|, S_F) + Δφ) + |c_i| + Σ_k |B_ik| max|u_k| + Σ_l |D_il| max|w_l|.  Everything is
+    rounded up by a relative 1e-9 (far above the rounding of this evaluation itself).
+    """
+    nl = NONLINEARITIES[game.nonlinearity]
+    xm = np.max(np.abs(np.atleast_2d(x)), axis=0, initial=0.0)
+    um = np.max(np.abs(np.atleast_2d(u)), axis=0, initial=0.0)
+    wm = np.max(np.abs(np.atleast_2d(w)), axis=0, initial=0.0)
+    F = np.asarray(game.F, float).reshape(-1)
+    E = np.asarray(game.E, float).reshape(-1)
+    s_F = float(np.abs(F) @ xm)
+    g_F = gamma_n(int(np.count_nonzero(F)) + 1)
+    lip = max(abs(float(b)) for b in nl.slope)
+    phi_max = min(nl.sup, s_F * (1.0 + g_F))
+    d_phi = (lip * g_F * s_F + nl.float_rel * U_ROUND * phi_max + 2.0 ** -1074) if nl.sup > 0 else 0.0
+    error = np.zeros(game.s)
+    scale = np.zeros(game.s)
+    for i in range(game.s):
+        leaves = (int(np.count_nonzero(game.A[i]))          # with x_i itself along a shift axis (A_ii = 1) + int(E[i] != 0) + int(game.c[i] != 0)
+                  + int(np.count_nonzero(game.B[i])) + int(np.count_nonzero(game.D[i])))
+        g = gamma_n(leaves + 4)
+        scale[i] = (float(np.abs(game.A[i]) @ xm) + abs(E[i]) * (phi_max + d_phi) + abs(float(game.c[i]))
+                    + float(np.abs(game.B[i]) @ um) + float(np.abs(game.D[i]) @ wm))
+        error[i] = g * scale[i] + abs(E[i]) * d_phi * (1.0 + g)
+    return error * (1.0 + 1e-9), scale * (1.0 + 1e-9)
 
 
 @dataclass
@@ -210,22 +273,38 @@ class Abstraction:
         return self.kernel.dropped_mass_bound
 
     @property
+    def mean_scale(self) -> np.ndarray:
+        """Per axis, a bound of Σ|terms| of the mean coordinate over all (x̂, û, ŵ).
+
+        Σ_j |Â_ij|·max|x̂_j| + Σ|B̂_ik|·max|û_k| + Σ|D̂_il|·max|ŵ_l| + |Ê_i|·max|φ| + |ĉ_i|, with
+        max|φ| ≤ min(sup|φ|, max|F̂x̂|) (every registered φ has φ(0) = 0 and slopes in [−1, 1]).
+        """
+        return mean_error_bound(self.game, self.centers, self.u_hat, self.w_hat)[1]
+
+    @property
+    def mean_error(self) -> np.ndarray:
+        """Per axis, a bound of |μ̃ − μ| for the float means (:meth:`means`) against the exact means of
+        the float data (:func:`mean_error_bound`)."""
+        return mean_error_bound(self.game, self.centers, self.u_hat, self.w_hat)[0]
+
+    @property
     def rounding_bound(self) -> float:
         """A bound of the floating-point error of every entry of :meth:`expect` for 0 ≤ V ≤ 1.
 
-        See :meth:`GaussianGridKernel.rounding_bound`; the mean scale is
-        Σ_j |Â_ij|·max|x̂_j| + Σ|B̂_ik|·max|û_k| + Σ|D̂_il|·max|ŵ_l| + |Ê_i|·max|φ| + |ĉ_i| (with
-        max|φ| ≤ max|F̂x̂| for the registered φ, whose slopes lie in [−1, 1]).
+        The entries of :meth:`expect` against Σ V T̂ with T̂ the exact Gaussian cell masses of the
+        exact means of the float data: :meth:`GaussianGridKernel.rounding_bound` with the means'
+        error (:func:`mean_error_bound`) and σ's (:func:`sigma_rounding`), plus the total variation
+        that treating the noise as independent per axis may cost (:func:`noise_correlation_charge`;
+        0 when R̂R̂ᵀ is diagonal).  The sound operator charges it every step.
         """
-        g = self.game
-        xm = np.max(np.abs(self.centers), axis=0, initial=0.0)
-        um = np.max(np.abs(self.u_hat), axis=0, initial=0.0)
-        wm = np.max(np.abs(self.w_hat), axis=0, initial=0.0)
-        fx = float(np.max(np.abs(np.asarray(g.F, float).reshape(-1, g.s)) @ xm, initial=0.0))
-        phi_max = min(NONLINEARITIES[g.nonlinearity].sup, fx)      # |φ(z)| ≤ min(sup|φ|, |z|)
-        scale = (np.abs(g.A) @ xm + np.abs(g.B) @ um + np.abs(g.D) @ wm
-                 + np.abs(np.asarray(g.E, float).reshape(g.s, -1)).sum(axis=1) * phi_max + np.abs(np.ravel(g.c)))
-        return self.kernel.rounding_bound(scale * (1.0 + 1e-9) + 1e-300)
+        err, scale = mean_error_bound(self.game, self.centers, self.u_hat, self.w_hat)
+        truncation = band_truncation(self.grid, self.sigma, self.truncation_tolerance)
+        # every shift axis as if contracted sliding, |μ̃| ≤ scale + err: at least the built kernel's own
+        # bound (GaussianGridKernel.rounding_bound), known before the kernel is built (a cached
+        # synthesis is checked against synthesis.max_rounding_share without building it)
+        bound = kernel_rounding_bound(truncation, shift_axes(self.game), (scale + err) * (1.0 + 1e-9) + 1e-300,
+                                      err, sigma_rounding(self.game.R))
+        return float(np.nextafter(bound + noise_correlation_charge(self.game.R), np.inf))
 
     def expect(self, V: np.ndarray, v_phi: np.ndarray) -> np.ndarray:
         """Σ_x̂' V(x̂') T̂(x̂'|x̂,û,ŵ) for a batch of value functions.

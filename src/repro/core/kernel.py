@@ -16,7 +16,14 @@ import numpy as np
 from scipy.special import ndtr
 
 from repro.core.grid import UniformGrid
-from repro.core.truncation import DROPPED_MASS_TOLERANCE, NDTR_REL, U_ROUND, band_truncation, cell_probabilities
+from repro.core.truncation import (
+    DROPPED_MASS_TOLERANCE,
+    NDTR_REL,
+    U_ROUND,
+    BandTruncation,
+    band_truncation,
+    cell_probabilities,
+)
 from repro.errors import DimensionError, NoiseError
 
 
@@ -491,6 +498,92 @@ _FULL_LEVEL_BYTES = 256 * 2**20
 _BLOCK_BYTES = 4 * 2**20
 
 
+def rounding_bound(truncation: BandTruncation, sliding: Sequence[int], mean_scale: np.ndarray,
+                   mean_error: np.ndarray | float = 0.0, sigma_rel: float = 0.0) -> float:
+    """A bound, for every entry, of |expect(V) − Σ V T̂ − v_phi T̂(φ)| for 0 ≤ V, v_phi ≤ 1.
+
+    Parameters
+    ----------
+    truncation
+        The bands of the kernel (:func:`~repro.core.truncation.band_truncation`).
+    sliding
+        The axes contracted in sliding mode (their band is 2h + 1 cells, cut to the grid); a
+        superset of them gives a larger bound.
+    mean_scale
+        Per axis, a bound of |μ̃| and of Σ|terms| of the mean coordinate.
+    mean_error
+        Per axis, a bound of |μ̃ − μ| for the float means μ̃ the kernel was built on against the
+        exact means μ of the abstract model's float data (:func:`repro.core.abstraction.mean_error_bound`).
+    sigma_rel
+        A bound of |σ̃/σ − 1| for the kernel's float σ̃ against the exact σ of the float R.
+
+    Returns
+    -------
+    float
+        The bound: T̂ is the exact Gaussian cell mass, with the exact σ, of the exact mean of
+        the abstract model's float data, over the exact cells [lo + jη, lo + (j + 1)η].
+
+    Notes
+    -----
+    Four sources, added:
+
+    1. the sums: each entry is a nested sum of non-negative products over the band cells
+       (at most N = Σ_i (w_i + 2) + 4 roundings on every path, any order, FMA or not, as
+       the ``fastmath`` kernels reassociate), so its relative error is ≤ γ_N = Nu/(1 − Nu)
+       (Higham, Thm 3.4 and Lemma 3.3), and the entry is ≤ 1 + errors;
+    2. the masses: a mass Φ(b) − Φ(a) from ndtr (:data:`NDTR_REL`) is within
+       2·NDTR_REL·u·max_{z≤0}(1 + z²)Φ(z) + 5u ≤ (NDTR_REL + 5)u of the exact difference of
+       the float arguments, per cell, and T̂(φ) likewise per axis;
+    3. the arguments: the float z̃ = fl(fl(ẽ − μ̃)/σ̃) against z = (e − μ)/σ.  With
+       D_i = mean_error_i + 16u(mean_scale_i + |edge|_max + η_i) (the mean's error, the edges'
+       ẽ = fl(lo + fl(jη)), the cell that holds μ̃, and the sliding bands' mean c_0 + rest,
+       which differs from c_i + rest by a few roundings of numbers ≤ |edge|_max), |z̃ − z| ≤
+       a + b|z| with a = (D_i/σ̃)(1 + 2σ_rel) and b = σ_rel(1 + 2σ_rel) + 4u (the two roundings
+       of z̃ are relative).  Φ moves by at most sup φ·|z̃ − z| between them, and sup_t φ(t)·(a +
+       b|t|) ≤ 0.4a + 0.5b + ab (|t|φ(t) ≤ 0.25 and φ(|z|/2)|z| ≤ 0.49 where b|z| matters), so
+       each edge moves a mass by at most ``per_edge`` = 0.4a + 0.5b + ab, and a cell by twice
+       that (each edge borders two cells);
+    4. the truncation: the kernel keeps h_i cells on each side of the cell of μ̃, so a dropped
+       cell starts at least h_i·η_i − D_i from the exact μ, whose tail beyond it is at most
+       Q((h_iη_i − D_i)/(σ̃(1 + σ_rel))); the excess of that over the truncation's own
+       ``side_bound`` (which :attr:`dropped_mass_bound` charges) is added, on both sides of every
+       axis that can drop mass.
+
+    A per-axis mass error A_i = w_i(NDTR_REL + 5)u + 2(w_i + 1)·per_edge_i enters a product of
+    masses summed over cells as Σ_i A_i·Π_{j≠i}(1 + A_j).  The result is rounded up; it may
+    exceed 1 (then it certifies nothing, and the synthesis refuses it).
+    """
+    tr = truncation
+    u = U_ROUND
+    dim = tr.dim
+    slide = {int(k) for k in sliding}
+    width = [max(int(tr.width[k]), 2 * int(tr.half[k]) + 1) if k in slide else int(tr.width[k]) for k in range(dim)]
+    edge = np.maximum(np.abs(tr.lo), np.abs(tr.lo + tr.eta * tr.n))
+    scale = np.asarray(mean_scale, float)
+    err = np.broadcast_to(np.asarray(mean_error, float), (dim,))
+    s_rel = float(sigma_rel)
+    D = (err + 16.0 * u * (scale + edge + tr.eta)) * (1.0 + 1e-9)
+    a = D / tr.sigma * (1.0 + 2.0 * s_rel)
+    b = s_rel * (1.0 + 2.0 * s_rel) + 4.0 * u
+    per_edge = (0.4 * a + 0.5 * b + a * b) * (1.0 + 1e-9)
+    A = np.array([width[k] * (NDTR_REL + 5.0) * u + 2.0 * (width[k] + 1) * per_edge[k] for k in range(dim)])
+    masses = float(np.sum(A) * np.prod(1.0 + A))
+    phi = float(dim * ((NDTR_REL + 5.0) * u + 2.0 * np.max(per_edge)) * (1.0 + 1e-6))
+    N = sum(w + 2 for w in width) + 4
+    g = N * u / (1.0 - N * u)
+    shift = 0.0
+    for k in range(dim):
+        if tr.spans(k) and k not in slide:
+            continue                                   # the whole axis is kept: nothing dropped
+        gap = float(tr.half[k] * tr.eta[k] - D[k])
+        z = gap / (float(tr.sigma[k]) * (1.0 + s_rel)) if gap > 0 else 0.0
+        tail = 1.0 if gap <= 0 else float(ndtr(-z)) * (1.0 + 1e-9)
+        shift += 2.0 * max(0.0, tail - float(tr.side_bound[k]))
+    total = (g * (1.0 + masses + phi) + masses + phi + 4 * u + shift) * (1.0 + 1e-3)
+    return float(total)
+
+
+
 class GaussianGridKernel:
     """Σ_x̂' V(x̂') T̂(x̂' | μ) for many means μ, without the dense kernel.
 
@@ -750,45 +843,12 @@ class GaussianGridKernel:
         if not (np.all(np.isfinite(self.phi_mass)) and np.all((self.phi_mass >= 0) & (self.phi_mass <= 1))):
             raise NoiseError("the abstraction produced an exit probability to φ outside [0, 1]", key="model")
 
-    def rounding_bound(self, mean_scale: np.ndarray) -> float:
-        """A bound, for every entry, of |expect(V) − Σ V T̂ − v_phi T̂(φ)| for 0 ≤ V, v_phi ≤ 1.
-
-        T̂ is the exact Gaussian cell mass of the mean computed *exactly* from the abstract
-        model's float data; ``mean_scale[i]`` bounds Σ|terms| of mean coordinate i (so the
-        float mean is within 16u·mean_scale[i] of it).  Three sources, added:
-
-        1. the sums: each entry is a nested sum of non-negative products over the band cells
-           (at most N = Σ_i (w_i + 2) + 4 roundings on every path, any order, FMA or not, as
-           the ``fastmath`` kernels reassociate), so its relative error is ≤ γ_N = Nu/(1 − Nu)
-           (Higham, Thm 3.4 and Lemma 3.3), and the entry is ≤ 1 + errors;
-        2. the masses: a mass Φ(b) − Φ(a) from ndtr (:data:`NDTR_REL`) is within
-           2·NDTR_REL·u·max_{z≤0}(1 + z²)Φ(z) + 5u ≤ (NDTR_REL + 5)u of the exact difference of
-           the float arguments, per cell, and T̂(φ) likewise per axis;
-        3. the arguments: z = (edge − μ)/σ is within δz_i = 16u(mean_scale_i + |edge|_max + η_i)/σ_i
-           + 4u·z of the exact one, which moves a mass by at most φ(0)·δz ≤ 0.4·δz per edge
-           (each edge borders two cells); the same bound covers the sliding bands, whose
-           means differ from c_i + rest by one rounding.
-
-        A per-axis mass error A_i = w_i(NDTR_REL + 5)u + 0.8(w_i + 1)δz_i enters a product of
-        masses summed over cells as Σ_i A_i·Π_{j≠i}(1 + A_j).
-        """
-        tr = self.truncation
-        u = U_ROUND
-        dim = tr.dim
-        width = [int(tr.width[k]) for k in range(dim)]
-        if self.levels and self.levels[-1].sliding:
-            k = self.order[-1]
-            width[k] = max(width[k], 2 * int(tr.half[k]) + 1)
-        edge = np.maximum(np.abs(tr.lo), np.abs(tr.lo + tr.eta * tr.n))
+    def rounding_bound(self, mean_scale: np.ndarray, mean_error: np.ndarray | float = 0.0,
+                       sigma_rel: float = 0.0) -> float:
+        """:func:`rounding_bound` of this kernel's bands (its sliding axis, the largest |μ̃| it holds)."""
+        sliding = [self.order[-1]] if self.levels and self.levels[-1].sliding else []
         scale = np.maximum(np.asarray(mean_scale, float), self.mean_abs_max)
-        z_max = (scale + edge) / tr.sigma
-        dz = 16.0 * u * (scale + edge + tr.eta) / tr.sigma + 4.0 * u * z_max
-        A = np.array([width[k] * (NDTR_REL + 5.0) * u + 0.8 * (width[k] + 1) * dz[k] for k in range(dim)])
-        masses = float(np.sum(A) * np.prod(1.0 + A))
-        phi = float(dim * ((NDTR_REL + 5.0) * u + 0.8 * np.max(dz)) * (1.0 + 1e-6))
-        N = sum(w + 2 for w in width) + 4
-        g = N * u / (1.0 - N * u)
-        return float((g * (1.0 + masses + phi) + masses + phi + 4 * u) * (1.0 + 1e-3))
+        return rounding_bound(self.truncation, sliding, scale, mean_error, sigma_rel)
 
     # evaluation -------------------------------------------------------------
     @property

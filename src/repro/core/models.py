@@ -41,6 +41,12 @@ class Nonlinearity:
         compiled copy is pinned to ``fn`` by ``tests/test_nonlinearity_registry.py``.
     arb
         The method of a python-flint ``arb`` ball that evaluates φ (None: φ ≡ 0), for the exact verifier.
+    float_rel
+        The float model of ``fn`` that the rounding bound of the kernel rests on: for every float z,
+        |fn(z) − φ(z)| ≤ float_rel·u·|φ(z)| + 2⁻¹⁰⁷⁴ (u = 2⁻⁵³).  numpy's sin and tanh are within 1u and
+        1.6u of φ on this machine's SIMD code paths (tests/test_rounding.py checks the model against
+        arb on random arguments from 1e-300 to 1e18); 8 (four ulps, the accuracy numpy's vectorised
+        float64 functions promise) leaves room for other CPUs.
     """
 
     name: str
@@ -49,14 +55,15 @@ class Nonlinearity:
     sup: float
     code: int
     arb: str | None
+    float_rel: float = 0.0
 
 
 #: The nonlinearities known by name: the one registry (a new φ is one entry here, its compiled
 #: twin in the kernels' ``_phi``/``_slope`` and the exported controllers, and a row of the registry test).
 NONLINEARITIES: dict[str, Nonlinearity] = {n.name: n for n in (
     Nonlinearity("zero", lambda z: np.zeros_like(np.asarray(z, dtype=float)), (0.0, 0.0), 0.0, 0, None),
-    Nonlinearity("sin", np.sin, (-1.0, 1.0), 1.0, 1, "sin"),
-    Nonlinearity("tanh", np.tanh, (0.0, 1.0), 1.0, 2, "tanh"),
+    Nonlinearity("sin", np.sin, (-1.0, 1.0), 1.0, 1, "sin", float_rel=8.0),
+    Nonlinearity("tanh", np.tanh, (0.0, 1.0), 1.0, 2, "tanh", float_rel=8.0),
 )}
 
 

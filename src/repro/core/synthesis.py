@@ -65,6 +65,7 @@ index on exact ties, as ``numpy.argmax`` does.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -75,6 +76,7 @@ from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 from repro.base.progress import progress_enabled
+from repro.base.schemas import SynthesisSchema
 from repro.core.abstraction import Abstraction
 from repro.core.operators import BellmanOperator, ProductFacts, operator_named
 from repro.errors import ConfigError, DimensionError
@@ -398,9 +400,40 @@ def index_dtypes(n_u: int, n_w: int) -> tuple[type, type]:
     return (np.int16 if n_u < 2**15 else np.int32), (np.int8 if n_w < 2**7 else np.int16)
 
 
+def check_rounding_charge(rounding: float, steps: int, share: float = SynthesisSchema.max_rounding_share) -> None:
+    """Refuse a certificate whose rounding charge would take more than ``share`` of the probability.
+
+    The sound operator subtracts (adds) the per-step bound ``rounding`` of the float error of
+    Σ V T̂ (:attr:`~repro.core.abstraction.Abstraction.rounding_bound`) at each of ``steps`` steps.
+    When steps·rounding exceeds ``share`` (``synthesis.max_rounding_share``), the float arithmetic
+    cannot resolve this problem well enough for a certificate worth having: the run is refused
+    rather than certifying something useless without a word.
+
+    Raises
+    ------
+    ConfigError
+        ``synthesis.max_rounding_share`` outside (0, 1], or a charge above it.
+    """
+    share = float(share)
+    if not (math.isfinite(share) and 0.0 < share <= 1.0):
+        raise ConfigError(f"synthesis.max_rounding_share = {share} is not in (0, 1]", key="synthesis.max_rounding_share",
+                          fix="give the largest share of the probability the rounding charge may take, e.g. 0.01")
+    total = float(rounding) * int(steps)
+    if not total <= share:
+        raise ConfigError(
+            f"the floating-point error of the Bellman sums is bounded by {float(rounding):.3g} per step, "
+            f"{total:.3g} over {int(steps)} steps: more than the share {share:g} of the probability that "
+            "synthesis.max_rounding_share allows (the means, or the Gaussian masses at this σ, cannot be "
+            "computed accurately enough in double precision for a certificate)",
+            key="synthesis.max_rounding_share",
+            fix="make the noise wider relative to the model's terms (σ against |F x̂|, the number of inputs), "
+                "rescale the model, or raise synthesis.max_rounding_share if a weaker certificate will do")
+
+
 def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: float, *,
                operator: str | BellmanOperator = "sound", policy: np.ndarray | None = None,
-               store_adversary: bool = True, progress: bool | None = None) -> SynthesisResult:
+               store_adversary: bool = True, progress: bool | None = None,
+               max_rounding_share: float = SynthesisSchema.max_rounding_share) -> SynthesisResult:
     """Run the robust-satisfaction or worst-case-violation operator for H steps.
 
     Parameters
@@ -423,6 +456,9 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
         Keep the table λ*_k(x̂, q, û) (|Q|·n_cells·|Û′| entries per step).
     progress
         Show a progress bar; default: only on an interactive terminal outside CI.
+    max_rounding_share
+        ``synthesis.max_rounding_share``: an operator that charges the rounding of Σ V T̂ refuses a
+        problem whose charge over the horizon exceeds this (:func:`check_rounding_charge`).
 
     Returns
     -------
@@ -470,6 +506,8 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
     # the kernel's dropped tail mass is violation
     tail = 0.0 if satisfaction else float(abstraction.dropped_mass_bound)
     rounding = float(abstraction.rounding_bound) if op.charges_rounding else 0.0
+    if op.charges_rounding:
+        check_rounding_charge(rounding, H, max_rounding_share)
     step = op.transform(float(delta), rounding, satisfaction)     # V ← clip(scale·E* + offset, 0, 1)
     scale, offset = step.scale, step.offset
 

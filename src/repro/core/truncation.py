@@ -9,6 +9,7 @@ Storm and paynt product builders use the same rule.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -19,8 +20,20 @@ from repro.core.grid import UniformGrid, axis_cells
 from repro.errors import GridError, NoiseError
 
 
+#: Largest correlation coefficient |cov_ij|/√(cov_ii·cov_jj) between two axes of the noise R ς that
+#: :func:`independent_noise_sigma` accepts as independent; what it accepts is charged as a total
+#: variation (:func:`noise_correlation_charge`).
+NOISE_CORRELATION_TOL = 1e-12
+
+
 def independent_noise_sigma(R: np.ndarray, key: str = "model.R") -> np.ndarray:
     """Per-axis standard deviations of R ς, refusing correlated or degenerate noise.
+
+    Two axes count as independent when their correlation coefficient is at most
+    :data:`NOISE_CORRELATION_TOL` (relative to their own variances, not to the largest one: an
+    axis with a tiny variance can be fully correlated with a large one at a tiny covariance).  The
+    kernel treats the noise as independent; the correlations accepted are charged per step by
+    :func:`noise_correlation_charge`.
 
     Raises
     ------
@@ -29,18 +42,69 @@ def independent_noise_sigma(R: np.ndarray, key: str = "model.R") -> np.ndarray:
     """
     cov = R @ R.T
     diag = np.diag(cov)
-    off = cov - np.diag(diag)
-    scale = max(float(np.max(np.abs(diag))), 1e-300)
-    if np.max(np.abs(off), initial=0.0) > 1e-12 * scale:
-        raise NoiseError(
-            "the noise covariance R Rᵀ of the abstract model is not diagonal; the grid "
-            "abstraction factorises only over independent noise per axis", key=key,
-            fix="use a model with independent noise per axis (or a reduction whose R̂_r "
-                "gives a diagonal covariance)")
     if np.any(diag <= 0):
         raise NoiseError(f"noise variance is zero on axes {np.flatnonzero(diag <= 0).tolist()}",
                          key=key, fix="every abstract state axis needs Gaussian noise")
+    off = np.abs(cov - np.diag(diag)) / np.sqrt(np.outer(diag, diag))
+    if np.max(off, initial=0.0) > NOISE_CORRELATION_TOL:
+        i, j = (int(v) for v in np.unravel_index(int(np.argmax(off)), off.shape))
+        raise NoiseError(
+            f"the noise covariance R Rᵀ of the abstract model is not diagonal (axes {i} and {j} have "
+            f"correlation {off[i, j]:.3g}); the grid abstraction factorises only over independent noise "
+            "per axis", key=key,
+            fix="use a model with independent noise per axis (or a reduction whose R̂_r "
+                "gives a diagonal covariance)")
     return np.sqrt(diag)
+
+
+def sigma_rounding(R: np.ndarray) -> float:
+    """A bound of |σ̃_i/σ_i − 1| for the float σ̃ of :func:`independent_noise_sigma` against the exact
+    σ_i = √(Σ_k R_ik²) of the float R.
+
+    The diagonal of R Rᵀ is a sum of d non-negative terms, so any summation order (BLAS, FMA or
+    not) is within γ_d = du/(1 − du) relative (Higham, eq. (3.5)); the square root halves that and
+    adds one rounding: γ_d/2 + u, charged as γ_d + 2u.
+    """
+    d = int(np.shape(R)[1])
+    return float(gamma_n(d) + 2.0 * U_ROUND)
+
+
+def noise_correlation_charge(R: np.ndarray) -> float:
+    """An upper bound of the total variation between N(0, R Rᵀ) and N(0, diag R Rᵀ): what treating the
+    noise as independent per axis may cost one row of the kernel (0.0 when R Rᵀ is exactly diagonal).
+
+    TV ≤ (3/2)·‖C − I‖_F for the correlation matrix C (Devroye, Mehrabian and Reddad, "The total
+    variation distance between high-dimensional Gaussians", 2018, Theorem 1.1), and for
+    0 ≤ V ≤ 1 the expectations of V under the two laws differ by at most the TV.  ‖C − I‖_F² =
+    Σ_{i≠j} cov_ij²/(cov_ii cov_jj) is computed exactly from the float R (rationals) and its root
+    rounded up.
+    """
+    from fractions import Fraction
+
+    R = np.asarray(R, float)
+    s = R.shape[0]
+    pairs = [(i, j) for i in range(s) for j in range(i + 1, s)
+             if np.any((R[i] != 0) & (R[j] != 0))]
+    if not pairs:
+        return 0.0
+    Rq = [[Fraction(float(v)) for v in row] for row in R]
+    var = [sum((v * v for v in row), Fraction(0)) for row in Rq]
+    total = Fraction(0)
+    for i, j in pairs:
+        cov = sum((a * b for a, b in zip(Rq[i], Rq[j])), Fraction(0))
+        total += 2 * cov * cov / (var[i] * var[j])
+    if total == 0:
+        return 0.0
+    root = math.sqrt(float(total)) * (1.0 + 1e-12)
+    while Fraction(root) ** 2 < total:
+        root = math.nextafter(root, math.inf)
+    return float(min(1.0, 1.5 * root * (1.0 + 4 * U_ROUND)))
+
+
+def gamma_n(n: int) -> float:
+    """γ_n = nu/(1 − nu) (Higham, Lemma 3.1), rounded up: the relative error of n roundings."""
+    nu = n * U_ROUND
+    return float(nu / (1.0 - nu) * (1.0 + 4 * U_ROUND)) if n > 0 else 0.0
 
 
 #: Default tolerance on the probability mass *inside the region* that the band

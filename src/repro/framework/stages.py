@@ -26,7 +26,7 @@ from repro.core.abstraction import Abstraction, band_widths, cells_along
 from repro.core.models import Box, Game
 from repro.core.precompile import Precompile, monte_carlo_jobs
 from repro.core.reduction import Reduction
-from repro.core.synthesis import SynthesisResult, synthesize
+from repro.core.synthesis import SynthesisResult, check_rounding_charge, synthesize
 from repro.errors import ConfigError, InitialStateError, RelationError, ReproError
 from repro.framework.build import (
     AbstractionInputs,
@@ -591,9 +591,13 @@ def synthesis_stage(setup: Setup, syn_cfg: SynthesisSchema | Mapping, cache_cfg:
     hits = {} if hits is None else hits
     eps = label_epsilon(rel)
     base = (fingerprint(ab), fingerprint(spec), eps, float(rel.delta))
+    share = float(syn.max_rounding_share)
+    # the certificate (the sound operator) charges the rounding: a cached result is refused as a computed one
+    check_rounding_charge(ab.rounding_bound, spec.horizon, share)
 
     def compute(op: str, keep: bool, policy: np.ndarray | None) -> SynthesisResult:
-        return synthesize(ab, spec, eps, rel.delta, operator=op, policy=policy, store_adversary=keep)
+        return synthesize(ab, spec, eps, rel.delta, operator=op, policy=policy, store_adversary=keep,
+                          max_rounding_share=share)
 
     def run(op: str, keep: bool, policy: np.ndarray | None = None, tag: str = "synthesis") -> SynthesisResult:
         key = content_key("synthesis", *base, op, keep, policy)

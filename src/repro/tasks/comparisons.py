@@ -146,7 +146,7 @@ def run_compare_haesaert(cfg: Any, out_dir: Path | None = None) -> dict[str, Any
                           progress=False)
     with timer.stage("synthesis_sound"):
         sound = synthesize(ab, spec, label_epsilon(rel), rel.delta, operator="sound", store_adversary=False,
-                           progress=False)
+                           progress=False, max_rounding_share=float(run.synthesis.max_rounding_share))
     with timer.stage("synthesis_haesaert"):
         hs = haesaert_operator(ab, spec, rel.epsilon, rel.delta)
 
@@ -367,7 +367,8 @@ def _controllers(prop: str, erun: RunConfig, st: Setup, e: float, do_mc: bool, m
     with timer.stage(f"{prop}.abstraction"):
         _ = ab.kernel
     with timer.stage(f"{prop}.synthesis_ours"):
-        ours = synthesize(ab, spec, label_epsilon(rel), rel.delta, store_adversary=keep_adv, progress=False)
+        ours = synthesize(ab, spec, label_epsilon(rel), rel.delta, store_adversary=keep_adv, progress=False,
+                          max_rounding_share=float(erun.synthesis.max_rounding_share))
     with timer.stage(f"{prop}.synthesis_grid"):
         dp = synthesize(ab, spec, 0.0, 0.0, operator="paper", store_adversary=keep_adv, progress=False)  # plain DP
     x0, x0_hat = initial_points(erun.initial)
