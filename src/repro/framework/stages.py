@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Iterator, Mapping
 
 import numpy as np
+from flint import fmpq, fmpq_mat
 
 from repro.base.schemas import CacheSchema, RelationSchema, SolverSchema, SynthesisSchema
 from repro.core.abstraction import Abstraction, band_widths, cells_along
@@ -27,7 +28,7 @@ from repro.core.models import Box, Game
 from repro.core.precompile import Precompile, monte_carlo_jobs
 from repro.core.reduction import Reduction
 from repro.core.synthesis import SynthesisResult, check_rounding_charge, synthesize
-from repro.errors import ConfigError, InitialStateError, RelationError, ReproError
+from repro.errors import ConfigError, InitialStateError, RelationError, ReproError, SpecError
 from repro.framework.build import (
     AbstractionInputs,
     Built,
@@ -40,8 +41,9 @@ from repro.framework.build import (
 from repro.framework.cache import cached, content_key
 from repro.framework.config import plain_config
 from repro.relation import Relation
+from repro.relation import exact as X
 from repro.relation.record import check_eps_range, check_M_tilde
-from repro.spec.automata import Spec
+from repro.spec.automata import Labelling, Spec
 
 GIB = 2.0 ** 30
 BYTES_PER_ENTRY = 4  # the paper stores single-precision floats
@@ -116,6 +118,183 @@ class InitialCells:
     related: np.ndarray
 
 
+def exact_output(game: Game, x: np.ndarray) -> list[fmpq]:
+    """h(x) = C x in exact rational arithmetic (no rounding).
+
+    Parameters
+    ----------
+    game
+        The concrete game (its output matrix C).
+    x
+        A state, shape ``(s,)``; finite.
+
+    Returns
+    -------
+    list of fmpq
+        The q coordinates of C x, each float entry of C and x taken as its exact rational.
+    """
+    qC, qx = X.qmat(game.C), X.qmat(np.asarray(x, float).reshape(-1, 1))
+    y = qC * qx
+    return [y[k, 0] for k in range(y.nrows())]
+
+
+def _side_holds(side, y: fmpq) -> bool:
+    """y ∈ the interval ``side``, decided exactly, open and closed ends as :meth:`Interval.contains`."""
+    if not math.isinf(side.lo):
+        lo = X.q(side.lo)
+        if y < lo or (y == lo and not side.lo_closed):
+            return False
+    elif side.lo > 0:               # (+inf, …): holds nothing
+        return False
+    if not math.isinf(side.hi):
+        hi = X.q(side.hi)
+        if y > hi or (y == hi and not side.hi_closed):
+            return False
+    elif side.hi < 0:
+        return False
+    return True
+
+
+def exact_label(labelling: Labelling, y: list[fmpq]) -> int:
+    """The letter L(y) of an exact rational output y, the membership of every box decided exactly.
+
+    The same sets as :meth:`repro.spec.automata.Labelling.label` (each end compared as the
+    exact rational of its float, open and closed ends respected), but on the exact y rather
+    than on a rounded one: fl(0.1 + 0.2) = 0.30000000000000004 lies in [0.30000000000000004, 2],
+    the exact 0.1 + 0.2 of the two floats does not.
+
+    Parameters
+    ----------
+    labelling
+        The property's labelling L.
+    y
+        An output, q exact rationals (:func:`exact_output`).
+
+    Returns
+    -------
+    int
+        The index of the letter whose set holds y.
+
+    Raises
+    ------
+    SpecError
+        If no letter holds y (the letters partition R^q, checked when the labelling is built,
+        so this does not happen).
+    """
+    lab = labelling
+    if len(y) != lab.q:
+        raise SpecError(f"an output with {len(y)} coordinates for a labelling of {lab.q}", key="spec.labels")
+    hit = -1
+    for i, regions in enumerate(lab.regions):
+        if any(all(_side_holds(side, y[k]) for k, side in enumerate(r.sides)) for r in regions):
+            hit = i                         # the last letter that holds y, as Labelling.label
+    if hit < 0:
+        raise SpecError(f"no letter labels the output {[int(v.p) / int(v.q) for v in y]}", key="spec.labels",
+                        fix="extend a letter to cover it, or add a letter `else`")
+    return hit
+
+
+def initial_dfa_state(x0: np.ndarray, game: Game, spec: Spec) -> int:
+    """q̄0 = τ(q0, L(h(x0))), with the letter decided exactly (one home for every task).
+
+    L(h(x0)) is :func:`exact_label` of :func:`exact_output`: the exact C x0 of the float entries
+    of C and x0, compared exactly with the ends of the label sets.  A rounded fl(C x0) could land
+    on the other side of an end and certify a run that has already reached (or left) the goal.
+    :func:`initial_cells` and the unbounded record at x0 (:mod:`repro.tasks.unbounded`) both use it.
+
+    Returns
+    -------
+    int
+        The index of q̄0 in ``spec.dfa.states``.
+    """
+    letter = exact_label(spec.labelling, exact_output(game, x0))
+    return int(spec.dfa.delta[spec.dfa.initial, letter])
+
+
+#: Cells per block of the float pre-filter of :func:`related_cells` (bounds its temporaries).
+RELATED_BLOCK = 1 << 16
+
+#: Relative band around ε² inside which relatedness is always decided in rational arithmetic,
+#: beyond the rigorous float error bound (which alone would suffice).
+RELATED_BAND = 1e-6
+
+
+def _gamma(n: int) -> float:
+    nu = n * 2.0 ** -53
+    return nu / (1.0 - nu)
+
+
+def squared_distance_exact(x0: np.ndarray, centre: np.ndarray, P: np.ndarray, M: np.ndarray) -> fmpq:
+    """(x0 − P c)ᵀ M (x0 − P c) in exact rational arithmetic on the floats x0, c, P, M (an ``fmpq``)."""
+    e = X.qmat(np.asarray(x0, float).reshape(-1, 1)) - X.qmat(P) * fmpq_mat(
+        [[X.q(float(v))] for v in np.asarray(centre, float).ravel()])
+    return (e.transpose() * X.qmat(M) * e)[0, 0]
+
+
+def related_cells(x0: np.ndarray, centers: np.ndarray, P: np.ndarray, M: np.ndarray, epsilon: float,
+                  exact_cells: tuple[int, ...] = ()) -> np.ndarray:
+    """The mask of the cells whose centre c satisfies ‖x0 − P c‖_M ≤ ε, decided exactly.
+
+    The decision is (x0 − P c)ᵀ M (x0 − P c) ≤ ε² on the exact rationals of the floats x0, c,
+    P, M and ε.  For speed (grids of ~10⁶ cells) the squared distance is first computed in
+    floats with a rigorous bound on its error: Pc by any summation order, FMA or not,
+    within γ_n |c||P|ᵀ (Higham, Thm 3.4), the subtraction within u|e|, the quadratic form
+    within γ_{s²+2s+2} |e|ᵀ|M||e|, and the error of e carried through as rᵀ|M|(2|e| + r); this
+    bound (doubled, to cover its own rounding) plus :data:`RELATED_BAND` · ε² is the band
+    inside which a cell is decided in rational arithmetic.  Outside it the float verdict is
+    the exact one.  A non-finite float distance is decided exactly too.  The cells in
+    ``exact_cells`` (the chosen x̂0, the projection) are always decided exactly.
+
+    Parameters
+    ----------
+    x0
+        The concrete initial state, shape ``(s,)``.
+    centers
+        The cell centres x̂, shape ``(N, n)``.
+    P, M, epsilon
+        The reduction's P (``(s, n)``), the relation's M (``(s, s)``) and ε.
+    exact_cells
+        Cell indices decided in rational arithmetic whatever their float distance (indices
+        outside ``range(N)``, such as -1 for "outside the region", are ignored).
+
+    Returns
+    -------
+    numpy.ndarray
+        Boolean mask of shape ``(N,)``: True exactly where (x0 − P x̂)ᵀ M (x0 − P x̂) ≤ ε².
+    """
+    x0 = np.asarray(x0, float)
+    centers = np.asarray(centers, float)
+    P, M = np.asarray(P, float), np.asarray(M, float)
+    s, n = P.shape
+    eps = float(epsilon)
+    eps2 = eps * eps
+    g_pc = _gamma(n + 1)
+    g_quad = _gamma(s * s + 2 * s + 2)
+    absP, absM = np.abs(P), np.abs(M)
+    tiny = (s * s + s * n + 4) * 2.0 ** -1000          # underflow of the products
+    related = np.zeros(centers.shape[0], dtype=bool)
+    undecided: list[np.ndarray] = []
+    with np.errstate(over="ignore", invalid="ignore"):
+        for start in range(0, centers.shape[0], RELATED_BLOCK):
+            c = centers[start:start + RELATED_BLOCK]
+            e = x0 - c @ P.T
+            d2 = np.einsum("bi,ij,bj->b", e, M, e)
+            ae = np.abs(e)
+            r = g_pc * (np.abs(c) @ absP.T) + 2.0 ** -52 * ae
+            bound = (g_quad * np.einsum("bi,ij,bj->b", ae, absM, ae)
+                     + np.einsum("bi,ij,bj->b", r, absM, 2.0 * ae + r))
+            band = 2.0 * bound + RELATED_BAND * eps2 + tiny
+            far = np.abs(d2 - eps2) > band                # False for NaN: decided exactly
+            related[start:start + c.shape[0]] = far & (d2 < eps2)
+            undecided.append(start + np.flatnonzero(~far))
+    cells = set(np.concatenate(undecided).tolist()) if undecided else set()
+    cells |= {int(k) for k in exact_cells if 0 <= int(k) < centers.shape[0]}
+    eps2_q = X.q(eps) ** 2
+    for k in sorted(cells):
+        related[k] = squared_distance_exact(x0, centers[k], P, M) <= eps2_q
+    return related
+
+
 def initial_cells(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstraction: Abstraction,
                   reduction: Reduction, relation: Relation, spec: Spec) -> InitialCells:
     """Check the initial state and locate x̂0 (cheap: call it before the synthesis).
@@ -123,11 +302,22 @@ def initial_cells(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
     x̂0 is the cell of Π_x((PᵀMP)⁻¹PᵀM x0), or the cell of ``x0_hat`` when it is pinned;
     q̄0 = τ(q0, L(h(x0))); every cell whose centre x̂ satisfies ‖x0 − P x̂‖_M ≤ ε is related.
 
+    What the certificate rests on is decided exactly, on the exact rationals of the floats:
+
+    * the letter L(h(x0)) of q̄0, from the exact C x0 (:func:`initial_dfa_state`);
+    * relatedness, (x0 − P x̂)ᵀ M (x0 − P x̂) ≤ ε², for the chosen x̂0, the projection's cell
+      and every cell of ``related`` (:func:`related_cells`: a float pre-filter with a rigorous
+      error bound, rationals near the boundary).
+
+    Where x̂0 lies (the float projection, its snap onto the region, the cell of a pinned
+    ``x0_hat``) is a choice, not a decision: any cell is a sound start once its relatedness
+    to x0 is decided exactly, which it is.
+
     Raises
     ------
     InitialStateError
         If x0 or x0_hat has the wrong dimension or a non-finite coordinate, or the chosen
-        x̂0 is outside the region or not related to x0 (‖x0 − P x̂0‖_M > ε).
+        x̂0 is outside the region or not related to x0 (exactly: ‖x0 − P x̂0‖²_M > ε²).
     """
     if x0.shape != (game.s,):
         raise InitialStateError(f"x0 has {x0.size} coordinates, the model has {game.s} states",
@@ -151,16 +341,16 @@ def initial_cells(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
         raise InitialStateError(f"the abstract initial state {np.round(chosen, 6).tolist()} lies "
                                 "outside the region of interest", key=key,
                                 fix="pick x0 inside the region abstraction.region (mapped by P)")
-    dist = relation.distance(x0[None, :], centers @ reduction.P.T)
-    related = dist <= relation.epsilon
+    related = related_cells(x0, centers, reduction.P, relation.M, relation.epsilon,
+                            exact_cells=(cell, proj_cell))
     if not related[cell]:
+        d2 = squared_distance_exact(x0, centers[cell], reduction.P, relation.M)
         raise InitialStateError(
             f"x0 is not related to the abstract state {centers[cell].tolist()}: "
-            f"‖x0 − P x̂0‖_M = {dist[cell]:.4g} > ε = {relation.epsilon:.4g}", key=key,
+            f"‖x0 − P x̂0‖_M = {math.sqrt(int(d2.p) / int(d2.q)):.17g} > ε = {relation.epsilon!r} "
+            "(decided exactly)", key=key,
             fix="choose x0_hat in a cell whose centre is within ε of x0 (or null for Π_x)")
-    letter = spec.labelling.label(game.output(x0)[None, :] if spec.labelling.q > 1
-                                  else game.output(x0))[0]
-    q0_bar = int(spec.dfa.delta[spec.dfa.initial, letter])
+    q0_bar = initial_dfa_state(x0, game, spec)
     return InitialCells(x0, cell, q0_bar, proj_cell, related)
 
 
@@ -169,7 +359,9 @@ def initial_state(x0: np.ndarray, x0_hat: np.ndarray | None, game: Game, abstrac
                   result: SynthesisResult) -> InitialState:
     """Choose x̂0, compute q̄0 = τ(q0, L(h(x0))) and the guarantees (see :func:`initial_cells`).
 
-    The best guarantee is taken over every related cell: all of them are sound starts.
+    The best guarantee is taken over every related cell: all of them are sound starts.  q̄0 and
+    the relatedness of x̂0, of the projection's cell (``projection_value`` is None when it is not
+    related) and of every candidate of the best guarantee are decided exactly.
     """
     at = initial_cells(x0, x0_hat, game, abstraction, reduction, relation, spec)
     values = result.V[at.q0_bar]

@@ -167,10 +167,11 @@ def resolve_horizon(cfg: RunConfig | Mapping) -> tuple[RunConfig, dict[str, Any]
     Returns the run to do (a copy with ``spec.horizon = m``) and the ``unbounded`` record of
     ``results.json``: ``steps`` (m), ``threshold``, ``last_change``, ``converged``, ``gap_max``
     (max over cells of U_m − L_m), ``gap_at_x0`` (at x̂0's cell, when x̂0 is known before the
-    synthesis: P = I or ``initial.x0_hat`` given), ``lower_at_x0``, ``upper_at_x0``, ``seconds``.
-    A run with a finite horizon is returned unchanged with None.
+    synthesis: P = I or ``initial.x0_hat`` given), ``lower_at_x0``, ``upper_at_x0``, ``seconds``; the
+    DFA state of those three is q̄0 = τ(q0, L(h(x0))) with the letter decided exactly
+    (:func:`repro.framework.stages.initial_dfa_state`).  A run with a finite horizon is returned unchanged with None.
     """
-    from repro.framework.stages import build_setup, label_epsilon
+    from repro.framework.stages import build_setup, initial_dfa_state, label_epsilon
 
     run = run_config(cfg)
     if not is_unbounded(run.spec.horizon):
@@ -195,9 +196,7 @@ def resolve_horizon(cfg: RunConfig | Mapping) -> tuple[RunConfig, dict[str, Any]
     if point is not None:
         cell = int(setup.abstraction.grid.locate(np.asarray(point, float)[None, :])[0])
         if cell >= 0:
-            game = setup.game
-            letter = setup.spec.labelling.label(game.output(np.asarray(x0, float))[None, :])[0]
-            q = int(setup.spec.dfa.delta[setup.spec.dfa.initial, letter])
+            q = initial_dfa_state(np.asarray(x0, float), setup.game, setup.spec)    # L(h(x0)) decided exactly
             record.update(lower_at_x0=float(it.lower[q, cell]), upper_at_x0=float(it.upper[q, cell]),
                           gap_at_x0=float(it.upper[q, cell] - it.lower[q, cell]))
     record["_lower"] = it.lower          # for the consistency check of the run; not written
