@@ -89,6 +89,8 @@ VERSION = "6"  # bump when a cached stage or the entries change meaning (5: exac
 KEY_BYTES = 32
 #: The key file's name in the per-user config folder (:func:`default_key_file`).
 KEY_NAME = "cache.key"
+#: Seconds a process that lost the race to create the key waits for the winner to write it (no hard links).
+KEY_WRITE_WAIT = 2.0
 
 
 class CacheKeyError(ReproError, OSError):
@@ -163,12 +165,21 @@ def _read_key(path: Path) -> bytes:
     return data
 
 
+def _wait_written(path: Path) -> None:
+    """Wait until another process's exclusive create of ``path`` holds the whole key, or give up."""
+    deadline = time.monotonic() + KEY_WRITE_WAIT
+    with contextlib.suppress(OSError):
+        while os.stat(path).st_size < KEY_BYTES and time.monotonic() < deadline:
+            time.sleep(0.005)
+
+
 def _create_key(path: Path) -> None:
     """Create ``path`` holding a new random key, unless it exists (then another process won: keep its key).
 
     The key is written to a private temporary file (mode 0600) and hard-linked to ``path``, so it
     appears complete or not at all and two creators never both succeed; on a file system without hard
-    links, ``O_CREAT | O_EXCL`` decides the race instead.
+    links, ``O_CREAT | O_EXCL`` decides the race instead, and a loser waits (up to
+    :data:`KEY_WRITE_WAIT` seconds) until the winner has written the whole key.
     """
     path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     key = secrets.token_bytes(KEY_BYTES)
@@ -188,6 +199,7 @@ def _create_key(path: Path) -> None:
             try:                                      # no hard links here: the exclusive create decides
                 out = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o600)
             except FileExistsError:
+                _wait_written(path)
                 return
             with os.fdopen(out, "wb") as fh:
                 fh.write(key)
