@@ -38,7 +38,16 @@ TOL = 1e-9
 
 
 def with_duplicates(ab: Abstraction, w_hat: np.ndarray) -> Abstraction:
-    return Abstraction(ab.game, ab.grid, ab.u_hat, np.asarray(w_hat, float))
+    """``ab`` with Ŵ = ``w_hat``, repeats included.  Every way in refuses a repeated point (Ŵ is a set:
+    tests/test_point_sets.py); the engine's first-index rule on ties is tested here past that check."""
+    import repro.core.abstraction as module
+
+    check = module.distinct_points
+    module.distinct_points = lambda *args: None
+    try:
+        return Abstraction(ab.game, ab.grid, ab.u_hat, np.asarray(w_hat, float))
+    finally:
+        module.distinct_points = check
 
 
 def quad_w():

@@ -153,6 +153,29 @@ def grid_steps(eta, dim: int, key: str) -> np.ndarray:
     return np.broadcast_to(arr, (dim,)).copy()
 
 
+def distinct_points(points: np.ndarray, key: str, name: str) -> None:
+    """Refuse a list of input points (Û′, Ŵ) that holds a point twice: the inputs are a set.
+
+    A repeated point changes nothing of the operators' max and min, but it fools every count
+    (the verifier's product-grid test of Ŵ counted 3 diagonal points listed 3 times as a 3 × 3
+    grid, and certified a covering radius for a W it did not cover).
+
+    Raises
+    ------
+    GridError
+        Naming ``key`` and the first repeated point.
+    """
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    if pts.shape[0] < 2:
+        return
+    uniq, counts = np.unique(pts, axis=0, return_counts=True)
+    if uniq.shape[0] != pts.shape[0]:
+        twice = uniq[int(np.argmax(counts > 1))].tolist()
+        raise GridError(f"{name} lists the point {twice} {int(counts.max())} times ({pts.shape[0]} points, "
+                        f"{uniq.shape[0]} distinct): the inputs are a set", key=key,
+                        fix=f"give each point of {name} once (a uniform grid of its box, or distinct points)")
+
+
 def input_points(box: Box, eta: Sequence[float] | float | None, key: str) -> np.ndarray:
     """Centres of a uniform grid of an input box, shape ``(n, dim)``.
 

@@ -51,6 +51,7 @@ from repro.core.abstraction import (
     grid_steps,
     input_points,
 )
+from repro.core.grid import distinct_points
 from repro.core.models import Box, Game, config_matrix, frozen
 from repro.core.reduction import Reduction, identity_reduction, reduce_game
 from repro.core.resources import MAX_MC_STEPS, MEMORY_FRACTION, Budget, available_memory_gib
@@ -163,6 +164,8 @@ class AbstractionInputs:
     def __post_init__(self) -> None:
         for name in ("u_hat", "w_hat", "u_hat_all"):        # as the abstraction holds them (read-only)
             object.__setattr__(self, name, frozen(np.atleast_2d(np.asarray(getattr(self, name), dtype=float))))
+        distinct_points(self.u_hat, "abstraction.u_prime", "Û′")      # sets, before the relation is checked on them
+        distinct_points(self.w_hat, "abstraction.w", "Ŵ")
 
     @functools.cached_property
     def centers(self) -> np.ndarray:

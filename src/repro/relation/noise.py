@@ -53,7 +53,7 @@ def chi2_radius(delta: float, d: int, reading: str = "sqrt") -> float:
 def covering_radius_squared(W: Box, w_hat: np.ndarray, M_tilde=1.0):
     """max over w ∈ W of ‖w − Π_w(w)‖²_M̃, exactly (a rational, python-flint ``fmpq``).
 
-    Π_w is the Euclidean nearest point of Ŵ.  Ŵ must be a product grid (what
+    Π_w is the Euclidean nearest point of Ŵ.  Ŵ must be a product grid of distinct points (what
     :func:`repro.core.abstraction.input_points` makes) or a single point.  Then the nearest point
     is the nearest centre per axis, W splits into boxes on which Π_w is constant (cut at W's
     corners and the exact midpoints between centres), and the convex norm attains its
@@ -80,7 +80,8 @@ def _covering_radius_squared(lo_b: bytes, hi_b: bytes, shape: tuple[int, int], w
     p = shape[1]
     Mt = qmat(np.frombuffer(Mt_b).reshape(p, p))
     axes = [np.unique(w_hat[:, k]) for k in range(p)]
-    if int(np.prod([a.size for a in axes])) != w_hat.shape[0]:
+    distinct = np.unique(w_hat, axis=0).shape[0]      # a point listed twice is one point: count distinct ones
+    if distinct != w_hat.shape[0] or int(np.prod([a.size for a in axes])) != distinct:
         raise RelationError("Ŵ is not a product grid, so the covering radius of R_w is not computed",
                             key="abstraction.w", fix="give Ŵ as a uniform grid of a box")
     cuts, nearest = [], []
