@@ -376,6 +376,7 @@ def _mean_parts(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
     return out, rests
 
 
+@dataclass(frozen=True, eq=False)
 class _ReferenceAbstraction(Abstraction):
     """An :class:`Abstraction` whose transition operator is the pinned engine."""
 
@@ -386,8 +387,8 @@ class _ReferenceAbstraction(Abstraction):
             n_uw = self.u_hat.shape[0] * self.w_hat.shape[0]
             cell_index = np.indices(self.grid.shape).reshape(self.grid.dim, -1)
             shift = {k: (np.repeat(cell_index[k], n_uw), rest.ravel()) for k, rest in rests.items()}
-            self._kernel = GaussianGridKernel(self.grid, means.reshape(-1, self.game.s),
-                                              self.sigma, shift=shift)
+            object.__setattr__(self, "_kernel", GaussianGridKernel(self.grid, means.reshape(-1, self.game.s),
+                                                                   self.sigma, shift=shift))
         return self._kernel
 
     def expect(self, V: np.ndarray, v_phi: np.ndarray) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -83,7 +84,8 @@ def test_simulate_takes_the_run_settings_of_the_cli(solved, monkeypatch):
     monkeypatch.setattr(repro.core.validation, "monte_carlo", fake)
     settings = {**problem.settings, "executor": {"backend": "dask", "address": "tcp://127.0.0.1:8786"},
                 "validation": {**problem.settings["validation"], "chunk_size": 300}}
-    monkeypatch.setattr(problem, "_run", run_config(settings))     # the settings, read once as the CLI reads them
+    problem = dataclasses.replace(problem, settings=settings)      # the settings, read once as the CLI reads them
+    solution = problem.solve()
     with pytest.raises(Stop):
         solution.simulate(x0=[-0.48, 0.45], n_runs=600, seed=3)
     want = {**monte_carlo_options(run_config(settings)), "n_runs": 600, "adversary": "uniform", "seed": 3, "latency_steps": 0}

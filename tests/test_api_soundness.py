@@ -116,10 +116,12 @@ def test_objects_behind_a_certificate_own_read_only_arrays():
     g = sol.guarantee_at([-0.5])
     assert g is not None and 0.0 <= g <= 1.0
     # replacing a piece after solve(): the old values certify nothing
-    p.relation = line_relation(0.06)
-    with pytest.raises(ReproError, match="changed after solve"):
-        sol.guarantee_at([-0.5])
-    assert p.solve().guarantee_at([-0.5]) is not None
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.relation = line_relation(0.06)
+    q = dataclasses.replace(p, relation=line_relation(0.06))       # a new problem, verified again
+    with pytest.raises(ReproError, match="not made by solve"):
+        dataclasses.replace(sol, problem=q).guarantee_at([-0.5])
+    assert q.solve().guarantee_at([-0.5]) is not None
 
 
 def test_simulate_sets_contradicts_guarantee_as_the_command_line_does():

@@ -286,7 +286,9 @@ def test_class_mode_matches_the_reference(name, blocked, monkeypatch):
 
 def scratch_bytes(ab: Abstraction) -> int:
     ab.expect(np.ones((1, ab.grid.size)), np.zeros(1))
-    return sum(buf.nbytes for buf in ab.kernel._buffers.values())
+    from repro.core.kernel import _SCRATCH
+
+    return sum(buf.nbytes for buf in _SCRATCH.get(ab.kernel, {}).values())
 
 
 def test_blocking_bounds_the_work_memory(monkeypatch):

@@ -1,5 +1,7 @@
 """The Bellman operators against a plain-loop reference on a dense kernel."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -72,8 +74,7 @@ def test_adversary_never_helps_player_one():
     ab = tiny_quadrotor()
     spec = reach_avoid_spec(5, "satisfaction")
     with_w = synthesize(ab, spec, 0.02, 0.0).V
-    ab0 = tiny_quadrotor()
-    ab0.w_hat = np.zeros((1, 1))
+    ab0 = dataclasses.replace(tiny_quadrotor(), w_hat=np.zeros((1, 1)))
     without = synthesize(ab0, spec, 0.02, 0.0).V
     assert np.all(with_w <= without + 1e-15)
 

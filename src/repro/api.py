@@ -19,19 +19,22 @@ Python the cache lives in the per-user cache directory (``platformdirs``), or wh
 from __future__ import annotations
 
 import datetime as _dt
+import functools
+import weakref
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from repro.base.immutable import deep_frozen, thawed
 from repro.base.schemas import RelationSchema
 from repro.core.abstraction import Abstraction
-from repro.core.models import Box, Game
+from repro.core.models import Box, Game, frozen
 from repro.core.reduction import Reduction, identity_reduction
 from repro.core.synthesis import SynthesisResult
 from repro.core.validation import MonteCarloResult
-from repro.errors import ConfigError
+from repro.errors import ConfigError, GuaranteeContradicted
 from repro.relation import Relation
 from repro.spec.automata import Spec
 
@@ -113,7 +116,7 @@ def user_cache_dir() -> Path:
     return Path(platformdirs.user_cache_dir("repro"))
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class Problem:
     """A synthesis problem: the game, its reduction, the property, the abstraction and the relation.
 
@@ -150,6 +153,11 @@ class Problem:
     cache_dir
         Where the content cache lives; None: :func:`user_cache_dir`.
 
+    A problem is read-only once built: its pieces cannot be replaced (``dataclasses.replace(problem,
+    relation=...)`` builds a new problem, checked and verified again), and the objects it holds are
+    read-only themselves (frozen dataclasses, read-only arrays and records), so a certificate of it
+    belongs to what it holds.
+
     Examples
     --------
     >>> import repro
@@ -174,27 +182,37 @@ class Problem:
     disturbances: Mapping[str, Any] | None = None
     delta: float = RelationSchema.delta
     eps_range: Sequence[float] = (0.01, 1.0)
-    _setup: Any = field(default=None, repr=False)
     _run: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         from repro.framework.build import run_config
 
+        set_ = functools.partial(object.__setattr__, self)
         for name, kind in (("game", Game), ("spec", Spec), ("reduction", (Reduction, type(None)))):
             _expect(name, getattr(self, name), kind)
-        if self._run is None:          # the settings read once, through the command line's schemas
-            self._run = run_config(dict(self.settings or {}))
+        settings = deep_frozen(dict(self.settings or {}))
+        set_("settings", settings)
+        for name in ("grid", "inputs", "disturbances"):
+            if isinstance(getattr(self, name), Mapping):
+                set_(name, deep_frozen(dict(getattr(self, name))))
+        set_("eps_range", tuple(self.eps_range))
+        run = self._run
+        if run is None or thawed(getattr(run, "plain", {})) != thawed(settings):
+            run = run_config(thawed(settings))   # the settings read once, through the command line's schemas
+        set_("_run", run)
         if self.reduction is None:
-            self.reduction = identity_reduction(self.game)
-        self._config: dict[str, Any] = {}
+            set_("reduction", identity_reduction(self.game))
+        set_("_config", {})
         if self.x0 is not None:
-            self.x0 = _point(self.x0, self.game.s, "x0")
+            set_("x0", frozen(_point(self.x0, self.game.s, "x0")))
+        if self.x0_hat is not None:
+            set_("x0_hat", frozen(np.atleast_1d(np.asarray(self.x0_hat, dtype=float))))
         if self.abstraction is None or self.relation is None:
             self._build_missing()
         self._check_types()
-        if self._setup is None:
-            self._verify()
-        self._pieces = self._content()
+        self._verify()
+        set_("_config", deep_frozen(self._config))
+        set_("_pieces", self._content())
 
     def _build_missing(self) -> None:
         """The abstraction (from ``grid``, ``inputs``, ``disturbances``) and the relation (Algorithm 1),
@@ -213,6 +231,7 @@ class Problem:
         if self.abstraction is None:
             u_prime = input_restriction(block, self.reduction.game_r)
             inputs = abstraction_inputs(self.reduction.game_r, block, u_prime)
+        set_ = functools.partial(object.__setattr__, self)
         if self.relation is None:
             lo, hi = (float(v) for v in self.eps_range)
             rel_cfg = {"source": "sdp", "delta": float(self.delta), "eps_range": [lo, hi],
@@ -221,13 +240,13 @@ class Problem:
             if inputs is not None:          # sizes and budgets before any heavy work
                 check_before_work(Built(self._run, self.game, self.reduction, self.spec, u_prime, inputs,
                                         budget_from_config(self._run.resources)))
-            self.relation = build_relation(rel_cfg, self.game, self.reduction, inputs or self.abstraction,
-                                           u_prime=u_prime)
+            set_("relation", build_relation(rel_cfg, self.game, self.reduction, inputs or self.abstraction,
+                                            u_prime=u_prime))
             self._config["relation"] = rel_cfg
             if self.relation.R_r is not None:
-                self.reduction = self.reduction.with_R_r(self.relation.R_r)
+                set_("reduction", self.reduction.with_R_r(self.relation.R_r))
         if self.abstraction is None:
-            self.abstraction = inputs.build(self.reduction.game_r)     # on the relation's R̂_r (eq. (4.17))
+            set_("abstraction", inputs.build(self.reduction.game_r))     # on the relation's R̂_r (eq. (4.17))
 
     def _check_types(self) -> None:
         for name, kind in (("game", Game), ("spec", Spec), ("abstraction", Abstraction), ("relation", Relation),
@@ -235,15 +254,18 @@ class Problem:
             _expect(name, getattr(self, name), kind)
 
     def _verify(self) -> None:
-        """Check that the pieces belong together and verify the relation on them (exact, memoised)."""
+        """Check that the pieces belong together and verify the relation on them (exact, memoised by content:
+        the verification a relation object carries is never read)."""
         from repro.framework.stages import Setup, check_problem, verified_relation
 
+        set_ = functools.partial(object.__setattr__, self)
         check_problem(self.game, self.reduction, self.abstraction, self.relation)
         rel_cfg = {**dict(self.settings.get("relation") or {}), "allow_unverified": self.allow_unverified}
-        self.relation, repair = verified_relation(rel_cfg, self.game, self.reduction, self.abstraction,
-                                                  self.relation)
-        self.repair = repair if repair is not None else self.repair
-        self._setup = Setup(self.game, self.reduction, self.spec, self.relation, self.abstraction, {}, self.repair)
+        relation, repair = verified_relation(rel_cfg, self.game, self.reduction, self.abstraction, self.relation)
+        set_("relation", relation)
+        if repair is not None and (self.repair is None or repair.get("repaired")):
+            set_("repair", deep_frozen(dict(repair)))
+        set_("_setup", Setup(self.game, self.reduction, self.spec, self.relation, self.abstraction, {}, self.repair))
 
     # ------------------------------------------------------------------ reading it
     def describe(self) -> str:
@@ -283,7 +305,7 @@ class Problem:
 
         from repro.spec.dfa_ops import spec_to_config
 
-        block = self._config.get("abstraction") or (self.settings.get("abstraction") if self.settings else None)
+        block = thawed(self._config.get("abstraction") or (self.settings.get("abstraction") if self.settings else None))
         if not block:
             raise ConfigError("this problem's abstraction was built by hand and has no config block", key="abstraction",
                               fix="build the problem with grid=…, inputs=…, disturbances=… to write it as YAML")
@@ -322,17 +344,13 @@ class Problem:
         from repro.framework.cache import content_key
 
         rel = self.relation
-        return content_key("problem", self.game, self.reduction, self.spec, self.abstraction.grid,
-                           self.abstraction.u_hat, self.abstraction.w_hat, self.abstraction.game,
+        ab = self.abstraction
+        return content_key("problem", self.game, self.reduction, self.spec, ab, ab.sigma, ab.centers,
                            [rel.M, rel.K, rel.L, float(rel.epsilon), float(rel.delta), rel.kappa, rel.R_tilde,
-                            rel.R_r])
+                            rel.R_r, rel.u_prime], self.settings.get("relation"))
 
     def _current(self) -> Any:
-        """The verified setup of the pieces as they are now (re-verified if any was replaced)."""
-        key = self._content()
-        if key != self._pieces or self._setup.relation is not self.relation:
-            self._verify()
-            self._pieces = self._content()
+        """The verified setup of the pieces (a problem cannot change once built)."""
         return self._setup
 
     # ------------------------------------------------------------------ construction
@@ -358,7 +376,7 @@ class Problem:
         return cls(game=setup.game, spec=setup.spec, abstraction=setup.abstraction, relation=setup.relation,
                    reduction=setup.reduction, x0=x0, x0_hat=x0_hat, settings=dict(run.plain),
                    cache_dir=None if cache_dir is None else Path(cache_dir), repair=setup.repair,
-                   allow_unverified=bool(run.relation.allow_unverified), _setup=setup, _run=run)
+                   allow_unverified=bool(run.relation.allow_unverified), _run=run)
 
     # ------------------------------------------------------------------ solving
     @property
@@ -388,13 +406,25 @@ class Problem:
         hits: dict[str, bool] = {}
         setup = self._current()
         cert = synthesis_stage(setup, syn, self._cache_cfg(), hits)
-        return Solution(problem=self, result=cert.result, sound=cert.sound, paper=cert.paper, cache_hits=hits,
-                        pieces=self._pieces)
+        solution = Solution(problem=self, result=cert.result, sound=cert.sound, paper=cert.paper, cache_hits=hits,
+                            pieces=self._pieces)
+        _ISSUED.add(solution)
+        return solution
 
 
-@dataclass
+#: The solutions solve() gave (the objects themselves: a copy, a replace() or one built by hand is not one).
+_ISSUED: "weakref.WeakSet[Solution]" = weakref.WeakSet()
+#: The starts whose Monte Carlo lay below their guarantee, by the content key of the problem (this process).
+_CONTRADICTED: dict[str, list[tuple[int, int, dict[str, Any]]]] = {}
+
+
+@dataclass(frozen=True, eq=False)
 class Solution:
     """The solution of a :class:`Problem`: values, Markov policy, worst-case adversary, certificate.
+
+    Made by :meth:`Problem.solve`; read-only.  A solution certifies only what ``solve()`` computed
+    for its problem: one built by hand, or by ``dataclasses.replace`` with other results, gives no
+    guarantee (:meth:`guarantee_at` refuses it).
 
     Attributes
     ----------
@@ -410,17 +440,21 @@ class Solution:
     result: SynthesisResult
     sound: SynthesisResult
     paper: SynthesisResult | None = None
-    cache_hits: dict[str, bool] = field(default_factory=dict)
+    cache_hits: Mapping[str, bool] = field(default_factory=dict)
     pieces: str | None = None          # content key of the problem it was solved for
 
+    def __post_init__(self) -> None:
+        _expect("problem", self.problem, Problem)
+        object.__setattr__(self, "cache_hits", deep_frozen(dict(self.cache_hits)))
+
     def _check_current(self) -> None:
-        """Refuse to certify with values that belong to pieces the problem no longer has."""
+        """Refuse to certify with values that ``solve()`` of this problem did not give."""
         p = self.problem
-        p._current()
-        if self.pieces is not None and p._pieces != self.pieces:
-            raise ConfigError("the problem changed after solve() (its game, reduction, spec, abstraction or "
-                              "relation was replaced): these values certify the old one", key="problem",
-                              fix="call problem.solve() again")
+        # the content again (cheap: small arrays and the centres): also a change behind the frozen fields' back
+        if self not in _ISSUED or self.pieces != p._pieces or p._content() != p._pieces:
+            raise ConfigError("this solution was not made by solve() of its problem (built by hand, or its results "
+                              "or problem replaced): its values certify nothing", key="problem",
+                              fix="call problem.solve() and use the solution it returns")
 
     @property
     def V(self) -> np.ndarray:
@@ -450,10 +484,29 @@ class Solution:
         ``initial.x0``, else the cell of Π_x((PᵀMP)⁻¹PᵀM x0); ``x0_hat`` pins it.  None when the
         relation does not verify.
         """
+        init = self._certified_start(x0, x0_hat)
+        return self.sound.guarantee(init.value) if self.problem.verified else None
+
+    def _certified_start(self, x0, x0_hat=None):
+        """The initial state a guarantee is stated for, after every check a guarantee needs: the solution is
+        what ``solve()`` of its unchanged problem gave, and no Monte Carlo contradicted it from there."""
         _expect_point("x0", x0)
         self._check_current()
         init = self._initial(x0, x0_hat)
-        return self.sound.guarantee(init.value) if self.problem.verified else None
+        self._refuse_contradicted(init)
+        return init
+
+    def _refuse_contradicted(self, init) -> None:
+        """A start whose Monte Carlo (:meth:`simulate`) lay below its guarantee gets no guarantee: a bug report
+        (for every solution of the same problem in this process)."""
+        for cell, q0_bar, record in _CONTRADICTED.get(self.pieces, ()):
+            if cell == init.cell and q0_bar == init.q0_bar:
+                raise GuaranteeContradicted(
+                    f"a Monte Carlo of this controller from x̂0 = {np.asarray(init.x0_hat).tolist()} (q̄0 = "
+                    f"{self.problem.spec.dfa.states[q0_bar]}) gave P_e ∈ [{record['ci_low']:.6f}, "
+                    f"{record['ci_high']:.6f}] (99 %), below the guarantee {record['guarantee']:.6f}: the "
+                    "certificate or the simulation is wrong", key="validation",
+                    fix="please report it with the problem; no guarantee is given from this start")
 
     def to_xarray(self):
         """V_H as an ``xarray.DataArray`` with dims ``(q, x1, …, xs)`` and the cell centres as coordinates."""
@@ -525,7 +578,9 @@ class Solution:
             mc = monte_carlo(p.game, p.abstraction, p.spec, p.relation, self.result, p.reduction, init.x0, init.cell,
                              **opts)
         guarantee = self.sound.guarantee(init.value) if p.verified else None
-        empirical_record(mc, guarantee)             # warns, as the command line does, on a contradiction
+        record = empirical_record(mc, guarantee)    # warns, as the command line does, on a contradiction
+        if record["contradicts_guarantee"]:
+            _CONTRADICTED.setdefault(self.pieces, []).append((init.cell, init.q0_bar, {**record, "guarantee": guarantee}))
         return replace(mc, guarantee=guarantee)
 
 

@@ -76,3 +76,7 @@ class ExecutorError(ReproError, RuntimeError):
 
 class LockTimeout(ReproError, TimeoutError):
     """A file lock still held by another process when the wait timed out (names the holder)."""
+
+
+class GuaranteeContradicted(ReproError, RuntimeError):
+    """A Monte Carlo interval of the controller lay below its guarantee: a bug report, so no guarantee is given."""

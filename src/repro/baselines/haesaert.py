@@ -58,7 +58,7 @@ from repro.spec.automata import Spec
 __all__ = ["HAESAERT", "HaesaertOperator", "HaesaertResult", "haesaert_operator", "effective_values"]
 
 
-@dataclass(kw_only=True)
+@dataclass(kw_only=True, frozen=True)
 class HaesaertResult(OperatorResult):
     """Value functions of the Haesaert–Soudjani operator after H steps (an :class:`OperatorResult`).
 

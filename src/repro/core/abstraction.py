@@ -25,12 +25,12 @@ must use the same rule.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.special import ndtr
 
-from repro.core.grid import UniformGrid, axis_cells, cells_along, grid_steps, input_points
+from repro.core.grid import UniformGrid, axis_cells, cells_along, distinct_points, grid_steps, input_points
 from repro.core.kernel import GaussianGridKernel
 from repro.core.kernel import rounding_bound as kernel_rounding_bound
 from repro.core.models import NONLINEARITIES, Game, frozen
@@ -188,7 +188,7 @@ def mean_error_bound(game: Game, x: np.ndarray, u: np.ndarray, w: np.ndarray
     return error * (1.0 + 1e-9), scale * (1.0 + 1e-9)
 
 
-@dataclass
+@dataclass(frozen=True, eq=False)
 class Abstraction:
     """The finite abstraction D̂ of an (abstract, possibly reduced) game.
 
@@ -199,13 +199,24 @@ class Abstraction:
     grid
         Grid of the region of interest.
     u_hat
-        Player I's finite inputs Û′ the synthesis may use, shape ``(n_u, m̂)``.
+        Player I's finite inputs Û′ the synthesis may use, shape ``(n_u, m̂)``: distinct points.
     w_hat
-        Player II's finite inputs Ŵ, shape ``(n_w, p)``.
+        Player II's finite inputs Ŵ, shape ``(n_w, p)``: distinct points.
     u_hat_all
         All of Û (for memory accounting); defaults to ``u_hat``.
     truncation_tolerance
         In-region mass each kernel row may drop (:func:`band_truncation`).
+
+    An abstraction is read-only: its fields cannot be assigned and its arrays cannot be written
+    (σ, the centres and the kernel, built on first use, included), so that the values computed
+    on it, and the cache entries keyed by its content, belong to what it holds.
+
+    Raises
+    ------
+    DimensionError
+        For inputs of the wrong shape.
+    GridError
+        For an input listed twice (Û′ and Ŵ are sets: a repeated point would be counted twice).
     """
 
     game: Game
@@ -214,11 +225,17 @@ class Abstraction:
     w_hat: np.ndarray
     u_hat_all: np.ndarray | None = None
     truncation_tolerance: float = DROPPED_MASS_TOLERANCE
+    sigma: np.ndarray = field(init=False, repr=False, compare=False)
+    centers: np.ndarray = field(init=False, repr=False, compare=False)
+    _kernel: GaussianGridKernel | None = field(default=None, init=False, repr=False, compare=False)
+    kernel_seconds: float = field(default=0.0, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        self.u_hat = frozen(np.atleast_2d(np.asarray(self.u_hat, dtype=float)))
-        self.w_hat = frozen(np.atleast_2d(np.asarray(self.w_hat, dtype=float)))
-        self.u_hat_all = self.u_hat if self.u_hat_all is None else frozen(np.atleast_2d(self.u_hat_all))
+        set_ = object.__setattr__
+        set_(self, "u_hat", frozen(np.atleast_2d(np.asarray(self.u_hat, dtype=float))))
+        set_(self, "w_hat", frozen(np.atleast_2d(np.asarray(self.w_hat, dtype=float))))
+        set_(self, "u_hat_all", self.u_hat if self.u_hat_all is None else frozen(np.atleast_2d(self.u_hat_all)))
+        set_(self, "truncation_tolerance", float(self.truncation_tolerance))
         if self.grid.dim != self.game.s:
             raise DimensionError(f"grid has {self.grid.dim} axes, the abstract game {self.game.s} states",
                                  key="abstraction.region")
@@ -228,10 +245,10 @@ class Abstraction:
         if self.w_hat.shape[1] != self.game.p:
             raise DimensionError(f"Ŵ has shape {self.w_hat.shape}, the game has {self.game.p} "
                                  "adversary inputs", key="abstraction.w")
-        self.sigma = frozen(independent_noise_sigma(self.game.R))
-        self.centers = frozen(self.grid.centers())
-        self._kernel: GaussianGridKernel | None = None
-        self.kernel_seconds = 0.0          # the kernel's build time, once it is built
+        distinct_points(self.u_hat, "abstraction.u_prime", "Û′")
+        distinct_points(self.w_hat, "abstraction.w", "Ŵ")
+        set_(self, "sigma", frozen(independent_noise_sigma(self.game.R)))
+        set_(self, "centers", frozen(self.grid.centers()))
 
     @property
     def n_states(self) -> int:
@@ -244,18 +261,20 @@ class Abstraction:
 
     @property
     def kernel(self) -> GaussianGridKernel:
-        """The factorised transition operator (built on first use; ``kernel_seconds`` times the build)."""
+        """The factorised transition operator (built on first use, then read-only; ``kernel_seconds``
+        times the build)."""
         if self._kernel is None:
             t0 = time.perf_counter()
             by_axis, rests = _mean_parts_by_axis(self.game, self.centers, self.u_hat, self.w_hat)
             n_uw = self.u_hat.shape[0] * self.w_hat.shape[0]
             cell_index = np.indices(self.grid.shape).reshape(self.grid.dim, -1)
             shift = {k: (np.repeat(cell_index[k], n_uw), rest.ravel()) for k, rest in rests.items()}
-            self._kernel = GaussianGridKernel(
+            kernel = GaussianGridKernel(
                 self.grid, by_axis.reshape(self.game.s, -1).T, self.sigma, shift=shift,
                 tolerance=self.truncation_tolerance,
                 factor_shape=(*self.grid.shape, self.u_hat.shape[0], self.w_hat.shape[0]))
-            self.kernel_seconds = time.perf_counter() - t0
+            object.__setattr__(self, "kernel_seconds", time.perf_counter() - t0)
+            object.__setattr__(self, "_kernel", kernel)
         return self._kernel
 
     @property

@@ -50,6 +50,7 @@ import numpy as np
 
 from repro.core.adversaries import (ADVERSARY_CODES, GreedyTables, empty_greedy_tables, greedy_index, greedy_scratch,
                                     greedy_tables)
+from repro.base.immutable import frozen_array, sealed_array
 from repro.core.models import NONLINEARITIES
 from repro.core.reduction import default_R_tilde
 from repro.errors import ConfigError, DimensionError, NoiseError
@@ -809,7 +810,7 @@ class RefinedController:
                            b_hi_closed=bhic, b_letter=bletter, sink_letter=int(spec.sink_letter))
         self._tau = np.ascontiguousarray(spec.dfa.delta, np.int64)
         self._accepting = spec.dfa.accepting_mask()
-        self.policy = np.ascontiguousarray(synthesis.policy)
+        self.policy = sealed_array(np.ascontiguousarray(synthesis.policy))    # read-only, as numba types it
         if self.policy.shape[0] < spec.horizon:
             raise DimensionError(f"the policy has {self.policy.shape[0]} steps, the horizon is "
                                  f"{spec.horizon}", key="spec.horizon")
@@ -975,9 +976,9 @@ class RefinedController:
             if self.synthesis.adversary is None:
                 raise ConfigError("the worst_case adversary needs the synthesis' λ* table",
                                   key="validation.adversary", fix="synthesize with store_adversary=True")
-            adv = np.ascontiguousarray(self.synthesis.adversary)
+            adv = sealed_array(np.ascontiguousarray(self.synthesis.adversary))
         else:
-            adv = np.zeros((1, 1, 1, 1), dtype=np.int8)
+            adv = frozen_array(np.zeros((1, 1, 1, 1), dtype=np.int8))   # read-only as λ* is: one kernel for both
         greedy = self.greedy_tables() if mode == 6 else empty_greedy_tables(p, self.game.q)
         return BlockSimulator(mode=mode, adversary=adversary, q0=int(self.spec.dfa.initial),
                               dims=(self.game.s, self.game.m, p, self.game.d, self.game.q),

@@ -8,6 +8,7 @@ order of least work, on the bands of :func:`repro.core.truncation.band_truncatio
 from __future__ import annotations
 
 import itertools
+import weakref
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -15,6 +16,7 @@ import numba
 import numpy as np
 from scipy.special import ndtr
 
+from repro.base.immutable import FrozenDict, Sealed
 from repro.core.grid import UniformGrid
 from repro.core.truncation import (
     DROPPED_MASS_TOLERANCE,
@@ -197,12 +199,13 @@ def _final_sliding(T, P, n, p0, parent, vid, start0, probs, k0, k1, offsets, tar
 
 # ---------------------------------------------------------------------------- planning
 @dataclass
-class _Level:
+class _Level(Sealed):
     """One axis of the contraction chain.
 
     Keys are the distinct (value of this axis' mean coordinate, key of the
     previous level) pairs; ``vid`` points into the band tables, which are
-    stored once per distinct value (not per key).
+    stored once per distinct value (not per key).  Read-only once the kernel is built
+    (:meth:`freeze`).
     """
 
     axis: int
@@ -228,6 +231,31 @@ class _Level:
     @property
     def n_keys(self) -> int:
         return int(self.parent.size)
+
+    def freeze(self) -> None:
+        """Make every table read-only and the level sealed (the kernel is built)."""
+        for name, value in vars(self).items():
+            object.__setattr__(self, name, _frozen_in_place(value))
+        self._seal()
+
+
+def _frozen_in_place(value):
+    """``value`` read-only: arrays marked in place, lists and tuples as tuples, mappings as FrozenDicts
+    (recursively; anything else as it is)."""
+    if isinstance(value, np.ndarray):
+        _read_only(value)
+        return value
+    if isinstance(value, list | tuple) and not hasattr(value, "_fields"):
+        return tuple(_frozen_in_place(v) for v in value)
+    if isinstance(value, dict):
+        return FrozenDict({k: _frozen_in_place(v) for k, v in value.items()})
+    return value
+
+
+def _read_only(arr: np.ndarray | None) -> None:
+    """Mark a table the kernel built read-only, in place (no copy: the tables are the kernel's own)."""
+    if isinstance(arr, np.ndarray):
+        arr.setflags(write=False)
 
 
 @numba.njit(cache=True)
@@ -584,7 +612,12 @@ def rounding_bound(truncation: BandTruncation, sliding: Sequence[int], mean_scal
 
 
 
-class GaussianGridKernel:
+#: Each kernel's work arrays (rewritten in full by every call; freed with the kernel), kept out of the
+#: kernel itself, which is read-only once built.
+_SCRATCH: "weakref.WeakKeyDictionary[GaussianGridKernel, dict[tuple, np.ndarray]]" = weakref.WeakKeyDictionary()
+
+
+class GaussianGridKernel(Sealed):
     """Σ_x̂' V(x̂') T̂(x̂' | μ) for many means μ, without the dense kernel.
 
     Parameters
@@ -649,7 +682,7 @@ class GaussianGridKernel:
         if means.ndim != 2 or means.shape[1] != grid.dim:
             raise DimensionError(f"means have shape {means.shape}, expected (N, {grid.dim})")
         self.grid = grid
-        self.sigma = np.asarray(sigma, dtype=float)
+        self.sigma = np.array(sigma, dtype=float)      # its own copy (read-only once built)
         self.n_means = means.shape[0]
         self.shift = shift or {}
         self.factor_shape = tuple(int(f) for f in (factor_shape or (self.n_means,)))
@@ -663,9 +696,17 @@ class GaussianGridKernel:
         self.dropped_mass_bound = self.truncation.bound(
             [self.order[-1]] if self.levels[-1].sliding else [])
         self.phi_mass = self._outside_mass(means)
-        self._block_plans: dict[int, list[tuple[int, int]]] = {}
-        self._buffers: dict[tuple, np.ndarray] = {}
         self._check_probabilities()
+        self._freeze()
+
+    def _freeze(self) -> None:
+        """Once built, the kernel is read-only: its tables cannot be written (in place, no copy: they are the
+        kernel's own), its lists and mappings not changed, its attributes not assigned."""
+        for level in self.levels:
+            level.freeze()
+        for name, value in vars(self).items():
+            object.__setattr__(self, name, _frozen_in_place(value))
+        self._seal()
 
     # planning ---------------------------------------------------------------
     @property
@@ -866,9 +907,6 @@ class GaussianGridKernel:
 
     def _blocks(self, B: int) -> list[tuple[int, int]]:
         """Ranges of units (keys, or classes) of the blocking level whose intermediates fit the block budget."""
-        plan = self._block_plans.get(B)
-        if plan is not None:
-            return plan
         b = self._block_level
         rows = self._widths()
         caps = [max(1, _BLOCK_BYTES // (8 * B * rows[b + m])) for m in range(len(self._first) - 1)]
@@ -881,7 +919,6 @@ class GaussianGridKernel:
             k1 = max(k1, k0 + 1)
             plan.append((k0, k1))
             k0 = k1
-        self._block_plans[B] = plan
         return plan
 
     def _contract(self, level: _Level, T: np.ndarray, p0: int, k0: int, k1: int, row: int,
@@ -915,10 +952,11 @@ class GaussianGridKernel:
         saves the page faults of fresh allocations (hundreds of MiB on n-D grids).
         """
         size = int(np.prod(shape))
-        buf = self._buffers.get(name)
+        buffers = _SCRATCH.setdefault(self, {})     # outside the sealed kernel: it holds no value of it
+        buf = buffers.get(name)
         if buf is None or buf.size < size:
             buf = np.empty(size)
-            self._buffers[name] = buf
+            buffers[name] = buf
         return buf[:size].reshape(shape)
 
     def _final(self, level: _Level, T: np.ndarray, p0: int, k0: int, k1: int, B: int,

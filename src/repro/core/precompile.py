@@ -72,14 +72,16 @@ def monte_carlo_jobs(game, abstraction, spec, relation, reduction, adversaries: 
     Built on a :class:`~repro.core.controller.RefinedController` whose synthesis is a stand-in of
     the synthesis' shapes and dtypes (zeros: the pages are never written).
     """
+    from repro.base.immutable import frozen_array
     from repro.core.controller import RefinedController
     from repro.core.synthesis import index_dtypes
 
     H, nq, n_x = int(spec.horizon), int(spec.dfa.n_states), int(abstraction.grid.size)
     n_u, n_w = int(abstraction.u_hat.shape[0]), int(abstraction.w_hat.shape[0])
     u_dtype, w_dtype = index_dtypes(n_u, n_w)
-    stand_in = _StandIn(policy=np.zeros((H, nq, n_x), u_dtype),
-                        adversary=np.zeros((H, nq, n_x, n_u), w_dtype) if store_adversary else None)
+    # read-only, as a synthesis result's tables are (numba types a read-only array apart)
+    stand_in = _StandIn(policy=frozen_array(np.zeros((H, nq, n_x), u_dtype)),
+                        adversary=frozen_array(np.zeros((H, nq, n_x, n_u), w_dtype)) if store_adversary else None)
     ctrl = RefinedController(game, abstraction, spec, relation, stand_in, reduction)
     jobs: list[Job] = []
     for adversary in adversaries:

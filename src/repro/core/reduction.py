@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from repro.base.immutable import deep_frozen
 from repro.core.models import Box, Game, fixed_matmul, frozen
 from repro.errors import ConfigError, DimensionError, RelationError
 
@@ -72,7 +73,7 @@ class Reduction:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, frozen(value))
-        object.__setattr__(self, "residuals", dict(self.residuals))
+        object.__setattr__(self, "residuals", deep_frozen(dict(self.residuals)))
 
     @property
     def is_identity(self) -> bool:

@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numba
@@ -75,6 +75,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
+from repro.base.immutable import deep_frozen, sealed_array
 from repro.base.progress import progress_enabled
 from repro.base.schemas import SynthesisSchema
 from repro.core.abstraction import Abstraction
@@ -83,7 +84,7 @@ from repro.errors import ConfigError, DimensionError
 from repro.spec.automata import Spec
 
 
-@dataclass(kw_only=True)
+@dataclass(kw_only=True, frozen=True)
 class OperatorResult:
     """What every Bellman operator of the package returns (ours and the baselines).
 
@@ -101,6 +102,9 @@ class OperatorResult:
         Wall time of the value iteration.
     meta
         Operator-specific facts (live and dead DFA states, the dropped tail bound, …).
+
+    A result is read-only: its arrays (those of subclasses too) cannot be written and ``meta``
+    cannot be changed, so that a guarantee read from it is the one computed.
     """
 
     V: np.ndarray
@@ -110,6 +114,13 @@ class OperatorResult:
     delta: float
     seconds: float = 0.0
     meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                object.__setattr__(self, f.name, sealed_array(value))
+        object.__setattr__(self, "meta", deep_frozen(dict(self.meta)))
 
     @property
     def horizon(self) -> int:
@@ -121,7 +132,7 @@ class OperatorResult:
         return float(self.V_phi[q] if cell < 0 else self.V[q, cell])
 
 
-@dataclass(kw_only=True)
+@dataclass(kw_only=True, frozen=True)
 class SynthesisResult(OperatorResult):
     """Value functions, the Markov policy and the worst-case adversary of :func:`synthesize`.
 
@@ -550,6 +561,9 @@ def synthesize(abstraction: Abstraction, spec: Spec, epsilon: float, delta: floa
         finally:
             threads.close()
 
+    for table in (V, V_phi, out_policy, adversary):     # ours alone: sealed in place, not copied
+        if table is not None and table.base is None:
+            table.setflags(write=False)
     return SynthesisResult(problem=spec.problem, V=V, V_phi=V_phi, policy=out_policy,
                            adversary=adversary, epsilon=float(epsilon), delta=float(delta),
                            operator=op.name, evaluated=policy is not None,

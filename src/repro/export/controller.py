@@ -182,7 +182,7 @@ def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=No
     if x0 is None:
         raise ConfigError("the export states its guarantee at an initial state, and none is known",
                           key="initial.x0", fix="pass x0=[...] to export_controller")
-    init = solution._initial(x0, x0_hat)     # the rule of guarantee_at (pinned x̂0 or Π_x)
+    init = solution._certified_start(x0, x0_hat)     # the rule and the checks of guarantee_at
     controller = RefinedController(problem.game, problem.abstraction, problem.spec, problem.relation,
                                    solution.result, problem.reduction)
     cert = certificate_record(solution, controller, init)

@@ -19,6 +19,7 @@ import re
 import warnings
 from typing import Any, Mapping
 
+from repro.base.immutable import thawed
 from repro.base.schemas import CONFIG_GROUPS, GROUPS, TOP_LEVEL, RunSchema
 from repro.errors import ConfigError
 
@@ -170,7 +171,7 @@ def _without_hydra(cfg: Any) -> Any:
                     for k in cfg.keys() if k != "hydra"}
     except ImportError:  # pragma: no cover
         pass
-    return {k: v for k, v in cfg.items() if k != "hydra"} if isinstance(cfg, Mapping) else cfg
+    return {k: thawed(v) for k, v in cfg.items() if k != "hydra"} if isinstance(cfg, Mapping) else cfg
 
 
 def plain_without_hydra(cfg: Any) -> Any:

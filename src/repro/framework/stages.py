@@ -22,6 +22,7 @@ from typing import Any, Iterator, Mapping
 import numpy as np
 from flint import fmpq, fmpq_mat
 
+from repro.base.immutable import deep_frozen
 from repro.base.schemas import CacheSchema, RelationSchema, SolverSchema, SynthesisSchema
 from repro.core.abstraction import Abstraction, band_widths, cells_along
 from repro.core.models import Box, Game
@@ -598,9 +599,9 @@ def unreduced_memory_gib(cfg: Mapping) -> float:
     return n["states"] ** 2 * n["inputs"] * n["adversary_inputs"] * BYTES_PER_ENTRY / GIB
 
 
-@dataclass
+@dataclass(frozen=True)
 class Setup:
-    """Game, reduction, property, verified relation and abstraction of one run.
+    """Game, reduction, property, verified relation and abstraction of one run (read-only).
 
     ``repair`` is the repair record of a published relation (None otherwise);
     ``verified`` tells whether the relation verifies at zero tolerance (only
@@ -612,8 +613,12 @@ class Setup:
     spec: Spec
     relation: Relation
     abstraction: Abstraction
-    cache_hits: dict[str, bool] = field(default_factory=dict)
-    repair: dict[str, Any] | None = None
+    cache_hits: Mapping[str, bool] = field(default_factory=dict)
+    repair: Mapping[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cache_hits", deep_frozen(dict(self.cache_hits)))
+        object.__setattr__(self, "repair", None if self.repair is None else deep_frozen(dict(self.repair)))
 
     @property
     def verified(self) -> bool:
@@ -782,7 +787,8 @@ def synthesis_stage(setup: Setup, syn_cfg: SynthesisSchema | Mapping, cache_cfg:
     ab, spec, rel = setup.abstraction, setup.spec, setup.relation
     hits = {} if hits is None else hits
     eps = label_epsilon(rel)
-    base = (fingerprint(ab), fingerprint(spec), eps, float(rel.delta))
+    # σ and the centres are derived from the init fields, and hashed too: the key holds what the kernel reads
+    base = (fingerprint(ab), ab.sigma, ab.centers, fingerprint(spec), eps, float(rel.delta))
     share = float(syn.max_rounding_share)
     # the certificate (the sound operator) charges the rounding: a cached result is refused as a computed one
     check_rounding_charge(ab.rounding_bound, spec.horizon, share)

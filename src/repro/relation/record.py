@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from repro.base.immutable import deep_frozen
 from repro.core.models import Box, frozen
 from repro.errors import ConfigError, RelationError
 
@@ -69,6 +70,8 @@ class Relation:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, frozen(value))
+        for name in ("verification", "search"):     # read-only records (a verdict cannot be edited)
+            object.__setattr__(self, name, deep_frozen(getattr(self, name)))
 
     def distance(self, x: np.ndarray, Px_hat: np.ndarray) -> np.ndarray:
         """‖x − P x̂‖_M for batched points (last axis = coordinates)."""

@@ -29,6 +29,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from repro.base.immutable import frozen_array
 from repro.base.schemas import SpecSchema
 from repro.errors import SpecError
 
@@ -335,6 +336,9 @@ class DFA:
     letters: tuple[str, ...]
     delta: np.ndarray
     accepting: frozenset[int]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "delta", frozen_array(self.delta, dtype=np.int64))   # τ cannot be edited
 
     @property
     def n_states(self) -> int:
