@@ -550,6 +550,8 @@ def verified_relation(cfg: RelationSchema | Mapping, game: Game, reduction: Redu
         if len(_VERIFIED) > 256:
             _VERIFIED.clear()
         _VERIFIED[key] = (replace(relation, search=None), repair)
+        # the repaired relation carries its own verification: given again (a Problem of this setup), a hit
+        _VERIFIED.setdefault(_verification_key(game, reduction, relation, kw), (replace(relation, search=None), repair))
     ver = relation.verification or {}
     if not ver.get("valid") and require_verified:
         margins = ver.get("margins", {})
