@@ -303,3 +303,24 @@ def test_a_forged_entry_does_not_change_what_the_command_line_certifies(tmp_path
     second, out = run("second")
     assert second["guarantee"] == first["guarantee"] and second["cache_hits"]["synthesis"] is False
     assert "may have been tampered with" in out and "P_f ≥ 100.000 %" not in out
+
+
+def test_an_entry_of_other_code_is_a_miss(tmp_path, monkeypatch):
+    """The content key carries the package's source digest: a value cached by other code of the same
+    version number (an edit, another commit, the rounding bound before issue 33) is computed again."""
+    from repro.relation import Relation
+
+    def relation(eps: float) -> Relation:
+        return Relation(M=[[1.0]], K=[[0.0]], L=None, epsilon=eps, delta=0.0, R_tilde=[[1.0]])
+
+    cfg = {"enabled": True, "dir": str(tmp_path)}
+    key = content_key("test-source", 1)
+    cached("relation", key, lambda: relation(0.1), cfg, kind="Relation")
+    assert cached("relation", key, lambda: relation(0.3), cfg, kind="Relation")[1]     # this code: a hit
+    import repro.framework.cache as cache
+
+    monkeypatch.setattr(cache, "package_digest", lambda: "0" * 64)
+    other = content_key("test-source", 1)
+    assert other != key
+    value, hit = cached("relation", other, lambda: relation(0.2), cfg, kind="Relation")
+    assert not hit and value.epsilon == 0.2

@@ -95,6 +95,15 @@ class UserWideLocator(_FolderStamp, caching.UserWideCacheLocator):
 LOCATORS = (UserProvidedLocator, InTreeLocator, UserWideLocator)
 
 
+def package_digest() -> str:
+    """The digest of ``repro``'s own modules as this process imported them (what :func:`install` stamped
+    the package's kernels with; the content cache's keys carry it too)."""
+    root = Path(__file__).resolve().parents[1]
+    if root not in _ROOTS:
+        _ROOTS[root] = source_digest(root)
+    return _ROOTS[root]
+
+
 def install(path: Path | str, digest: str | None = None) -> str:
     """Stamp the cached kernels of every module under ``path`` (a folder, or one file) with ``digest``.
 

@@ -2,7 +2,8 @@
 with a per-user secret key that lives outside the cache.
 
 An entry's key is the SHA-256 of the canonical JSON of the content of everything the
-stage reads (:func:`fingerprint` of its inputs, and the package version).  Entries are
+stage reads (:func:`fingerprint` of its inputs), of the package version and of the package's
+source (:func:`repro.base.numba_cache.package_digest`).  Entries are
 data only — arrays in an ``.npz`` read with ``allow_pickle=False`` and JSON metadata with
 the type and the checksum of the arrays (:mod:`repro.framework.io`) — written atomically under a
 per-entry file lock, so parallel sweep jobs compute a stage once and never see a torn
@@ -45,8 +46,8 @@ truncate or corrupt entries (they are recomputed: the run takes longer, its numb
 change), hold an entry's lock (a wait of ``REPRO_LOCK_TIMEOUT``, then the stage is computed without
 the cache), fill the disk (the run goes on without storing), and replay an authentic entry of this
 user's (an earlier one at the same place, or one copied from elsewhere) only under the content key it
-was written for: the key is the hash of the stage's inputs and of the package's version, so a
-replayed entry answers the very question it was computed for, by this version of ``repro``.  They
+was written for: the key is the hash of the stage's inputs and of the package's version and source,
+so a replayed entry answers the very question it was computed for, by this very code.  They
 cannot make the tool serve a value it did not compute: an entry edited, forged with every checksum
 recomputed, copied under another content key, of another type or without a tag is a miss.  The
 tag does not hide anything: entries are readable by whoever can read the cache.
@@ -78,6 +79,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, TypeVar
 
 from repro.base.environment import file, folder, seconds
+from repro.base.numba_cache import package_digest
 from repro.base.schemas import CacheSchema
 from repro.errors import LockTimeout, ReproError
 from repro.framework.io import EntryAuthError, EntryError, EntryKeyMismatch, entry_files, load_entry, save_entry
@@ -283,10 +285,12 @@ def fingerprint(obj: Any) -> Any:
 
 
 def content_key(*parts: Any) -> str:
-    """SHA-256 of the canonical JSON of the :func:`fingerprint` of ``parts`` (and the package version)."""
+    """SHA-256 of the canonical JSON of the :func:`fingerprint` of ``parts``, of the package version and of
+    its source (:func:`~repro.base.numba_cache.package_digest`): an entry computed by other code, even of
+    the same version number (an edit, a checkout of another commit), is a miss."""
     from repro._version import __version__
 
-    text = json.dumps([VERSION, __version__, *(fingerprint(p) for p in parts)], sort_keys=True)
+    text = json.dumps([VERSION, __version__, package_digest(), *(fingerprint(p) for p in parts)], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
