@@ -29,6 +29,7 @@ from repro.core.models import Box, Game
 from repro.core.precompile import Precompile, monte_carlo_jobs
 from repro.core.reduction import Reduction
 from repro.core.synthesis import SynthesisResult, check_rounding_charge, synthesize
+from repro.core.truncation import gamma_n
 from repro.errors import ConfigError, InitialStateError, RelationError, ReproError, SpecError
 from repro.framework.build import (
     AbstractionInputs,
@@ -220,11 +221,6 @@ RELATED_BLOCK = 1 << 16
 RELATED_BAND = 1e-6
 
 
-def _gamma(n: int) -> float:
-    nu = n * 2.0 ** -53
-    return nu / (1.0 - nu)
-
-
 def squared_distance_exact(x0: np.ndarray, centre: np.ndarray, P: np.ndarray, M: np.ndarray) -> fmpq:
     """(x0 − P c)ᵀ M (x0 − P c) in exact rational arithmetic on the floats x0, c, P, M (an ``fmpq``)."""
     e = X.qmat(np.asarray(x0, float).reshape(-1, 1)) - X.qmat(P) * fmpq_mat(
@@ -269,8 +265,8 @@ def related_cells(x0: np.ndarray, centers: np.ndarray, P: np.ndarray, M: np.ndar
     s, n = P.shape
     eps = float(epsilon)
     eps2 = eps * eps
-    g_pc = _gamma(n + 1)
-    g_quad = _gamma(s * s + 2 * s + 2)
+    g_pc = gamma_n(n + 1)
+    g_quad = gamma_n(s * s + 2 * s + 2)
     absP, absM = np.abs(P), np.abs(M)
     tiny = (s * s + s * n + 4) * 2.0 ** -1000          # underflow of the products
     related = np.zeros(centers.shape[0], dtype=bool)
