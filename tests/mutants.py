@@ -41,6 +41,10 @@ FAST_TESTS = [
     "tests/test_grid_bound.py", "tests/test_haesaert.py", "tests/test_storm.py",
     "tests/test_automata.py", "tests/test_models.py", "tests/test_reduction.py", "tests/test_properties.py",
     "tests/test_greedy_choice.py", "tests/test_numba_cache.py", "tests/test_precompile.py",
+    # issue 33: the rounding bound, frozen objects, the initial state, the cache's tags, the export's digest
+    "tests/test_rounding_regimes.py", "tests/test_frozen_objects.py", "tests/test_issue33_gaps.py",
+    "tests/test_initial_exact.py", "tests/test_cache_auth.py", "tests/test_export_edges.py",
+    "tests/test_export_digest.py", "tests/test_point_sets.py",
 ]
 
 
@@ -60,8 +64,8 @@ MUTANTS = [
     Mutant("mean_drop_Bu", "kernel means: drop B·û", "core/abstraction.py",
            "us = us + game.B[i, j] * u[:, j]", "us = us + 0.0 * u[:, j]"),
     Mutant("sigma_x1.5", "kernel: σ scaled by 1.5", "core/abstraction.py",
-           "self.sigma = frozen(independent_noise_sigma(self.game.R))",
-           "self.sigma = frozen(1.5 * independent_noise_sigma(self.game.R))"),
+           'set_(self, "sigma", frozen(independent_noise_sigma(self.game.R)))',
+           'set_(self, "sigma", frozen(1.5 * independent_noise_sigma(self.game.R)))'),
     Mutant("lambda_zero", "synthesis: λ* table zeroed", "core/synthesis.py",
            "adversary[k, rows] = w_star", "adversary[k, rows] = 0"),
     Mutant("input_lower_flipped", "verifier: lower side of ν ∈ U uses centre + spread", "relation/verify.py",
@@ -113,8 +117,8 @@ MUTANTS = [
            "base/numba_cache.py", "return super().get_source_stamp(), self._folder_digest",
            "return super().get_source_stamp(), None"),
     Mutant("precompile_wrong_dtype", "the precompiled kernel's stand-in policy of another dtype than the synthesis'",
-           "core/precompile.py", "stand_in = _StandIn(policy=np.zeros((H, nq, n_x), u_dtype),",
-           "stand_in = _StandIn(policy=np.zeros((H, nq, n_x), np.int32),"),
+           "core/precompile.py", "stand_in = _StandIn(policy=frozen_array(np.zeros((H, nq, n_x), u_dtype)),",
+           "stand_in = _StandIn(policy=frozen_array(np.zeros((H, nq, n_x), np.int32)),"),
     Mutant("precompile_child_idle", "the precompiling child compiles nothing", "core/precompile.py",
            "table[name].compile(tuple(sig))", "pass"),
     Mutant("worst_case_ignores_table", "worst_case adversary plays ŵ[0]", "core/controller.py",
@@ -122,6 +126,57 @@ MUTANTS = [
     Mutant("coupling_without_w", "controller coupling: abstract successor without ŵ", "core/controller.py",
            "_mean(xh, uh, wh, Ah, Bh, Eh, Fh, Dh, ch, phicode, xhn)",
            "_mean(xh, uh, wh * 0.0, Ah, Bh, Eh, Fh, Dh, ch, phicode, xhn)", required=False),
+    # issue 33: four gaps no test exercised
+    Mutant("gamma3_one_corner", "verifier γ3 (exact bound): one corner (−η₁/2, +η₂/2) instead of the max over "
+           "the cell's corners (the same on a 1-D cell)", "relation/verify.py",
+           "corners = Box(-half, half).vertices()", "corners = Box(-half, half).vertices()[1:2]"),
+    Mutant("input_exact_lower_from_hi", "verifier: the exact input decision's lower side measured from −hi, "
+           "not lo (the same for a symmetric U)", "relation/verify.py",
+           "- spread) - arb(X.q(game.U.lo[j]))", "- spread) + arb(X.q(game.U.hi[j]))"),
+    Mutant("unbounded_lower_is_upper", "unbounded record: lower_at_x0 reports the upper iterate",
+           "tasks/unbounded.py", "record.update(lower_at_x0=float(it.lower[q, cell])",
+           "record.update(lower_at_x0=float(it.upper[q, cell])"),
+    Mutant("repair_hit_not_reverified", "a cached repair of a published relation used without verifying it again",
+           "framework/stages.py", "        if hit:\n            rel = replace(rel, verification=verify(rel))",
+           "        if False:\n            rel = replace(rel, verification=verify(rel))"),
+    # issue 33: the new checks
+    Mutant("rounding_phi_argument_free", "rounding bound: fl(F·x̂)'s error not carried through φ",
+           "core/abstraction.py", "d_phi = (lip * g_F * s_F + nl.float_rel", "d_phi = (0.0 * g_F * s_F + nl.float_rel"),
+    Mutant("rounding_sum_length_fixed", "rounding bound: the mean's sum charged as 12 leaves whatever its length",
+           "core/abstraction.py", "        g = gamma_n(leaves + 4)", "        g = gamma_n(16)"),
+    Mutant("rounding_share_unchecked", "synthesis.max_rounding_share never refuses", "core/synthesis.py",
+           "    if not total <= share:", "    if False:"),
+    Mutant("points_not_a_set", "Û′ and Ŵ: a repeated point let through", "core/grid.py",
+           "    if uniq.shape[0] != pts.shape[0]:", "    if False:"),
+    Mutant("abstraction_mutable", "Abstraction a mutable dataclass again", "core/abstraction.py",
+           "@dataclass(frozen=True, eq=False)\nclass Abstraction:", "@dataclass(eq=False)\nclass Abstraction:"),
+    Mutant("solution_content_not_rechecked", "Solution: the problem's content not hashed again before a guarantee",
+           "api.py", "or p._content() != p._pieces", "or False"),
+    Mutant("contradiction_forgotten", "guarantee_at: a Monte Carlo contradiction of the start ignored", "api.py",
+           "_CONTRADICTED.get(self.pieces, ())", "()"),
+    Mutant("cache_tag_unchecked", "cache: an entry's HMAC tag not compared", "framework/io.py",
+           "    if not hmac.compare_digest(tag.encode(),", "    if False and hmac.compare_digest(tag.encode(),"),
+    Mutant("initial_label_float", "initial state: q̄0's letter from the float fl(C·x0)", "framework/stages.py",
+           "    letter = exact_label(spec.labelling, exact_output(game, x0))",
+           "    letter = int(np.ravel(spec.labelling.label(game.output(x0)[None, :] if spec.labelling.q > 1 "
+           "else game.output(x0)))[0])"),
+    Mutant("related_float_rule", "initial state: related cells by the float ‖x0 − Px̂‖² ≤ ε² (no exact band)",
+           "framework/stages.py",
+           "            far = np.abs(d2 - eps2) > band                # False for NaN: decided exactly\n"
+           "            related[start:start + c.shape[0]] = far & (d2 < eps2)",
+           "            far = np.abs(d2 - eps2) >= 0.0\n"
+           "            related[start:start + c.shape[0]] = far & (d2 <= eps2)"),
+    Mutant("related_exact_strict", "initial state: the exact boundary ‖x0 − Px̂‖_M = ε refused", "framework/stages.py",
+           "        related[k] = squared_distance_exact(x0, centers[k], P, M) <= eps2_q",
+           "        related[k] = squared_distance_exact(x0, centers[k], P, M) < eps2_q"),
+    Mutant("cache_key_without_source", "content keys without the package's source digest (old code's entries hit)",
+           "framework/cache.py", "__version__, package_digest(), *(fingerprint", "__version__, *(fingerprint"),
+    Mutant("export_slope_no_h_guard", "ctrl.py: the sin slope divides by h = fe/2 also when it is 0",
+           "export/runtime.py", "((_sin(h) / h) if h != 0.0 else 1.0)", "(_sin(h) / h)"),
+    Mutant("export_c_slope_no_h_guard", "controller.c: the sin slope divides by h = fe/2 also when it is 0",
+           "templates/controller.c.j2", "(h != 0.0 ? sin(h) / h : 1.0)", "(sin(h) / h)"),
+    Mutant("export_digest_skips_policy", "export: the tables' digest leaves the policy out", "export/runtime.py",
+           'if name == "certificate":', 'if name in ("certificate", "policy"):'),
 ]
 
 #: Not copied: besides the bulky folders, numba's caches (``*.nbi``, ``*.nbc``): every mutant changes
