@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import datetime as _dt
 import functools
+import os
+import re
 import weakref
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -35,6 +37,7 @@ from repro.core.reduction import Reduction, identity_reduction
 from repro.core.synthesis import SynthesisResult
 from repro.core.validation import MonteCarloResult
 from repro.errors import ConfigError, GuaranteeContradicted
+from repro.framework.io import OutputError
 from repro.relation import Relation
 from repro.spec.automata import Spec
 
@@ -190,12 +193,16 @@ class Problem:
         set_ = functools.partial(object.__setattr__, self)
         for name, kind in (("game", Game), ("spec", Spec), ("reduction", (Reduction, type(None)))):
             _expect(name, getattr(self, name), kind)
+        if self.settings is not None and not isinstance(self.settings, Mapping):
+            raise ConfigError(f"Problem(settings=...) must be a dict of config groups, got {type(self.settings).__name__} "
+                              f"{self.settings!r:.60}", key="settings",
+                              fix="give settings=dict(synthesis=dict(...), validation=dict(...)) or leave it out")
         settings = deep_frozen(dict(self.settings or {}))
         set_("settings", settings)
         for name in ("grid", "inputs", "disturbances"):
             if isinstance(getattr(self, name), Mapping):
                 set_(name, deep_frozen(dict(getattr(self, name))))
-        set_("eps_range", tuple(self.eps_range))
+        set_("eps_range", _eps_range(self.eps_range))
         run = self._run
         if run is None or thawed(getattr(run, "plain", {})) != thawed(settings):
             run = run_config(thawed(settings))   # the settings read once, through the command line's schemas
@@ -293,33 +300,65 @@ class Problem:
     def __repr__(self) -> str:
         return self.describe()
 
-    def to_config(self, folder: str | Path, name: str | None = None) -> Path:
+    def to_config(self, folder: str | Path, name: str | None = None, *, overwrite: bool = False) -> Path:
         """Write the YAML files that give the same run from the command line; returns the experiment file.
 
         ``python -m repro --config-dir <folder> experiment=<name>`` then composes this problem's model,
         spec, abstraction and relation (written out as found and verified, so that the run does not
         search again) and x0.  Only problems whose abstraction came from ``grid``/``inputs`` (or an
         experiment) can be written: an abstraction built by hand has no config block.
+
+        ``name`` (default ``<game>_<spec>``) names the five files (``model/<name>.yaml`` …) and must be
+        a plain file name (``[A-Za-z0-9_.-]``, no ``..``).  The package's own configs win over the
+        folder's on the command line, so a name the package uses in one of the groups written
+        (``quadrotor_psi2``) would run the package's problem: the default name then gets the prefix
+        ``api_`` (``api_quadrotor_psi2``, the stem of the file returned), and a clashing ``name=`` is
+        refused.  The files are written together (each to a temporary file, then all renamed: a full
+        disk leaves none of them); a symlink in their place is refused, and so is a file there with
+        other content, unless ``overwrite=True``.
+
+        Raises
+        ------
+        ConfigError
+            Naming ``name`` (or ``model.name``, ``spec.name`` for the default name) for an unsafe or
+            clashing name; naming ``to_config.folder`` for a file of another problem in the way.
+        OutputError
+            Naming ``to_config.folder`` for a symlink, a full disk or a folder that cannot be written
+            (nothing was written).
         """
         import yaml
 
+        from repro.export.controller import write_files_atomic
         from repro.spec.dfa_ops import spec_to_config
 
         block = thawed(self._config.get("abstraction") or (self.settings.get("abstraction") if self.settings else None))
         if not block:
             raise ConfigError("this problem's abstraction was built by hand and has no config block", key="abstraction",
                               fix="build the problem with grid=…, inputs=…, disturbances=… to write it as YAML")
-        name = name or f"{self.game.name}_{self.spec.name}"
-        root = Path(folder)
+        if name is None:
+            for key, part in (("model.name", self.game.name), ("spec.name", self.spec.name)):
+                _config_name(part, key)
+            name = f"{self.game.name}_{self.spec.name}"
+            if _package_configs(name):
+                name = f"api_{name}"
+        key = "name"
+        _config_name(name, key)
+        clash = _package_configs(name)
+        if clash:
+            raise ConfigError(f"the package has its own {', '.join(clash)} named {name!r}, and the package's configs "
+                              "win over the --config-dir folder's: the written experiment would not be the one "
+                              "that runs", key=key, fix=f"choose another name, such as 'api_{name}'")
+        try:
+            root = Path(folder).expanduser()
+        except TypeError:
+            raise ConfigError(f"to_config(folder={folder!r:.60}) is not a folder path", key="to_config.folder",
+                              fix="give the folder to write the YAML files into") from None
         rel = self.relation
         relation = {"source": f"api_{rel.source}", "M": np.asarray(rel.M).tolist(), "K": np.asarray(rel.K).tolist(),
                     "L": None if rel.L is None else np.asarray(rel.L).tolist(), "epsilon": float(rel.epsilon),
                     "delta": float(rel.delta), "kappa": None if rel.kappa is None else float(rel.kappa),
                     "R_tilde": None if rel.R_tilde is None else np.asarray(rel.R_tilde).tolist(),
                     "R_r": None if rel.R_r is None else np.asarray(rel.R_r).tolist()}
-        files = {f"model/{name}.yaml": self.game.to_config(), f"spec/{name}.yaml": spec_to_config(self.spec),
-                 f"abstraction/{name}.yaml": {k: v for k, v in dict(block).items() if k != "u_prime"},
-                 f"relation/{name}.yaml": relation}
         reduction = None if self.reduction.is_identity else {"P": np.asarray(self.reduction.P).tolist()}
         experiment: dict[str, Any] = {
             "defaults": [{"override /model": name}, {"override /reduction": "identity"},
@@ -330,14 +369,31 @@ class Problem:
             experiment["abstraction"] = {"u_prime": dict(block)["u_prime"]}
         if reduction is not None:
             experiment["reduction"] = reduction
-        for rel_path, data in files.items():
-            path = root / rel_path
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(yaml.safe_dump(data, sort_keys=False))
-        exp = root / "experiment" / f"{name}.yaml"
-        exp.parent.mkdir(parents=True, exist_ok=True)
-        exp.write_text("# @package _global_\n" + yaml.safe_dump(experiment, sort_keys=False))
-        return exp
+        texts = {"model": yaml.safe_dump(self.game.to_config(), sort_keys=False),
+                 "spec": yaml.safe_dump(spec_to_config(self.spec), sort_keys=False),
+                 "abstraction": yaml.safe_dump({k: v for k, v in dict(block).items() if k != "u_prime"},
+                                               sort_keys=False),
+                 "relation": yaml.safe_dump(relation, sort_keys=False),
+                 "experiment": "# @package _global_\n" + yaml.safe_dump(experiment, sort_keys=False)}
+        where = "to_config.folder"
+        resolved = root.resolve()
+        files: dict[Path, bytes] = {}
+        for group, text in texts.items():
+            path = root / group / f"{name}.yaml"
+            if path.parent.exists() and not path.parent.resolve().is_relative_to(resolved):
+                raise OutputError(f"{path.parent} leads outside {root} (a symlink); nothing was written", key=where,
+                                  fix=f"remove the link {path.parent}, or write into another folder")
+            data = text.encode()
+            if path.is_symlink():
+                raise OutputError(f"{path} is a symlink (to {os.readlink(path)}); nothing is written through it, and "
+                                  "nothing was written", key=where, fix=f"remove the symlink {path}, or write elsewhere")
+            if not overwrite and path.is_file() and path.read_bytes() != data:
+                raise ConfigError(f"{path} exists and holds another problem's {group}; nothing was written",
+                                  key=where, fix="write into another folder, give another name=, or pass "
+                                                 "overwrite=True to replace the files")
+            files[path] = data
+        write_files_atomic(files, key=where, fix=f"free disk space, or give a writable folder instead of {root}")
+        return root / "experiment" / f"{name}.yaml"
 
     def _content(self) -> str:
         """The content key of everything a certificate of this problem rests on."""
@@ -591,6 +647,47 @@ def _expect(name: str, value: Any, kind: type | tuple[type, ...]) -> None:
         want = " or ".join("None" if k is type(None) else f"{k.__module__}.{k.__name__}" for k in kinds)
         raise ConfigError(f"Problem({name}=...) must be a {want}, got {type(value).__name__} {value!r:.60}",
                           key=name, fix=f"build the {name} object first, or use repro.Problem.from_experiment(...)")
+
+
+#: A config name: a plain file name (the five files ``<group>/<name>.yaml``), nothing Hydra reads otherwise.
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,199}")
+#: The groups :meth:`Problem.to_config` writes a file into.
+_GROUPS = ("model", "spec", "abstraction", "relation", "experiment")
+
+
+def _config_name(name: Any, key: str) -> str:
+    """Refuse a name that is not a plain file name (a path separator, ``..``, other characters)."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or ".." in name:
+        raise ConfigError(f"{key} = {name!r:.80} cannot name the config files (<group>/<name>.yaml): only letters, "
+                          "digits, '_', '.' and '-' are allowed, with no '..' and at most 200 characters, so that "
+                          "the files stay in the folder", key=key,
+                          fix="give name='my_problem' (to_config(folder, name=...)), or rename the game or spec")
+    return name
+
+
+def _package_configs(name: str) -> list[str]:
+    """The groups of the package's own configs (``repro/conf``) that have an option ``name``."""
+    from importlib.resources import files
+
+    conf = files("repro.conf")
+    return [f"{group}/{name}" for group in _GROUPS
+            if (conf / group / f"{name}.yaml").is_file() or (conf / group / name).is_dir()]
+
+
+def _eps_range(value: Any) -> tuple[float, float]:
+    """``eps_range=`` checked: two finite numbers ``0 < lo < hi`` (Algorithm 1's range of ε, as ``relation.eps_range``)."""
+    fix = "give eps_range=(lo, hi), two finite numbers with 0 < lo < hi, such as (0.01, 1.0)"
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, Sequence) and not isinstance(value, np.ndarray):
+        raise ConfigError(f"eps_range = {value!r:.60} is not a pair of numbers", key="eps_range", fix=fix)
+    items = list(np.asarray(value, dtype=object).reshape(-1)) if isinstance(value, np.ndarray) else list(value)
+    if len(items) != 2 or any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating))
+                              for v in items):
+        raise ConfigError(f"eps_range = {value!r:.60} is not two numbers", key="eps_range", fix=fix)
+    lo, hi = (float(v) for v in items)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo < hi):
+        raise ConfigError(f"eps_range = ({lo}, {hi}) is not a range 0 < lo < hi of finite numbers", key="eps_range",
+                          fix=fix)
+    return lo, hi
 
 
 def _expect_point(name: str, value: Any) -> None:

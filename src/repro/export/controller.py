@@ -24,11 +24,15 @@ edit, which can rewrite the digest too.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
 import math
+import os
 import re
 import struct
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -39,7 +43,7 @@ from repro._version import __version__
 from repro.core.controller import RefinedController
 from repro.errors import ConfigError, RelationError
 from repro.export.runtime import DIGEST_ENCODING, FORMAT_VERSION, tables_digest
-from repro.framework.io import json_default, npz_bytes, write_atomic
+from repro.framework.io import OutputError, file_mode, json_default, npz_bytes
 from repro.spec.dfa_ops import dfa_record
 
 #: The export formats: ``npz`` (tables + a numpy-only Python module) and ``c`` (C99 source + header).
@@ -136,8 +140,102 @@ def certificate_record(solution, controller: RefinedController, init) -> dict[st
 
 # ----------------------------------------------------------------------------- the export
 def _stem(path) -> Path:
-    path = Path(path)
-    return path.with_suffix("") if path.suffix in _SUFFIXES else path
+    """The file stem of ``path``, checked: a name of its own (not ``''``, ``'.'``, ``'/'`` or a folder), in a
+    folder that is one (or can be made), short enough for the file system; a suffix of one of the
+    export's files is dropped, any other suffix kept (``model.v1`` → ``model.v1.npz``)."""
+    fix = "give a file stem such as 'out/ctrl' (the export writes out/ctrl.npz, out/ctrl.py, out/ctrl.json)"
+    if isinstance(path, bytes) or not isinstance(path, (str, os.PathLike)):
+        raise ConfigError(f"path = {path!r:.60} is not a file path ({type(path).__name__})", key="path", fix=fix)
+    text = os.fspath(path)
+    if not isinstance(text, str) or "\0" in text:
+        raise ConfigError(f"path = {text!r:.60} is not a file path", key="path", fix=fix)
+    stem = Path(text).expanduser()
+    if stem.name in ("", ".", "..") or text.endswith(("/", os.sep)):
+        raise ConfigError(f"path = {text!r} names a folder, not a file stem", key="path", fix=fix)
+    if stem.suffix in _SUFFIXES:
+        stem = stem.with_name(stem.name[:-len(stem.suffix)])
+        if stem.name in ("", ".", ".."):
+            raise ConfigError(f"path = {text!r} has no file name before its suffix", key="path", fix=fix)
+    try:
+        return _checked_stem(stem, text, fix)
+    except OSError as exc:                      # a folder name too long, a loop of links …
+        raise ConfigError(f"path = {text[:80]!r}: {exc.strerror or exc}", key="path", fix=fix) from None
+
+
+def _checked_stem(stem: Path, text: str, fix: str) -> Path:
+    """:func:`_stem`'s checks on the file system."""
+    probe = stem.parent
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"path = {text!r}: {probe} is a file, not a folder", key="path",
+                          fix="choose a stem whose folders are folders")
+    try:
+        name_max = int(os.pathconf(probe, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        name_max = 255
+    longest = len(os.fsencode(f".{stem.name}.json.")) + 12          # the temporary name of the longest file
+    if longest > name_max:
+        raise ConfigError(f"path = {text[:40]!r}…: the file name {len(os.fsencode(stem.name))} bytes long is too "
+                          f"long (the file system allows {name_max} bytes per name, and the export adds suffixes "
+                          "and temporary names)", key="path", fix="choose a shorter file name")
+    if stem.is_dir():
+        raise ConfigError(f"path = {text!r} is a folder; the export writes files named after a stem",
+                          key="path", fix=f"give a stem inside it, such as {str(stem / 'ctrl')!r}")
+    return stem
+
+
+def _file(stem: Path, suffix: str) -> Path:
+    """``<stem><suffix>``: the whole name kept (``model.v1`` → ``model.v1.npz``)."""
+    return stem.with_name(stem.name + suffix)
+
+
+def write_files_atomic(files: Mapping[Path, bytes], key: str = "path", fix: str | None = None) -> None:
+    """Write several files together: each to a temporary file in its own folder first, then all renamed.
+
+    A full disk or a folder that cannot be written while the temporary files are written leaves none of
+    the files changed (the temporary files are removed).  A symlink as a file's final path component is
+    refused (nothing is written through it).
+
+    Raises
+    ------
+    OutputError
+        Naming ``key``, for a symlink, a path that is a folder, or a write that fails (full disk, no
+        permission); nothing was written.
+    """
+    fix = fix or f"choose a writable {key} on a disk with free space"
+    for path in files:
+        if path.is_symlink():
+            raise OutputError(f"{path} is a symlink (to {os.readlink(path)}); nothing is written through it, and "
+                              "nothing was written", key=key, fix=f"remove the symlink {path}, or write elsewhere")
+        if path.is_dir():
+            raise OutputError(f"{path} is a folder; nothing was written", key=key, fix=fix)
+    temps: list[tuple[str, Path]] = []
+    try:
+        try:
+            for path, data in files.items():
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+                temps.append((tmp, path))
+                try:
+                    os.fchmod(fd, file_mode())
+                    view = memoryview(data)
+                    while view:
+                        view = view[os.write(fd, view):]
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+            for tmp, path in temps:
+                os.replace(tmp, path)
+        except OSError as exc:
+            what = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+            where = exc.filename if exc.filename and not str(exc.filename).endswith(".tmp") else path
+            raise OutputError(f"cannot write {where}: {what}; none of {', '.join(p.name for p in files)} was "
+                              "changed", key=key, fix=fix) from None
+    finally:
+        for tmp, _ in temps:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
 
 
 def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=None) -> ControllerExport:
@@ -149,7 +247,9 @@ def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=No
         A :class:`repro.Solution`; its relation must verify.
     path
         The stem of the files (``out/ctrl`` → ``out/ctrl.npz`` …); a suffix of one of the
-        files is dropped.
+        files is dropped, any other kept (``model.v1`` → ``model.v1.npz``).  The files are written
+        together: each to a temporary file beside it, then all renamed, the certificate last (a full
+        disk changes none of them); a symlink in the place of one is refused.
     format
         ``"npz"``: ``<stem>.npz`` (the tables and the certificate) and ``<stem>.py`` (a
         module that needs numpy only, :mod:`repro.export.runtime`); ``"c"``: ``<stem>.c``
@@ -167,7 +267,12 @@ def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=No
     RelationError
         When the relation does not verify (there is no certificate to carry).
     ConfigError
-        For an unknown format, or when no x0 is known.
+        For an unknown format; for a ``path`` that is no file stem (``''``, ``'.'``, ``'/'``, a folder,
+        under a file, a name too long, not a string or path), naming ``path``; for an x0 that is none
+        or no point of the region, naming ``initial.x0``; all before anything is written.
+    OutputError
+        Naming ``path``, when the files cannot be written (full disk, no permission, a symlink in
+        the way); none of them was changed.
     """
     fmt = str(format).lower()
     if fmt not in FORMATS:
@@ -178,6 +283,7 @@ def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=No
         raise RelationError("the relation does not verify, so its controller certifies nothing and is not exported",
                             key="relation", fix="export the controller of a verified relation "
                                                 "(relation.allow_unverified runs are for exploration only)")
+    stem = _stem(path)                          # before any work: nothing is written for a bad path
     x0 = problem.x0 if x0 is None else x0
     if x0 is None:
         raise ConfigError("the export states its guarantee at an initial state, and none is known",
@@ -186,11 +292,13 @@ def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=No
     controller = RefinedController(problem.game, problem.abstraction, problem.spec, problem.relation,
                                    solution.result, problem.reduction)
     cert = certificate_record(solution, controller, init)
-    stem = _stem(path)
     tables = controller.step_tables()
-    files = (_write_npz if fmt == "npz" else _write_c)(stem, tables, cert)      # both add cert["tables"]
-    files["certificate"] = stem.with_suffix(".json")
-    write_atomic(files["certificate"], json.dumps(cert, indent=2, default=json_default).encode())
+    files, data = (_render_npz if fmt == "npz" else _render_c)(stem, tables, cert)      # both add cert["tables"]
+    files["certificate"] = _file(stem, ".json")
+    data.append(json.dumps(cert, indent=2, default=json_default).encode())
+    # all to temporary names first, then renamed (the certificate last): a full disk changes none of them
+    write_files_atomic(dict(zip(files.values(), data)), key="path",
+                       fix="free disk space, or give a stem in a writable folder")
     return ControllerExport(format=fmt, files=files, certificate=cert)
 
 
@@ -199,19 +307,17 @@ def digest_record(digest: str, encoding: str) -> dict[str, str]:
     return {"sha256": digest, "encoding": encoding, "meaning": DIGEST_MEANING}
 
 
-def _write_npz(stem: Path, tables: Mapping[str, Any], cert: dict) -> dict[str, Path]:
-    """``<stem>.npz`` and ``<stem>.py``; adds the tables' digest to ``cert`` before writing it in."""
+def _render_npz(stem: Path, tables: Mapping[str, Any], cert: dict) -> tuple[dict[str, Path], list[bytes]]:
+    """``<stem>.npz`` and ``<stem>.py`` (paths and bytes, not yet written); adds the tables' digest to ``cert``."""
     arrays = {k: np.asarray(v) for k, v in tables.items()}
     arrays["format_version"] = np.asarray(FORMAT_VERSION)
     cert["tables"] = digest_record(tables_digest(arrays), DIGEST_ENCODING)
     arrays["certificate"] = np.asarray(json.dumps(cert, default=json_default))
-    tab, mod = stem.with_suffix(".npz"), stem.with_suffix(".py")
-    write_atomic(tab, npz_bytes(arrays, compressed=True))
+    tab, mod = _file(stem, ".npz"), _file(stem, ".py")
     runtime = (Path(__file__).parent / "runtime.py").read_text()
     header = (f"# Generated by repro {__version__} (repro.export.controller) for {tab.name}: the refined controller C̃_ρ.\n"
               f"# Needs numpy only. Run `python {mod.name}` to print the certificate.\n")
-    write_atomic(mod, (header + runtime).encode())
-    return {"tables": tab, "module": mod}
+    return {"tables": tab, "module": mod}, [npz_bytes(arrays, compressed=True), (header + runtime).encode()]
 
 
 # ----------------------------------------------------------------------------- C
@@ -297,13 +403,31 @@ def _comment(text: str) -> str:
 
 
 def c_identifier(name: str) -> str:
-    """A C identifier from a file stem (``my-ctrl`` → ``my_ctrl``)."""
+    """A C identifier from a file stem (``my-ctrl`` → ``my_ctrl``, ``9lives`` → ``c_9lives``).
+
+    A name with characters outside ASCII (``контроллер``, ``控制器``) gets ``ctrl_`` + the first 10 hex
+    digits of its SHA-256 (not a row of underscores: two such names of the same length would clash
+    at link time); a name that would start with an underscore (reserved in C) gets a ``c`` in front.
+    """
+    if not name.isascii():
+        ascii_part = re.sub(r"\W+", "_", name.encode("ascii", "ignore").decode(), flags=re.ASCII).strip("_")
+        digest = hashlib.sha256(name.encode("utf-8", "surrogatepass")).hexdigest()[:10]
+        return f"ctrl_{ascii_part}_{digest}" if ascii_part else f"ctrl_{digest}"
     ident = re.sub(r"\W", "_", name, flags=re.ASCII) or "controller"
-    return ident if not ident[0].isdigit() else f"c_{ident}"
+    if ident[0].isdigit():
+        return f"c_{ident}"
+    return f"c{ident}" if ident[0] == "_" else ident
 
 
 def _write_c(stem: Path, tables: Mapping[str, Any], cert: dict) -> dict[str, Path]:
-    """``<stem>.c`` and ``<stem>.h``; adds the tables' digest to ``cert`` before writing it in."""
+    """``<stem>.c`` and ``<stem>.h``, written (together); adds the tables' digest to ``cert``."""
+    files, data = _render_c(stem, tables, cert)
+    write_files_atomic(dict(zip(files.values(), data)))
+    return files
+
+
+def _render_c(stem: Path, tables: Mapping[str, Any], cert: dict) -> tuple[dict[str, Path], list[bytes]]:
+    """``<stem>.c`` and ``<stem>.h`` (paths and bytes, not yet written); adds the tables' digest to ``cert``."""
     import jinja2
 
     prefix = c_identifier(stem.name)
@@ -345,7 +469,6 @@ def _write_c(stem: Path, tables: Mapping[str, Any], cert: dict) -> dict[str, Pat
                summary=_comment(f"{cert['game']['name']}: spec {cert['spec']['name']} ({cert['spec']['problem']}), "
                         f"H = {dims['horizon']}, {dims['n_cells']} cells, |Û'| = {dims['n_u_hat']}; "
                         f"P_f >= {100 * guarantee['guarantee']:.6g} % from x0 = {guarantee['x0']}"))
-    source, header = stem.with_suffix(".c"), stem.with_suffix(".h")
-    write_atomic(header, env.get_template("controller.h.j2").render(ctx).encode())
-    write_atomic(source, env.get_template("controller.c.j2").render(ctx).encode())
-    return {"source": source, "header": header}
+    source, header = _file(stem, ".c"), _file(stem, ".h")
+    return {"source": source, "header": header}, [env.get_template("controller.c.j2").render(ctx).encode(),
+                                                  env.get_template("controller.h.j2").render(ctx).encode()]
