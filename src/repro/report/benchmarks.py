@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 from repro.errors import ConfigError
-from repro.framework.io import write_atomic
+from repro.report.safe import file_stem, md_escape, md_link, write
 
 #: The columns of ``benchmarks.csv`` (the issue's, then ours).
 COLUMNS = ("benchmark", "variant", "tool", "bound", "bound_kind", "horizon", "states", "time_s", "memory_gib",
@@ -231,21 +231,22 @@ def markdown_text(rows: Sequence[Mapping[str, Any]], figures: Mapping[str, str],
     cols = ("variant", "tool", "bound", "bound_kind", "horizon", "states", "time_s", "memory_gib", "epsilon",
             "bound_max_x0", "mc_p", "mc_ci_low", "mc_ci_high", "verdict", "hardware", "source", "note")
     for bench in dict.fromkeys(r["benchmark"] for r in rows):
-        lines += [f"## {bench}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        lines += [f"## {md_escape(bench)}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
         for r in rows:
             if r["benchmark"] == bench:
-                lines.append("| " + " | ".join(_fmt(r.get(c)).replace("|", "/") for c in cols) + " |")
+                lines.append("| " + " | ".join(md_escape(_fmt(r.get(c)).replace("|", "/"), cell=True) for c in cols)
+                             + " |")
         if bench in figures:
-            lines += ["", f"![{bench}]({figures[bench]})"]
+            lines += ["", f"![{md_escape(bench)}]({md_link(figures[bench])})"]
         lines.append("")
     short = [r for r in rows if falls_short(r)]
     lines += ["## Where we fall short", ""]
-    lines += [f"- {r['benchmark']} / {r['variant']}: {r['verdict']}"
+    lines += [f"- {md_escape(r['benchmark'])} / {md_escape(r['variant'])}: {md_escape(r['verdict'])}"
               + ("" if r.get("epsilon") is None else
                  f" (ε = {float(r['epsilon']):.4g}: every label box is shrunk by ε on each side for the guarantee)")
-              + (f" — {r['note']}" if r.get("note") else "") for r in short] or ["- nowhere among the rows with a published number"]
+              + (f" — {md_escape(r['note'])}" if r.get("note") else "") for r in short] or ["- nowhere among the rows with a published number"]
     bad = [r for r in rows if r["tool"] == "repro" and r.get("contradicts_guarantee")]
-    lines += ["", "Monte Carlo: " + ("CONTRADICTIONS in " + ", ".join(r["variant"] for r in bad) if bad else
+    lines += ["", "Monte Carlo: " + ("CONTRADICTIONS in " + ", ".join(md_escape(r["variant"]) for r in bad) if bad else
                                    "no run has ci_high < bound (no contradiction).")]
     return "\n".join(lines) + "\n"
 
@@ -280,8 +281,7 @@ def plot_family(rows: Sequence[Mapping[str, Any]], bench: str, path: Path) -> bo
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, buf.getvalue())
+    write(path.parent, path, buf.getvalue())
     return True
 
 
@@ -302,11 +302,11 @@ def build_benchmarks_report(records: Mapping[str, Mapping[str, Any]], out_dir: P
     out_dir = Path(out_dir)
     figures: dict[str, str] = {}
     for bench in order:
-        fig = out_dir / "figures" / f"{name}_{bench}.png"
+        fig = out_dir / "figures" / f"{file_stem(name)}_{file_stem(bench)}.png"
         if plot_family(rows, bench, fig):
             figures[bench] = f"figures/{fig.name}"
-    md, csv_path = out_dir / f"{name}.md", out_dir / f"{name}.csv"
+    md, csv_path = out_dir / f"{file_stem(name)}.md", out_dir / f"{file_stem(name)}.csv"
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(csv_path, csv_text(rows).encode())
-    write_atomic(md, markdown_text(rows, figures, total_s).encode())
+    write(out_dir, csv_path, csv_text(rows).encode())
+    write(out_dir, md, markdown_text(rows, figures, total_s).encode())
     return {"md": md, "csv": csv_path}

@@ -18,6 +18,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
+from urllib.parse import quote
 
 import numpy as np
 import pandas as pd
@@ -131,7 +132,7 @@ def mlflow_link(record: Mapping, ui: str | None = None) -> str | None:
             exp_id = mlflow.tracking.MlflowClient().get_run(run_id).info.experiment_id
         except Exception:  # noqa: BLE001 - the link is a convenience, never a failure
             return f"{ui}/#/experiments"
-    return f"{ui}/#/experiments/{exp_id}/runs/{run_id}"
+    return f"{ui}/#/experiments/{quote(str(exp_id), safe='')}/runs/{quote(str(run_id), safe='')}"
 
 
 def _claims_of(table: pd.DataFrame, exp: str) -> pd.DataFrame:
@@ -302,12 +303,16 @@ def break_opportunities(text: str) -> str:
 
 # ----------------------------------------------------------------------------- the page
 def render_html(context: Mapping[str, Any]) -> str:
-    """The report page from ``templates/report.html.j2`` (autoescaped; Markdown parts are trusted)."""
+    """The report page from ``templates/report.html.j2``, autoescaped.
+
+    The Markdown sections are inserted as HTML: their user-supplied strings are escaped where the
+    Markdown is made (:func:`repro.report.safe.md_escape`).
+    """
     import jinja2
     import markupsafe
 
     env = jinja2.Environment(loader=jinja2.PackageLoader("repro", "templates"),
-                             autoescape=jinja2.select_autoescape(["html", "j2"]),
+                             autoescape=True,
                              undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
     env.filters["wbr"] = lambda s: markupsafe.Markup(break_opportunities(str(markupsafe.escape(s))))
     return env.get_template("report.html.j2").render(**context)

@@ -35,8 +35,9 @@ import yaml
 from scipy.stats import norm
 
 from repro.errors import ConfigError, ReproError
-from repro.framework.io import OutputError, manifest_problems, read_run, save_figure_atomic, write_atomic
+from repro.framework.io import OutputError, manifest_problems, read_run
 from repro.report.html import Figure, claims_display, percent_value, report_page
+from repro.report.safe import file_stem, md_code, md_escape, md_link, save_figure, write
 
 PACKAGE_CLAIMS = Path(__file__).parents[1] / "data" / "claims.yaml"
 #: DFAs with more states are listed in the report (with their DOT file) but not drawn.
@@ -197,19 +198,20 @@ def _heatmaps(run_dir: Path, name: str, out: Path, results: Mapping | None = Non
         centers = [data[f"centers_{k}"] for k in range(V.ndim - 1)]
     at = results.get("x0_hat")
     at = None if at is None or len(at) != V.ndim - 1 else np.asarray(at, float)
-    path = out / f"{name}_values.png"
+    stem = file_stem(name)
+    path = out / f"{stem}_values.png"
     title = ("V_H per DFA state" + (" (sound operator, at the paper's policy)" if sound else "")
              + ("; worst-case violation: the guarantee is 1 − V_H" if results.get("problem") == "violation" else "")
              + (", x̂0 marked" if at is not None else ""))
-    save_figure_atomic(path, lambda tmp: plot_values(V, Q, centers, tmp, at=at, title=title))
+    save_figure(out, path, lambda tmp: plot_values(V, Q, centers, tmp, at=at, title=title))
     paths = [path]
     q0 = results.get("q0_bar")
     if V.ndim - 1 > 2 and q0 in Q:
         G = V[Q.index(q0)]
         G = G if results.get("problem") != "violation" else 1.0 - G
-        marg = out / f"{name}_values_marginals.png"
+        marg = out / f"{stem}_values_marginals.png"
         marg_title = f"the guarantee from q̄0 = {q0} over the region: min, mean, max (x̂0 marked)"
-        save_figure_atomic(marg, lambda tmp: plot_guarantee_marginals(G, centers, tmp, at=at, title=marg_title))
+        save_figure(out, marg, lambda tmp: plot_guarantee_marginals(G, centers, tmp, at=at, title=marg_title))
         paths.append(marg)
     return paths
 
@@ -278,30 +280,30 @@ def _dfa_section(records: Mapping[str, Mapping], figs: Path,
     from repro.plots import draw_dfa
     from repro.spec.dfa_ops import to_dot
 
-    md: list[str] = []
+    lines: list[str] = []
     for exp, rec in records.items():
         dfa = rec["results"].get("dfa")
         if not dfa:
             continue
-        if not md:
-            md = ["## Specifications: the DFAs", ""]
+        if not lines:
+            lines = ["## Specifications: the DFAs", ""]
         spec = rec["results"].get("spec", exp)
-        write_atomic(figs / f"{exp}_dfa.dot", to_dot(dfa, str(spec)).encode())
-        formula = f", from the formula `{dfa['formula']}`" if dfa.get("formula") else ""
-        md += [f"### {exp}: {spec}", "",
-               f"{len(dfa['states'])} states{' (minimal)' if dfa.get('minimal') else ''}, "
-               f"{len(dfa['letters'])} letters, F = {dfa['accepts']}{formula} "
-               f"([DOT](figures/{exp}_dfa.dot)).", ""]
+        dot = write(figs, figs / f"{file_stem(exp)}_dfa.dot", to_dot(dfa, str(spec)).encode())
+        formula = f", from the formula {md_code(dfa['formula'])}" if dfa.get("formula") else ""
+        lines += [f"### {md_escape(exp)}: {md_escape(spec)}", "",
+                  f"{len(dfa['states'])} states{' (minimal)' if dfa.get('minimal') else ''}, "
+                  f"{len(dfa['letters'])} letters, F = {md_escape(dfa['accepts'])}{formula} "
+                  f"([DOT](figures/{md_link(dot.name)})).", ""]
         if len(dfa["states"]) <= MAX_DRAWN_STATES:
-            png = figs / f"{exp}_dfa.png"
+            png = figs / f"{file_stem(exp)}_dfa.png"
             title = f"{spec}: {dfa.get('formula') or 'hand-written DFA'}"
-            save_figure_atomic(png, lambda tmp: draw_dfa(dfa, tmp, title=title))
-            md += [f"![{exp} DFA](figures/{png.name})", ""]
+            save_figure(figs, png, lambda tmp: draw_dfa(dfa, tmp, title=title))
+            lines += [f"![{md_escape(exp)} DFA](figures/{md_link(png.name)})", ""]
             if figures is not None:
                 figures.setdefault(exp, []).append(Figure(f"the DFA of {spec}", f"figures/{png.name}"))
         else:
-            md += ["(Too many states to draw legibly; the DOT file has them all.)", ""]
-    return md
+            lines += ["(Too many states to draw legibly; the DOT file has them all.)", ""]
+    return lines
 
 
 #: ARCH-COMP19 stochastic category, Table 10 (CS1BAS, the 4-D building): the published rows, for comparison.
@@ -408,11 +410,10 @@ SECTIONS: tuple[ReportSection, ...] = (
 )
 
 
-def _copy(src: Path, dst: Path) -> Path | None:
+def _copy(src: Path, folder: Path, dst: Path) -> Path | None:
     if not src.exists():
         return None
-    write_atomic(dst, src.read_bytes())
-    return dst
+    return write(folder, dst, src.read_bytes())
 
 
 # ---------------------------------------------------------------------------
@@ -429,9 +430,9 @@ def _fmt(x: Any) -> str:
 
 def _md_table(df: pd.DataFrame) -> str:
     cols = list(df.columns)
-    lines = ["| " + " | ".join(str(c).replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
+    lines = ["| " + " | ".join(md_escape(c, cell=True) for c in cols) + " |", "|" + "---|" * len(cols)]
     for _, row in df.iterrows():
-        lines.append("| " + " | ".join(_fmt(row[c]).replace("|", "\\|") for c in cols) + " |")
+        lines.append("| " + " | ".join(md_escape(_fmt(row[c]), cell=True) for c in cols) + " |")
     return "\n".join(lines)
 
 
@@ -456,6 +457,8 @@ def build_report(records: Mapping[str, Mapping], out: Path, name: str = "paper_r
     """
     try:
         return _build_report(records, Path(out), name, claims)
+    except OutputError:
+        raise
     except OSError as exc:
         where = getattr(exc, "filename", None) or out
         what = "the disk is full" if getattr(exc, "errno", None) == 28 else (exc.strerror or str(exc))
@@ -476,14 +479,15 @@ def _build_report(records: Mapping[str, Mapping], out: Path, name: str,
     n_fail = int((table.status == "FAIL").sum())
     n_skip = int((table.status == "not run").sum())
     generated, commit = _dt.datetime.now().isoformat(timespec="seconds"), _git_commit()
-    md = [f"# Paper reproduction: {name}", "",
+    stem = file_stem(name)
+    md = [f"# Paper reproduction: {md_escape(name)}", "",
           f"Generated {generated} from commit `{commit}` "
           f"by `python -m repro experiment=paper` / `python -m repro.report`.", "",
           f"**{n_pass} claims pass, {n_fail} fail, {n_skip} not run** "
           f"(of {len(table)}; the claims are data in `src/repro/data/claims.yaml`).", ""]
     for where in dict.fromkeys(table["where"]):
         part = claims_display(table[table["where"] == where]).drop(columns=["where", "note"])
-        md += [f"## {where}", "", _md_table(part), ""]
+        md += [f"## {md_escape(where)}", "", _md_table(part), ""]
 
     md += ["## Guarantees in detail", ""]
     rows = []
@@ -522,18 +526,20 @@ def _build_report(records: Mapping[str, Mapping], out: Path, name: str,
         if run_dir is None:
             continue
         mine = figures.setdefault(exp, [])
-        t = _copy(run_dir / "trajectories.png", figs / f"{exp}_trajectories.png")
+        t = _copy(run_dir / "trajectories.png", figs, figs / f"{file_stem(exp)}_trajectories.png")
         if t is not None:
-            md += [f"### {exp}: closed-loop outputs (Figures 5/6)", "", f"![{exp}](figures/{t.name})", ""]
+            md += [f"### {md_escape(exp)}: closed-loop outputs (Figures 5/6)", "",
+                   f"![{md_escape(exp)}](figures/{md_link(t.name)})", ""]
             mine.append(Figure("closed-loop outputs (Figures 5/6)", f"figures/{t.name}"))
         for h in _heatmaps(run_dir, exp, figs, rec["results"]):
             what = ("marginals of the guarantee over the region" if h.stem.endswith("marginals")
                     else "value functions per DFA state, through x̂0")
-            md += [f"### {exp}: {what}", "", f"![{exp} values](figures/{h.name})", ""]
+            md += [f"### {md_escape(exp)}: {what}", "", f"![{md_escape(exp)} values](figures/{md_link(h.name)})", ""]
             mine.append(Figure(what, f"figures/{h.name}"))
-        c = _copy(run_dir / "comparison.png", figs / f"{exp}_comparison.png")
+        c = _copy(run_dir / "comparison.png", figs, figs / f"{file_stem(exp)}_comparison.png")
         if c is not None:
-            md += [f"### {exp} (Figure 9 / Section 6.3)", "", f"![{exp}](figures/{c.name})", ""]
+            md += [f"### {md_escape(exp)} (Figure 9 / Section 6.3)", "",
+                   f"![{md_escape(exp)}](figures/{md_link(c.name)})", ""]
             mine.append(Figure("Figure 9 / Section 6.3", f"figures/{c.name}"))
         if (run_dir / "comparison.csv").exists():
             df = pd.read_csv(run_dir / "comparison.csv")
@@ -551,27 +557,61 @@ def _build_report(records: Mapping[str, Mapping], out: Path, name: str,
         md += ["No claim fails.", ""]
     else:
         for _, row in claims_display(failed).iterrows():
-            md.append(f"- **{row['id']}** ({row['where']}, {row['what']}): paper {_fmt(row['paper'])}, "
-                      f"reproduced {_fmt(row['reproduced'])}. {row['note']}".rstrip())
+            md.append(f"- **{md_escape(row['id'])}** ({md_escape(row['where'])}, {md_escape(row['what'])}): "
+                      f"paper {md_escape(_fmt(row['paper']))}, reproduced {md_escape(_fmt(row['reproduced']))}. "
+                      f"{md_escape(row['note'])}".rstrip())
     for _, row in table[(table.status == "pass") & (table.note != "")].iterrows():
-        md.append(f"- {row['id']} passes within its tolerance, but: {row['note']}")
+        md.append(f"- {md_escape(row['id'])} passes within its tolerance, but: {md_escape(row['note'])}")
         md.append("")
     findings = sorted(Path("reports").glob("findings_*.md")) if Path("reports").exists() else []
     for f in findings:
-        md.append(f"- See [{f.name}]({f.name}) for the findings of that stage.")
+        md.append(f"- See [{md_escape(f.name)}]({md_link(f.name)}) for the findings of that stage.")
     md.append("")
 
     text = "\n".join(md)
-    md_path = out / f"{name}.md"
-    write_atomic(md_path, text.encode())
+    md_path = write(out, out / f"{stem}.md", text.encode())
     html = report_page(name=name, records=records, table=table, claims=claims,
                        figures={e: figures.get(e, []) + dfa_figures.get(e, []) for e in records},
                        generated=generated, commit=commit, soundness_md=soundness_md, more_md=more_md,
                        findings=[f.name for f in findings])
-    html_path = out / f"{name}.html"
-    write_atomic(html_path, html.encode())
-    write_atomic(out / f"{name}.claims.csv", table.to_csv(index=False).encode())
+    html_path = write(out, out / f"{stem}.html", html.encode())
+    write(out, out / f"{stem}.claims.csv", table.to_csv(index=False).encode())
     return {"md": md_path, "html": html_path}
+
+
+def _mlflow_string(value: str) -> str | None:
+    """``value`` as a string literal of an MLflow filter (which has no escapes): in single quotes, or in
+    double quotes when it holds a single quote; None when it holds both."""
+    if "'" not in value:
+        return f"'{value}'"
+    if '"' not in value:
+        return f'"{value}"'
+    return None
+
+
+def _latest_finished_run(client: Any, experiment_id: str, name: str) -> Any:
+    """The latest finished run whose tag ``repro.experiment`` is ``name`` (None if there is none).
+
+    The name is quoted for the filter string; a name holding both quotes is matched here, page by
+    page over the finished runs, newest first.
+    """
+    literal = _mlflow_string(str(name))
+    order = ["attributes.start_time DESC"]
+    if literal is not None:
+        runs = client.search_runs([experiment_id],
+                                  filter_string=f"tags.`repro.experiment` = {literal} and attributes.status = 'FINISHED'",
+                                  order_by=order, max_results=1)
+        return runs[0] if runs else None
+    token = None
+    while True:
+        page = client.search_runs([experiment_id], filter_string="attributes.status = 'FINISHED'", order_by=order,
+                                  max_results=1000, page_token=token)
+        for run in page:
+            if run.data.tags.get("repro.experiment") == name:
+                return run
+        token = getattr(page, "token", None)
+        if not token:
+            return None
 
 
 def records_from_mlflow(experiments: list[str], tracking: Mapping | None = None,
@@ -603,18 +643,15 @@ def records_from_mlflow(experiments: list[str], tracking: Mapping | None = None,
         return {}
     records: dict[str, dict] = {}
     for name in experiments:
-        runs = client.search_runs([exp.experiment_id],
-                                  filter_string=f"tags.`repro.experiment` = '{name}' and attributes.status = 'FINISHED'",
-                                  order_by=["attributes.start_time DESC"], max_results=1)
-        if not runs:
+        run = _latest_finished_run(client, exp.experiment_id, name)
+        if run is None:
             continue
-        run = runs[0]
         run_dir = Path(run.data.tags.get("repro.run_dir", ""))
         faults = manifest_problems(run_dir) if run.data.tags.get("repro.run_dir") else ["the run names no folder"]
         results = read_run(run_dir) if not faults else None
         source = run_dir
         if results is None:
-            copy = Path(tempfile.mkdtemp(prefix=f"repro-{name}-"))
+            copy = Path(tempfile.mkdtemp(prefix=f"repro-{file_stem(name)}-"))
             try:
                 client.download_artifacts(run.info.run_id, "", str(copy))
                 copy_faults = manifest_problems(copy)
