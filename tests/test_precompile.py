@@ -116,3 +116,41 @@ def test_a_child_fills_an_empty_cache_and_the_run_loads_from_it(tmp_path):
                          text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.split()[-4:] == ["misses", "0", "hits", "1"], out.stdout
+
+
+def test_the_child_never_imports_from_the_working_directory(tmp_path, monkeypatch):
+    """A ``repro/`` planted in the working directory is not what the child imports (``-P``, and the
+    parent's package first on its path): its code never runs (issue 34)."""
+    import repro.core.precompile as pre
+
+    marker = tmp_path / "planted_code_ran"
+    plant = tmp_path / "cwd" / "repro"
+    (plant / "core").mkdir(parents=True)
+    code = f"open({str(marker)!r}, 'w').write('ran')\n"
+    for f in (plant / "__init__.py", plant / "core" / "__init__.py", plant / "core" / "precompile.py"):
+        f.write_text(code)
+    monkeypatch.chdir(tmp_path / "cwd")
+    monkeypatch.setattr(pre, "is_cached", lambda *job: False)
+    with Precompile.start([("no_such_kernel", ())]) as child:
+        assert child.process is not None
+        assert not child.wait(60)                 # the job fails in the child: the run compiles it itself
+    assert not marker.exists()
+
+
+def test_a_stopped_child_is_given_up_at_once_with_a_warning():
+    """SIGSTOP (or a frozen NFS home) made the run wait 600 s without a word (issue 34)."""
+    import signal
+    import time
+
+    proc = subprocess.Popen(["sleep", "60"])
+    try:
+        os.kill(proc.pid, signal.SIGSTOP)
+        t0 = time.monotonic()
+        with pytest.warns(RuntimeWarning, match="is stopped"):
+            assert Precompile(jobs=[("block", ())], process=proc).wait(600) is False
+        assert time.monotonic() - t0 < 30
+        assert proc.poll() is not None            # killed, not left behind
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

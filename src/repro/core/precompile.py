@@ -25,16 +25,24 @@ from the parent process, never a file.
 
 from __future__ import annotations
 
+import os
 import pickle
 import subprocess
 import sys
+import time
+import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 #: How long a run waits for the child before it compiles the kernels itself (seconds).
 WAIT_TIMEOUT_S = 600.0
+#: After how many seconds of waiting the run says that it waits for the child.
+WAIT_NOTICE_S = 5.0
+#: How often the wait looks whether the child is stopped (seconds).
+WAIT_POLL_S = 0.5
 
 #: A job: the name of a kernel in :func:`kernels` and the numba argument types to compile it for.
 Job = tuple[str, tuple]
@@ -119,7 +127,7 @@ class Precompile:
         if not missing:
             return cls(jobs=[])
         try:
-            proc = subprocess.Popen([sys.executable, "-m", "repro.core.precompile"], stdin=subprocess.PIPE,
+            proc = subprocess.Popen(child_command(), stdin=subprocess.PIPE, env=child_env(),
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             proc.stdin.write(pickle.dumps(missing))
             proc.stdin.close()
@@ -133,14 +141,33 @@ class Precompile:
         return self.process is not None and self.process.poll() is None
 
     def wait(self, timeout: float = WAIT_TIMEOUT_S) -> bool:
-        """Wait until the child has finished (True if it compiled every job; then the run loads them)."""
+        """Wait until the child has finished (True if it compiled every job; then the run loads them).
+
+        Says so on stderr when the wait passes :data:`WAIT_NOTICE_S` seconds; gives up at once on a
+        child that is stopped (SIGSTOP, a frozen file system under it) and after ``timeout`` seconds,
+        with a warning: the run then compiles what it lacks itself."""
         if self.process is None:
             return False
-        try:
-            return self.process.wait(timeout) == 0
-        except subprocess.TimeoutExpired:
-            self.close()
-            return False
+        start = time.monotonic()
+        noticed = False
+        while True:
+            waited = time.monotonic() - start
+            try:
+                return self.process.wait(min(WAIT_POLL_S, max(0.0, timeout - waited))) == 0
+            except subprocess.TimeoutExpired:
+                pass
+            waited = time.monotonic() - start
+            stopped = _is_stopped(self.process.pid)
+            if stopped or waited >= timeout:
+                why = "is stopped" if stopped else f"did not finish within {timeout:g} s"
+                warnings.warn(f"the child compiling the Monte Carlo kernels (pid {self.process.pid}) {why}; "
+                              "the run compiles them itself", RuntimeWarning, stacklevel=2)
+                self.close()
+                return False
+            if not noticed and waited >= WAIT_NOTICE_S:
+                print(f"waiting for the child compiling the Monte Carlo kernels (pid {self.process.pid}, "
+                      f"at most {timeout:g} s)…", file=sys.stderr, flush=True)
+                noticed = True
 
     def close(self) -> None:
         """Stop the child if it still runs."""
@@ -153,6 +180,30 @@ class Precompile:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def child_command() -> list[str]:
+    """The child's command line: ``-P``, so that the working directory (where a planted ``repro/``
+    could lie) is never on its ``sys.path``."""
+    return [sys.executable, "-P", "-m", "repro.core.precompile"]
+
+
+def child_env() -> dict[str, str]:
+    """The child's environment: the parent's, with the folder of the package the parent runs first on
+    ``PYTHONPATH`` (the child imports the same ``repro``, whatever is installed or lies elsewhere)."""
+    env = dict(os.environ)
+    own = str(Path(__file__).resolve().parents[2])     # the folder that holds this repro/
+    env["PYTHONPATH"] = os.pathsep.join([own, *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def _is_stopped(pid: int) -> bool:
+    """Whether process ``pid`` is stopped (``T`` in /proc, or psutil's ``stopped``); False when unknown."""
+    try:
+        import psutil
+        return psutil.Process(pid).status() in (psutil.STATUS_STOPPED, psutil.STATUS_TRACING_STOP)
+    except Exception:  # noqa: BLE001 - psutil missing, the process gone: not known to be stopped
+        return False
 
 
 def main() -> int:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from repro.base.schemas import ResourcesSchema
 from repro.errors import ReproError
@@ -34,8 +35,79 @@ class ResourceError(ReproError, ValueError):
     """A run whose estimated memory or work exceeds the configured budget."""
 
 
+#: A cgroup memory limit at or above this many bytes means "no limit" (v1 writes 2⁶³ rounded to pages).
+CGROUP_UNLIMITED = 2 ** 60
+
+
+def _read_int(path: Path) -> int | None:
+    """The integer in a cgroup file, or None (missing, unreadable, ``max``, not a number)."""
+    try:
+        text = path.read_text().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def _cgroup_dirs(proc_cgroup: Path, root: Path) -> list[tuple[Path, str, str]]:
+    """The memory cgroup folders of this process and of each ancestor, with the names of their limit
+    and usage files: ``(folder, limit file, usage file)`` for v2 (``0::/path``) and v1 (``N:memory:/path``).
+
+    The folder is looked for at ``root/<path>`` and, as inside a container whose cgroup namespace
+    shows its own cgroup as ``/``, at the mount itself."""
+    try:
+        lines = proc_cgroup.read_text().splitlines()
+    except OSError:
+        return []
+    out: list[tuple[Path, str, str]] = []
+    for line in lines:
+        parts = line.split(":", 2)
+        if len(parts) != 3:
+            continue
+        _, controllers, rel = parts
+        if controllers == "":
+            mounts, files = [root, root / "unified"], ("memory.max", "memory.current")
+        elif "memory" in controllers.split(","):
+            mounts, files = [root / "memory"], ("memory.limit_in_bytes", "memory.usage_in_bytes")
+        else:
+            continue
+        rel_path = Path(rel.lstrip("/"))
+        for mount in mounts:
+            here = mount / rel_path
+            while True:
+                out.append((here, *files))
+                if here == mount or here.parent == here:
+                    break
+                here = here.parent
+    return out
+
+
+def cgroup_available_bytes(proc_cgroup: Path | str = "/proc/self/cgroup",
+                           root: Path | str = "/sys/fs/cgroup") -> int | None:
+    """The memory this process's cgroups (v1 and v2, the own one and every ancestor) still allow, in
+    bytes: the smallest limit − usage over the levels that set a limit; None when none does.
+
+    A SLURM ``--mem`` job, a container's ``--memory`` or a systemd slice caps what a run may use
+    far below the host's free RAM, and the kernel's OOM killer enforces it."""
+    free = None
+    for folder, limit_name, usage_name in _cgroup_dirs(Path(proc_cgroup), Path(root)):
+        limit = _read_int(folder / limit_name)
+        if limit is None or limit >= CGROUP_UNLIMITED:
+            continue
+        usage = _read_int(folder / usage_name) or 0
+        left = max(0, limit - usage)
+        free = left if free is None else min(free, left)
+    return free
+
+
 def available_memory_gib() -> float:
-    """RAM available to a new allocation, in GiB (psutil, else /proc/meminfo, else sysconf)."""
+    """RAM available to a new allocation, in GiB: the host's (psutil, else /proc/meminfo, else sysconf),
+    capped by what the process's memory cgroups still allow (:func:`cgroup_available_bytes`)."""
+    host = _host_available_gib()
+    capped = cgroup_available_bytes()
+    return host if capped is None else min(host, capped / GIB)
+
+
+def _host_available_gib() -> float:
     try:
         import psutil
         return psutil.virtual_memory().available / GIB
