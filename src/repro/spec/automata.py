@@ -438,6 +438,32 @@ def sink_letter_given(cfg: Mapping) -> object:
     return cfg.get("phi_letter")
 
 
+def whole_horizon(value) -> int:
+    """H as a whole number of steps ≥ 1: an int, or a float (or a numeral) with no fractional part.
+
+    2.5, 6.9, ``True`` and ``"3 steps"`` are refused, not truncated to 2, 6, 1 or an error elsewhere.
+
+    Raises
+    ------
+    SpecError
+        Naming ``spec.horizon``.
+    """
+    fix = "give spec.horizon a whole number of steps ≥ 1 (or inf for an unbounded satisfaction)"
+    number = value
+    if isinstance(value, str):
+        try:
+            number = float(value.strip())
+        except ValueError:
+            number = None
+    if (isinstance(number, bool) or not isinstance(number, (int, float, np.integer, np.floating))
+            or not math.isfinite(float(number)) or not float(number).is_integer()):
+        raise SpecError(f"horizon must be a whole number of steps, got {value!r}", key="spec.horizon", fix=fix)
+    horizon = int(number)
+    if horizon < 1:
+        raise SpecError(f"horizon must be at least 1, got {horizon}", key="spec.horizon", fix=fix)
+    return horizon
+
+
 @dataclass(frozen=True)
 class Spec:
     """A property (A, H): DFA, labelling, horizon, problem kind and φ's letter.
@@ -537,9 +563,6 @@ class Spec:
         if phi not in labelling.letters:
             raise SpecError(f"sink_letter {phi!r} is not a letter", key="spec.sink_letter",
                             fix=f"use one of {list(labelling.letters)}")
-        horizon = int(cfg["horizon"])
-        if horizon < 1:
-            raise SpecError(f"horizon must be at least 1, got {horizon}", key="spec.horizon",
-                            fix="give spec.horizon a whole number of steps ≥ 1")
+        horizon = whole_horizon(cfg["horizon"])
         return cls(str(cfg.get("name", SpecSchema.name)), dfa, labelling, horizon, problem,
                    labelling.letters.index(phi), str(cfg.get("description", SpecSchema.description)))

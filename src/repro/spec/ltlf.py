@@ -56,6 +56,7 @@ from repro.spec.automata import (
     _elementary_pieces,
     _representative,
     sink_letter_given,
+    whole_horizon,
 )
 from repro.spec.dfa_ops import extension_violations, is_empty, is_universal, minimise, shortest_words
 
@@ -903,10 +904,7 @@ def spec_from_formula(cfg: Mapping, q: int, problem: str) -> Spec:
     if mixed:
         raise SpecError(f"a spec with a formula takes its DFA from the formula, but it also gives {mixed}",
                         key="spec.formula", fix=f"remove {mixed}, or drop formula and atoms")
-    horizon = int(cfg["horizon"])
-    if horizon < 1:
-        raise SpecError(f"horizon must be at least 1, got {horizon}", key="spec.horizon",
-                            fix="give spec.horizon a whole number of steps ≥ 1")
+    horizon = whole_horizon(cfg["horizon"])
     atoms = parse_atoms(cfg.get("atoms") or {}, q)
     text = str(cfg["formula"])
     formula = parse(text, atoms)
