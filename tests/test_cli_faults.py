@@ -799,7 +799,8 @@ def test_file_lock_timeout_and_private_lock_dir(tmp_path, monkeypatch):
     monkeypatch.setenv("REPRO_LOCK_DIR", str(shared))
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "xdg"))
     (tmp_path / "xdg").mkdir(mode=0o700)
-    assert user_lock_dir() == tmp_path / "xdg" / "repro"    # the world-writable folder is passed over
+    with pytest.warns(UserWarning, match="REPRO_LOCK_DIR"):           # passed over, and said so
+        assert user_lock_dir() == tmp_path / "xdg" / "repro"
 
 
 # --------------------------------------------------------------------------- Dask address

@@ -5,7 +5,8 @@ Every variable a user may set is listed in :data:`VARIABLES` and read through
 a value that cannot be used is refused with a :class:`~repro.errors.ConfigError` naming the
 variable (exit status 2 on the command line, which calls :func:`check_environment` before
 anything else).
-Each raw value is parsed once (the parse is cached by the text).
+Each raw value is parsed once (the parse is cached by the text).  A ``REPRO_*`` variable that is
+none of these (``REPRO_CACHEDIR``, ``REPRO_LOCK_TIMOUT``) is warned about, naming the closest one.
 
 =========================== ======= ===================================================
 variable                    default meaning
@@ -35,9 +36,11 @@ separator, ``.`` or ``..`` (whether the file is usable is checked when it is rea
 
 from __future__ import annotations
 
+import difflib
 import functools
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -67,6 +70,9 @@ VARIABLES: dict[str, Variable] = {
     "REPRO_ALLOW_CONFIG_CODE": Variable("flag", "0", "let configs name code"),
     "REPRO_MLFLOW_UI": Variable("url", "http://127.0.0.1:5000", "where the report links MLflow runs"),
 }
+
+#: ``REPRO_*`` variables that ``repro`` sets for its own children, or its tests read: not the user's.
+INTERNAL = frozenset({"REPRO_DRIVER_PID", "REPRO_SWEEP_REPORT", "REPRO_CHROMIUM"})
 
 _TRUE = ("1", "true", "yes")
 _FALSE = ("", "0", "false", "no")
@@ -180,3 +186,9 @@ def check_environment(env: Mapping[str, str] | None = None) -> None:
     """
     for name in VARIABLES:
         _parse(name, _raw(name, env))
+    for name in sorted(os.environ if env is None else env):
+        if name.startswith("REPRO_") and name not in VARIABLES and name not in INTERNAL:
+            near = difflib.get_close_matches(name, list(VARIABLES), n=1)
+            warnings.warn(f"{name} is not a variable repro reads, so it is ignored"
+                          + (f": did you mean {near[0]}?" if near else f" (known: {', '.join(VARIABLES)})"),
+                          UserWarning, stacklevel=2)

@@ -24,6 +24,7 @@ import stat
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Iterator
 
@@ -74,11 +75,18 @@ def user_lock_dir() -> Path:
         When none of :func:`lock_dir_candidates` is usable (with the reasons).
     """
     reasons = []
+    chosen = folder("REPRO_LOCK_DIR")
     for cand in lock_dir_candidates():
         try:
-            return _private_dir(cand)
+            found = _private_dir(cand)
         except OSError as exc:
             reasons.append(f"{cand}: {exc.strerror or exc}")
+            continue
+        if chosen is not None and found != chosen:       # the user's choice is not used: say so
+            warnings.warn(f"REPRO_LOCK_DIR={chosen} cannot hold the locks ({reasons[0].split(': ', 1)[-1]}); "
+                          f"using {found} (fix: point REPRO_LOCK_DIR at a folder of this user's, mode 0700)",
+                          UserWarning, stacklevel=2)
+        return found
     raise OSError(errno.EACCES, "no usable per-user lock directory (" + "; ".join(reasons) + ")")
 
 
