@@ -467,8 +467,9 @@ def test_every_literal_key_in_a_message_is_a_config_key():
     api_only = {"synthesis.policy", "abstraction.truncation_tolerance",
                 # the Python API's own arguments (repro.Problem): no config sets them
                 "problem", "grid", "grid.region", "inputs.step", "inputs.u_prime", "disturbances.step",
-                # Solution.export_controller(format=)
-                "format"}
+                "settings", "eps_range",
+                # Problem.to_config(folder), Solution.export_controller(path, format=)
+                "to_config.folder", "path", "format"}
     bad = []
     for path in (ROOT / "src" / "repro").rglob("*.py"):
         for key in re.findall(r'key="([a-z_]+(?:\.[A-Za-z_0-9]+)*)"', path.read_text()):

@@ -236,8 +236,25 @@ def _side_bound(z: float) -> float:
     return float(_tail(z)) * (1.0 + _BOUND_MARGIN)
 
 
+#: The widest band half-width (cells) the kernel is built for: beyond it the noise spans more than
+#: two billion cells of the grid, the band's tables cannot be allocated, and the float steps h·η/σ
+#: no longer tell h from h + 1 (R = 10³⁰·I looped for ever, 10²⁰·I overflowed int64).
+MAX_HALF = 2 ** 31
+
+
 def _smallest_half(ratio: float, per_side: float, z: float) -> int:
-    """Smallest h ≥ 1 with _side_bound(h·ratio) ≤ per_side (ratio = η/σ, z ≈ Q⁻¹(per_side))."""
+    """Smallest h ≥ 1 with _side_bound(h·ratio) ≤ per_side (ratio = η/σ, z ≈ Q⁻¹(per_side)).
+
+    Raises
+    ------
+    NoiseError
+        When h would exceed :data:`MAX_HALF` cells (the noise is far wider than the grid's cells).
+    """
+    if not (ratio > 0.0 and z / ratio <= MAX_HALF):
+        raise NoiseError(f"the noise is {1.0 / ratio:.3g} cells of the grid wide (σ/η): its band would span more "
+                         f"than {MAX_HALF:.3g} cells, which no kernel can hold", key="model.R",
+                         fix="shrink the noise (model.R) or coarsen the grid (abstraction.eta); with noise this "
+                             "wide every successor leaves the region anyway")
     h = max(1, int(np.ceil(z / ratio)))
     while _side_bound(h * ratio) > per_side:
         h += 1
