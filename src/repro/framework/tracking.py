@@ -224,6 +224,26 @@ def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+#: What MLflow accepts in a parameter or metric name (mlflow.utils.validation): alphanumerics, ``_ - . / :``
+#: and spaces, at most 250 characters.
+_MLFLOW_NAME = re.compile(r"[^A-Za-z0-9_\-. /:]")
+
+
+def mlflow_names(values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` under names MLflow accepts: a letter ``lane(|y|>0.1)`` in a key becomes ``lane__y__0.1_``
+    with 8 hex digits of the original key's SHA-256 (distinct keys stay distinct); valid keys are kept.
+
+    MLflow refuses the whole batch for one bad name, and a run went untracked for a letter name."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        name = str(key)
+        if _MLFLOW_NAME.search(name) or len(name) > 250:
+            digest = hashlib.sha256(name.encode()).hexdigest()[:8]
+            name = f"{_MLFLOW_NAME.sub('_', name)[:240]}~{digest}".replace("~", "_")
+        out[name] = value
+    return out
+
+
 def metrics_of(results: Mapping) -> dict[str, float]:
     """The numbers of a results record that are worth plotting across runs."""
     keep = {}
@@ -372,7 +392,7 @@ class Tracker:
                                      "repro.run_dir": str(self.run_dir), **process_tags(self.owner_pid)})
         self._run_id = run.info.run_id
         params = flatten({k: v for k, v in self.cfg.items() if k != "hydra"})
-        mlflow.log_params({k[:250]: str(v)[:MAX_PARAM_CHARS] for k, v in params.items()})
+        mlflow.log_params(mlflow_names({k: str(v)[:MAX_PARAM_CHARS] for k, v in params.items()}))
 
     def _abandon(self, exc: BaseException) -> None:
         """Turn tracking off after a store fault: warn, and close the run if it was started."""
@@ -407,7 +427,7 @@ class Tracker:
         import mlflow
 
         try:
-            mlflow.log_metrics(metrics_of(results))
+            mlflow.log_metrics(mlflow_names(metrics_of(results)))
             env = results.get("environment") or {}
             if env:
                 mlflow.set_tags({f"repro.env.{k}": str(v)[:MAX_PARAM_CHARS] for k, v in env.items()})
