@@ -241,3 +241,18 @@ def test_a_row_falls_short_on_a_missing_or_zero_bound_a_lower_bound_or_a_slower_
     assert falls_short({**ours, "bound": 0.0, "verdict": "no published bound"})
     assert falls_short({"tool": "repro", "bound": None, "verdict": "no certificate"})
     assert not falls_short({"tool": "SReachTools", "bound": None, "verdict": None})
+
+
+def test_a_missing_published_file_is_refused_before_any_benchmark_runs(tmp_path, monkeypatch):
+    """It was refused only after all ten child runs had finished (issue 34)."""
+    import repro.tasks.runner as runner
+    from repro.errors import ConfigError
+    from repro.framework.build import compose_run
+
+    ran = []
+    monkeypatch.setattr(runner, "run_suite", lambda *a, **k: ran.append(1) or {})
+    cfg = compose_run("benchmarks", ["tracking=none", f"report.published={tmp_path / 'missing.yaml'}",
+                                     f"report.dir={tmp_path}"])
+    with pytest.raises(ConfigError, match="do not exist") as err:
+        runner.run_benchmarks(cfg, tmp_path)
+    assert err.value.key == "report.published" and ran == []

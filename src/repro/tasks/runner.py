@@ -113,10 +113,14 @@ def run_paper(run_cfg: RunConfig, out_dir: Path | None) -> dict[str, Any]:
 
 def run_benchmarks(run_cfg: RunConfig, out_dir: Path | None) -> dict[str, Any]:
     """``task=benchmarks``: every ARCH-COMP benchmark experiment (child runs), then the comparison report."""
+    report_cfg = dict(run_cfg.plain.get("report") or {})
+    if report_cfg.get("enabled") is not False:        # its inputs checked before ten child runs, not after
+        from repro.report.benchmarks import load_notes, load_published
+        load_published(report_cfg.get("published"))
+        load_notes(report_cfg.get("notes"))
     t_suite = time.perf_counter()
     records = run_suite(run_cfg, out_dir, keep_going=True)
     total = time.perf_counter() - t_suite
-    report_cfg = dict(run_cfg.plain.get("report") or {})
     summary = [f"ran {len(records)} benchmark experiments in {total:.1f} s: {', '.join(records)}"]
     if report_cfg.get("enabled") is not False:        # the report is written unless disabled
         from repro.report.benchmarks import build_benchmarks_report
