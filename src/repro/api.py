@@ -37,7 +37,7 @@ from repro.core.reduction import Reduction, identity_reduction
 from repro.core.synthesis import SynthesisResult
 from repro.core.validation import MonteCarloResult
 from repro.errors import ConfigError, GuaranteeContradicted
-from repro.framework.io import OutputError
+from repro.framework.io import OutputError, write_files_atomic
 from repro.relation import Relation
 from repro.spec.automata import Spec
 
@@ -328,7 +328,6 @@ class Problem:
         """
         import yaml
 
-        from repro.export.controller import write_files_atomic
         from repro.spec.dfa_ops import spec_to_config
 
         block = thawed(self._config.get("abstraction") or (self.settings.get("abstraction") if self.settings else None))

@@ -24,15 +24,12 @@ edit, which can rewrite the digest too.
 
 from __future__ import annotations
 
-import contextlib
-import errno
 import hashlib
 import json
 import math
 import os
 import re
 import struct
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -43,7 +40,7 @@ from repro._version import __version__
 from repro.core.controller import RefinedController
 from repro.errors import ConfigError, RelationError
 from repro.export.runtime import DIGEST_ENCODING, FORMAT_VERSION, tables_digest
-from repro.framework.io import OutputError, file_mode, json_default, npz_bytes
+from repro.framework.io import json_default, npz_bytes, write_files_atomic
 from repro.spec.dfa_ops import dfa_record
 
 #: The export formats: ``npz`` (tables + a numpy-only Python module) and ``c`` (C99 source + header).
@@ -188,54 +185,6 @@ def _checked_stem(stem: Path, text: str, fix: str) -> Path:
 def _file(stem: Path, suffix: str) -> Path:
     """``<stem><suffix>``: the whole name kept (``model.v1`` → ``model.v1.npz``)."""
     return stem.with_name(stem.name + suffix)
-
-
-def write_files_atomic(files: Mapping[Path, bytes], key: str = "path", fix: str | None = None) -> None:
-    """Write several files together: each to a temporary file in its own folder first, then all renamed.
-
-    A full disk or a folder that cannot be written while the temporary files are written leaves none of
-    the files changed (the temporary files are removed).  A symlink as a file's final path component is
-    refused (nothing is written through it).
-
-    Raises
-    ------
-    OutputError
-        Naming ``key``, for a symlink, a path that is a folder, or a write that fails (full disk, no
-        permission); nothing was written.
-    """
-    fix = fix or f"choose a writable {key} on a disk with free space"
-    for path in files:
-        if path.is_symlink():
-            raise OutputError(f"{path} is a symlink (to {os.readlink(path)}); nothing is written through it, and "
-                              "nothing was written", key=key, fix=f"remove the symlink {path}, or write elsewhere")
-        if path.is_dir():
-            raise OutputError(f"{path} is a folder; nothing was written", key=key, fix=fix)
-    temps: list[tuple[str, Path]] = []
-    try:
-        try:
-            for path, data in files.items():
-                path.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-                temps.append((tmp, path))
-                try:
-                    os.fchmod(fd, file_mode())
-                    view = memoryview(data)
-                    while view:
-                        view = view[os.write(fd, view):]
-                    os.fsync(fd)
-                finally:
-                    os.close(fd)
-            for tmp, path in temps:
-                os.replace(tmp, path)
-        except OSError as exc:
-            what = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
-            where = exc.filename if exc.filename and not str(exc.filename).endswith(".tmp") else path
-            raise OutputError(f"cannot write {where}: {what}; none of {', '.join(p.name for p in files)} was "
-                              "changed", key=key, fix=fix) from None
-    finally:
-        for tmp, _ in temps:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
 
 
 def export_controller(solution, path, format: str = "npz", *, x0=None, x0_hat=None) -> ControllerExport:

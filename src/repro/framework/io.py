@@ -84,6 +84,25 @@ def file_mode() -> int:
     return 0o666 & ~_umask()
 
 
+def _temp_beside(path: Path, data: bytes) -> str:
+    """``data`` written and synced to a new temporary file (created exclusively, mode :func:`file_mode`)
+    in ``path``'s folder; returns its name.  The temporary file is removed if the write fails."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, file_mode())
+        with os.fdopen(fd, "wb") as fh:
+            view = memoryview(data)
+            while view:                            # unbuffered, to the descriptor: a short write is resumed
+                view = view[os.write(fh.fileno(), view):]
+            os.fsync(fh.fileno())
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return tmp
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same directory and a rename.
 
@@ -98,25 +117,63 @@ def write_atomic(path: Path, data: bytes) -> None:
         naming ``hydra.run.dir``; the cache: a warning).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
-        os.fchmod(fd, file_mode())
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+        tmp = _temp_beside(path, data)
         os.replace(tmp, path)
     except OSError as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if exc.filename is None or str(exc.filename) == tmp:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if exc.filename is None or str(exc.filename) == tmp or str(exc.filename).endswith(".tmp"):
             exc.filename = str(path)           # name the file being written, not its temporary
         raise
 
 
+def write_files_atomic(files: Mapping[Path, bytes], key: str = "path", fix: str | None = None) -> None:
+    """Write several files together: each to a temporary file in its own folder first, then all renamed.
+
+    A full disk or a folder that cannot be written while the temporary files are written leaves none of
+    the files changed (the temporary files are removed).  A symlink as a file's final path component is
+    refused (nothing is written through it).
+
+    Raises
+    ------
+    OutputError
+        Naming ``key``, for a symlink, a path that is a folder, or a write that fails (full disk, no
+        permission); nothing was written.
+    """
+    fix = fix or f"choose a writable {key} on a disk with free space"
+    for path in files:
+        if path.is_symlink():
+            raise OutputError(f"{path} is a symlink (to {os.readlink(path)}); nothing is written through it, and "
+                              "nothing was written", key=key, fix=f"remove the symlink {path}, or write elsewhere")
+        if path.is_dir():
+            raise OutputError(f"{path} is a folder; nothing was written", key=key, fix=fix)
+    temps: list[tuple[str, Path]] = []
+    path = next(iter(files), Path("."))
+    try:
+        try:
+            for path, data in files.items():
+                temps.append((_temp_beside(path, data), path))
+            for tmp, path in temps:
+                os.replace(tmp, path)
+        except OSError as exc:
+            what = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+            where = exc.filename if exc.filename and not str(exc.filename).endswith(".tmp") else path
+            raise OutputError(f"cannot write {where}: {what}; none of {', '.join(p.name for p in files)} was "
+                              "changed", key=key, fix=fix) from None
+    finally:
+        for tmp, _ in temps:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
 def save_figure_atomic(path: Path, draw: Callable[[Path], None]) -> None:
-    """Draw a figure to a temporary name in the same folder (``draw(tmp)``), then rename it to ``path``.
+    """Draw a figure to a fresh temporary name in the same folder (``draw(tmp)``), then rename it to ``path``.
+
+    The temporary file is created exclusively (``mkstemp``): a file or link planted at a predictable
+    temporary name is never written through.
 
     Raises
     ------
@@ -124,14 +181,19 @@ def save_figure_atomic(path: Path, draw: Callable[[Path], None]) -> None:
         When drawing or renaming fails; the temporary file is removed and ``path`` is untouched.
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     try:
-        draw(tmp)
+        os.fchmod(fd, file_mode())             # the mode of any new file of the user, not mkstemp's 0600
+    finally:
+        os.close(fd)
+    try:
+        draw(Path(tmp))
         os.replace(tmp, path)
     except BaseException as exc:
         with contextlib.suppress(OSError):
-            tmp.unlink()
-        if isinstance(exc, OSError) and (exc.filename is None or str(exc.filename) == str(tmp)):
+            os.unlink(tmp)
+        if isinstance(exc, OSError) and (exc.filename is None or str(exc.filename) == tmp):
             exc.filename = str(path)
         raise
 

@@ -12,16 +12,14 @@ to a fresh temporary file beside its target and renames it.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Callable
 from urllib.parse import quote
 
-from repro.framework.io import OutputError
+from repro.framework.io import OutputError, save_figure_atomic
 
 #: Markdown's characters that make HTML, entities, links or code, and the escape of each.
 _MD = {"\\": "\\\\", "&": "&amp;", "<": "&lt;", ">": "&gt;", "[": "\\[", "]": "\\]", "`": "\\`"}
@@ -87,24 +85,10 @@ def inside(folder: Path, path: Path) -> Path:
 
 
 def save_figure(folder: Path, path: Path, draw: Callable[[Path], None]) -> Path:
-    """Draw a figure (``draw(tmp)``) to a fresh temporary file beside ``path`` and rename it there.
-
-    ``path`` is checked with :func:`inside`; the temporary file is created exclusively (no planted
-    file or link is written through) and removed on a failure.
-    """
+    """Draw a figure (``draw(tmp)``) to a fresh temporary file beside ``path`` and rename it there
+    (:func:`repro.framework.io.save_figure_atomic`), ``path`` checked with :func:`inside` first."""
     inside(folder, path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        draw(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(exc, OSError) and (exc.filename is None or str(exc.filename) == tmp):
-            exc.filename = str(path)
-        raise
+    save_figure_atomic(path, draw)
     return path
 
 
