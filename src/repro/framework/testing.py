@@ -31,7 +31,7 @@ from repro.spec.automata import Spec
 
 
 def counterexample(horizon: int = 30) -> tuple[Game, Reduction, Relation, Abstraction, Spec]:
-    """The smallest game on which the paper's (1 − δ) operator is not a bound (README, "Soundness").
+    """The smallest game on which the paper's (1 − δ) operator is not a bound (docs/soundness.md).
 
     x⁺ = u + 0.01ς, y = x, U = [−1, 1], W = {0}; the abstraction is far noisier (R̂_r = 1);
     δ = 0.3, M = 1, K = 0, ε = c·|0.01 − 1| + η/2 with c = √χ²⁻¹₁(0.7) (verified), Û′ = {0};

@@ -352,7 +352,7 @@ def _cross_checks_section(records: Mapping[str, Mapping], out: Path) -> list[str
     return ["## Cross-checks of the engine", "",
             "paynt solves the turn-based game of the robust operator (adversary and Q′_ε, δ = 0); Storm the MDP "
             "special case (Ŵ = {0}, ε = δ = 0). Both products are built sparsely from the engine's own band rule "
-            "(README, \"Cross-checks\").", "", _md_table(pd.DataFrame(rows)), ""]
+            "(docs/cross-checks.md).", "", _md_table(pd.DataFrame(rows)), ""]
 
 
 def _scaling_section(records: Mapping[str, Mapping], out: Path) -> list[str]:

@@ -2,7 +2,7 @@
 
 The tasks of one experiment (dispatched by :data:`repro.tasks.runner.TASKS`): ``synthesis`` (the method:
 :mod:`repro.framework.stages`'s stages, the Monte Carlo, ``results.json``, ``values.npz``, ``policy.npz`` —
-their keys are documented in the README and are a public contract), the comparisons of
+their keys are documented in docs/experiments.md and are a public contract), the comparisons of
 Sections 6.3 and 6.4 and the cross-checks.  ``task=paper`` (every experiment, then the report)
 is the command line's (:mod:`repro.tasks.runner`).
 """
@@ -99,7 +99,7 @@ def check_task(name: str) -> Callable[[Mapping, Path | None], dict[str, Any]]:
 
 def results_record(run: RunConfig, setup: Setup, cert: Certificate, init: InitialState,
                    timer: Timer) -> dict[str, Any]:
-    """The ``results.json`` record (see the README for every key)."""
+    """The ``results.json`` record (docs/experiments.md, "What a run writes", has every key)."""
     abstraction, spec, relation = setup.abstraction, setup.spec, setup.relation
     result, sound = cert.result, cert.sound
     centers = abstraction.centers
